@@ -1,0 +1,60 @@
+# SPDX-License-Identifier: BSD-3-Clause
+cmake_minimum_required(VERSION 3.18)
+project(rise VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+
+option(RISE_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(RISE_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON)
+option(RISE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+if(RISE_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Ceres 2.0 REQUIRED)
+include(FindRiseSuiteSparse)          # SuiteSparse::CHOLMOD, SPQR, COLAMD, ...
+find_package(BZip2 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenCV 4 QUIET COMPONENTS core imgproc imgcodecs features2d calib3d)
+
+include(RiseHelpers)
+
+add_subdirectory(src)
+add_subdirectory(apps)
+
+if(RISE_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()
+if(RISE_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()
+
+# Installation: library, public headers, the rise binary, and an exported package.
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+install(DIRECTORY include/rise DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT riseTargets NAMESPACE rise:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rise)
+configure_package_config_file(cmake/riseConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/riseConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rise)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/riseConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/riseConfig.cmake
+              ${CMAKE_CURRENT_BINARY_DIR}/riseConfigVersion.cmake
+              cmake/FindRiseSuiteSparse.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rise)

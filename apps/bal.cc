@@ -1,0 +1,231 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// rise bal: batch bundle adjustment of a BAL file.
+#include <iostream>
+#include <sstream>
+#include <thread>
+
+#include "commands.h"
+#include "rise/core/timer.h"
+#include "rise/io/atomic_file.h"
+#include "rise/io/bal.h"
+#include "rise/io/synthetic_bal.h"
+#include "rise/solve/batch_solvers.h"
+#include "rise/solve/ceres_reference.h"
+#include "solver_choice.h"
+
+namespace rise::app {
+
+Result<Summary> RunSolver(const SolverChoice& choice, Problem* problem, const IterationCallback& callback) {
+  if (choice.solver == "dogleg") {
+    DogLegOptions o;
+    o.settings.stop.max_iterations = choice.max_iterations;
+    o.settings.num_threads = choice.threads;
+    o.settings.linear_solver.type = choice.linear_solver;
+    o.settings.callback = callback;
+    return SolveDogLeg(o, problem);
+  }
+  if (choice.solver == "gn") {
+    GaussNewtonOptions o;
+    o.settings.stop.max_iterations = choice.max_iterations;
+    o.settings.num_threads = choice.threads;
+    o.settings.linear_solver.type = choice.linear_solver;
+    o.settings.callback = callback;
+    return SolveGaussNewton(o, problem);
+  }
+  if (choice.solver == "lm") {
+    LevenbergMarquardtOptions o;
+    o.settings.stop.max_iterations = choice.max_iterations;
+    o.settings.num_threads = choice.threads;
+    o.settings.linear_solver.type = choice.linear_solver;
+    o.settings.callback = callback;
+    return SolveLevenbergMarquardt(o, problem);
+  }
+  if (choice.solver == "ceres-lm" || choice.solver == "ceres-dogleg") {
+    CeresReferenceOptions o;
+    o.method = choice.solver == "ceres-lm" ? CeresReferenceOptions::Method::kLevenbergMarquardt
+                                           : CeresReferenceOptions::Method::kDogLeg;
+    o.stop.max_iterations = choice.max_iterations;
+    o.num_threads = choice.threads;
+    o.callback = callback;
+    return SolveWithCeres(o, problem);
+  }
+  return Status::InvalidArgument("unknown solver '" + choice.solver +
+                                 "': expected dogleg, gn, lm, ceres-lm or ceres-dogleg");
+}
+
+int DefaultThreads() {
+  const unsigned n = std::thread::hardware_concurrency();
+  return n == 0 ? 1 : static_cast<int>(n);
+}
+
+namespace {
+
+struct BalArgs {
+  std::string input;
+  SolverChoice choice;
+  std::string loss = "pseudo-huber";
+  double loss_scale = 1.0;
+  std::string linear_solver = "schur";
+  std::vector<int> constant_cameras;
+  std::string output, ply, report;
+  bool quiet = false;
+};
+
+int RunBal(const BalArgs& args) {
+  const char* kCmd = "bal";
+  Result<LossType> loss = ParseLossType(args.loss);
+  if (!loss.ok()) {
+    PrintError(kCmd, loss.status().message());
+    return 2;
+  }
+  RobustKernel kernel;
+  kernel.type = *loss;
+  kernel.scale = args.loss_scale;
+  if (Status s = kernel.Validate(); !s.ok()) {
+    PrintError(kCmd, "--loss-scale " + std::to_string(args.loss_scale) + ": must be finite and > 0");
+    return 2;
+  }
+  SolverChoice choice = args.choice;
+  if (args.linear_solver == "sparse-qr") {
+    choice.linear_solver = LinearSolverType::kSparseQr;
+  } else if (args.linear_solver != "schur") {
+    PrintError(kCmd, "--linear-solver '" + args.linear_solver + "': expected schur or sparse-qr");
+    return 2;
+  }
+
+  Timer timer;
+  Result<BalProblem> bal = ReadBal(args.input);
+  if (!bal.ok()) {
+    PrintError(kCmd, bal.status().message());
+    return 1;
+  }
+  for (int c : args.constant_cameras) {
+    if (c < 0 || c >= bal->num_cameras()) {
+      PrintError(kCmd, "--constant-cameras " + std::to_string(c) + ": " + args.input + " has " +
+                           std::to_string(bal->num_cameras()) + " cameras");
+      return 2;
+    }
+  }
+  const double read_time = timer.ElapsedSeconds();
+  Problem problem;
+  const BalProblemIds ids = AddBalToProblem(*bal, kernel, &problem);
+  for (int c : args.constant_cameras) problem.SetConstant(ids.cameras[c], true);
+  if (!args.quiet) {
+    std::cout << "rise bal: " << args.input << ": " << bal->num_cameras() << " cameras, " << bal->num_points()
+              << " points, " << bal->num_observations() << " observations (read in " << read_time << " s)\n"
+              << "solver " << choice.solver << ", loss " << args.loss << " (scale " << args.loss_scale
+              << "), threads " << choice.threads << ", linear solver " << LinearSolverTypeName(choice.linear_solver)
+              << "\n"
+              << IterationTableHeader() << std::endl;
+  }
+  IterationCallback print;
+  if (!args.quiet) {
+    print = [](const IterationRecord& r) {
+      std::cout << IterationTableRow(r) << std::endl;
+      return true;
+    };
+  }
+  Result<Summary> summary = RunSolver(choice, &problem, print);
+  if (!summary.ok()) {
+    PrintError(kCmd, summary.status().message());
+    return 2;
+  }
+  if (!args.quiet) {
+    for (const std::string& w : summary->warnings) std::cout << "warning: " << w << "\n";
+    std::cout << summary->BriefReport() << std::endl;
+  }
+  if (!summary->IsSolutionUsable()) {
+    PrintError(kCmd, summary->method + " failed: " + summary->message + " (no output written)");
+    return 1;
+  }
+  CopyEstimateToBal(problem, ids, &*bal);
+  if (!args.output.empty()) {
+    if (Status s = WriteBal(*bal, args.output); !s.ok()) {
+      PrintError(kCmd, s.message());
+      return 1;
+    }
+  }
+  if (!args.ply.empty()) {
+    if (Status s = WritePly(*bal, args.ply); !s.ok()) {
+      PrintError(kCmd, s.message());
+      return 1;
+    }
+  }
+  if (!args.report.empty()) {
+    nlohmann::json j = SummaryToJson(*summary);
+    j["input"] = args.input;
+    j["solver"] = choice.solver;
+    j["loss"] = args.loss;
+    j["loss_scale"] = args.loss_scale;
+    j["linear_solver"] = LinearSolverTypeName(choice.linear_solver);
+    j["num_cameras"] = bal->num_cameras();
+    j["num_points"] = bal->num_points();
+    j["num_observations"] = bal->num_observations();
+    j["constant_cameras"] = args.constant_cameras;
+    j["read_time_s"] = read_time;
+    const std::string text = j.dump(2) + "\n";
+    Status s = WriteFileAtomically(args.report, [&](std::ostream& os) {
+      os << text;
+      return Status::Ok();
+    });
+    if (!s.ok()) {
+      PrintError(kCmd, s.message());
+      return 1;
+    }
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterBal(CLI::App* app, int* exit_code) {
+  auto args = std::make_shared<BalArgs>();
+  args->choice.threads = DefaultThreads();
+  CLI::App* cmd = app->add_subcommand("bal", "Refine a BAL problem (plain text or .bz2) in batch");
+  cmd->add_option("INPUT", args->input, "BAL file (text or bzip2)")->required();
+  cmd->add_option("--solver", args->choice.solver, "dogleg | gn | lm | ceres-lm | ceres-dogleg")
+      ->check(CLI::IsMember({"dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg"}))
+      ->capture_default_str();
+  cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")
+      ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))
+      ->capture_default_str();
+  cmd->add_option("--loss-scale", args->loss_scale, "robust kernel scale b, in pixels")->capture_default_str();
+  cmd->add_option("--max-iterations", args->choice.max_iterations, "k_max")->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--threads", args->choice.threads, "threads (results are deterministic per count)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--linear-solver", args->linear_solver, "schur | sparse-qr")->capture_default_str();
+  cmd->add_option("--constant-cameras", args->constant_cameras, "camera indices held constant (gauge)")
+      ->delimiter(',');
+  cmd->add_option("--output", args->output, "write the refined problem as BAL");
+  cmd->add_option("--ply", args->ply, "write points and camera centres as PLY");
+  cmd->add_option("--report", args->report, "write a JSON report");
+  cmd->add_flag("--quiet", args->quiet, "no per-iteration table");
+  cmd->callback([args, exit_code] { *exit_code = RunBal(*args); });
+}
+
+void RegisterGenerateBal(CLI::App* app, int* exit_code) {
+  auto options = std::make_shared<SyntheticBalOptions>();
+  auto output = std::make_shared<std::string>();
+  auto truth = std::make_shared<std::string>();
+  CLI::App* cmd = app->add_subcommand("generate-bal", "Write a synthetic BAL problem with known ground truth");
+  cmd->add_option("OUTPUT", *output, "BAL file to write")->required();
+  cmd->add_option("--truth", *truth, "also write the noise-free ground truth as BAL");
+  cmd->add_option("--cameras", options->num_cameras)->capture_default_str();
+  cmd->add_option("--points", options->num_points)->capture_default_str();
+  cmd->add_option("--noise", options->pixel_noise, "pixel noise sigma")->capture_default_str();
+  cmd->add_option("--outliers", options->outlier_fraction, "fraction of gross outliers")->capture_default_str();
+  cmd->add_option("--seed", options->seed)->capture_default_str();
+  cmd->callback([=] {
+    const SyntheticBal scene = MakeSyntheticBal(*options);
+    Status s = WriteBal(scene.problem, *output);
+    if (s.ok() && !truth->empty()) s = WriteBal(scene.truth, *truth);
+    if (!s.ok()) {
+      PrintError("generate-bal", s.message());
+      *exit_code = 1;
+    }
+  });
+}
+
+}  // namespace rise::app

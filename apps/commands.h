@@ -1,0 +1,31 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_APPS_COMMANDS_H_
+#define RISE_APPS_COMMANDS_H_
+
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "rise/solve/summary.h"
+
+namespace rise::app {
+
+// Each subcommand registers its flags on `app` and returns the exit code
+// through *exit_code once CLI11 has parsed the command line.
+void RegisterBal(CLI::App* app, int* exit_code);
+void RegisterBench(CLI::App* app, int* exit_code);
+void RegisterGenerateBal(CLI::App* app, int* exit_code);
+
+// JSON for a Summary (stable field names, documented in README.md).
+nlohmann::json SummaryToJson(const Summary& summary);
+// The per-iteration table, like Ceres's minimizer progress.
+std::string IterationTableHeader();
+std::string IterationTableRow(const IterationRecord& record);
+// Prints "rise <command>: error: <message>" to stderr.
+void PrintError(const std::string& command, const std::string& message);
+
+}  // namespace rise::app
+
+#endif  // RISE_APPS_COMMANDS_H_

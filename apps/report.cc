@@ -1,0 +1,60 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include <cstdio>
+#include <iostream>
+
+#include "commands.h"
+
+namespace rise::app {
+
+nlohmann::json SummaryToJson(const Summary& s) {
+  nlohmann::json j;
+  j["method"] = s.method;
+  j["termination"] = TerminationTypeName(s.termination);
+  j["message"] = s.message;
+  j["warnings"] = s.warnings;
+  j["initial_cost"] = s.initial_cost;
+  j["final_cost"] = s.final_cost;
+  j["iterations"] = s.iterations;
+  j["accepted_steps"] = s.accepted_steps;
+  j["linear_solves"] = s.linear_solves;
+  j["num_threads"] = s.num_threads;
+  j["wall_time_s"] = s.total_time_s;
+  j["linearize_time_s"] = s.linearize_time_s;
+  j["linear_solve_time_s"] = s.linear_solve_time_s;
+  j["evaluate_time_s"] = s.evaluate_time_s;
+  nlohmann::json records = nlohmann::json::array();
+  for (const IterationRecord& r : s.records) {
+    records.push_back({{"iteration", r.iteration},
+                       {"cost", r.cost},
+                       {"cost_change", r.cost_change},
+                       {"gradient_max_norm", r.gradient_max_norm},
+                       {"step_norm", r.step_norm},
+                       {"radius", r.radius},
+                       {"rho", r.rho},
+                       {"accepted", r.accepted},
+                       {"step_kind", StepKindName(r.step_kind)},
+                       {"iteration_time_s", r.iteration_time_s},
+                       {"cumulative_time_s", r.cumulative_time_s}});
+  }
+  j["records"] = records;
+  return j;
+}
+
+std::string IterationTableHeader() {
+  return "iter      cost          cost_change   |gradient|    |step|        radius/lambda  rho        acc  kind   "
+         "iter_time  total_time";
+}
+
+std::string IterationTableRow(const IterationRecord& r) {
+  char buf[256];
+  std::snprintf(buf, sizeof(buf), "%4d  %13.6e  %12.5e  %12.5e  %12.5e  %12.5e  %10.3e  %-3s  %-5s  %8.3fs  %9.3fs",
+                r.iteration, r.cost, r.cost_change, r.gradient_max_norm, r.step_norm, r.radius, r.rho,
+                r.accepted ? "yes" : "no", StepKindName(r.step_kind), r.iteration_time_s, r.cumulative_time_s);
+  return buf;
+}
+
+void PrintError(const std::string& command, const std::string& message) {
+  std::cerr << "rise " << command << ": error: " << message << std::endl;
+}
+
+}  // namespace rise::app

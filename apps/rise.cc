@@ -1,0 +1,21 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The rise command: subcommands bal, bench, generate-bal.
+#include <cstdio>
+
+#include "commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"rise: robust incremental least squares (RISE, Rosen/Kaess/Leonard ICRA 2012) for bundle adjustment"};
+  app.require_subcommand(1);
+  int exit_code = 0;
+  rise::app::RegisterBal(&app, &exit_code);
+  rise::app::RegisterBench(&app, &exit_code);
+  rise::app::RegisterGenerateBal(&app, &exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;  // Usage errors exit 2 (STYLE.md, Errors).
+  }
+  return exit_code;
+}

@@ -1,0 +1,31 @@
+# SPDX-License-Identifier: BSD-3-Clause
+# Warnings are PRIVATE to each rise target; third-party headers are SYSTEM.
+set(RISE_WARNINGS -Wall -Wextra -Wpedantic -Wshadow=local -Wnon-virtual-dtor -Wno-sign-compare)
+
+# rise_add_library(NAME SRCS ... DEPS ... [PRIVATE_DEPS ...])
+function(rise_add_library name)
+  cmake_parse_arguments(ARG "" "" "SRCS;DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(rise_${name} ${ARG_SRCS})
+  add_library(rise::${name} ALIAS rise_${name})
+  target_include_directories(rise_${name} PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(rise_${name} PUBLIC ${ARG_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+  target_compile_options(rise_${name} PRIVATE ${RISE_WARNINGS})
+  set_target_properties(rise_${name} PROPERTIES EXPORT_NAME ${name})
+  install(TARGETS rise_${name} EXPORT riseTargets
+    ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
+endfunction()
+
+# rise_add_test(NAME module/name SRCS ... DEPS ...): registers ctest "module/name".
+function(rise_add_test)
+  cmake_parse_arguments(ARG "" "NAME" "SRCS;DEPS" ${ARGN})
+  string(REPLACE "/" "_" target "test_${ARG_NAME}")
+  add_executable(${target} ${ARG_SRCS})
+  target_link_libraries(${target} PRIVATE ${ARG_DEPS} rise_testing GTest::gtest GTest::gtest_main)
+  target_compile_options(${target} PRIVATE ${RISE_WARNINGS})
+  add_test(NAME ${ARG_NAME} COMMAND ${target})
+  set_tests_properties(${ARG_NAME} PROPERTIES
+    ENVIRONMENT "RISE_DATASETS=${RISE_DATASETS_DIR}" TIMEOUT 900)
+endfunction()

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# SPDX-License-Identifier: BSD-3-Clause
+# Command two: build and run the whole test suite twice, as a Release build and
+# as an AddressSanitizer + UndefinedBehaviorSanitizer build. Real datasets are
+# read from ../shared/datasets (override with RISE_DATASETS).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+# Installs only what is missing (a no-op on a machine that ran command one).
+need=0
+for p in cmake g++ libeigen3-dev libsuitesparse-dev libceres-dev libopencv-dev libbz2-dev libcli11-dev \
+         nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev; do
+  dpkg -s "$p" >/dev/null 2>&1 || need=1
+done
+if [ "$need" = 1 ]; then bash scripts/install-deps.sh; fi
+jobs=$(nproc)
+export CTEST_OUTPUT_ON_FAILURE=1
+for config in release asan; do
+  if [ "$config" = release ]; then
+    flags=(-DCMAKE_BUILD_TYPE=Release)
+  else
+    # halt_on_error keeps a sanitizer report fatal; leak checks cover rise's own allocations.
+    flags=(-DCMAKE_BUILD_TYPE=RelWithDebInfo -DRISE_SANITIZE=ON -DRISE_BUILD_BENCHMARKS=OFF)
+    export ASAN_OPTIONS=halt_on_error=1:detect_leaks=1
+    export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
+  fi
+  echo "=== rise: $config build ==="
+  cmake -S . -B "build/test-$config" "${flags[@]}"
+  cmake --build "build/test-$config" -j"$jobs"
+  echo "=== rise: $config tests ==="
+  ctest --test-dir "build/test-$config" -j"$jobs" --output-on-failure
+done

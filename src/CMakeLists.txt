@@ -1,0 +1,29 @@
+# SPDX-License-Identifier: BSD-3-Clause
+rise_add_library(core
+  SRCS core/check.cc core/so3.cc core/camera.cc core/parallel.cc
+  DEPS Eigen3::Eigen Threads::Threads)
+
+rise_add_library(model
+  SRCS model/robust_kernel.cc model/problem.cc model/bal_reprojection_factor.cc
+  DEPS rise::core)
+
+rise_add_library(linear
+  SRCS linear/block_jacobian.cc linear/schur_complement.cc linear/cholmod_cholesky.cc linear/sparse_qr.cc
+  DEPS rise::model
+  PRIVATE_DEPS SuiteSparse::CHOLMOD SuiteSparse::SPQR SuiteSparse::COLAMD SuiteSparse::AMD SuiteSparse::Config)
+
+rise_add_library(solve
+  SRCS solve/summary.cc solve/trust_region.cc solve/batch_engine.cc solve/batch_solvers.cc solve/ceres_reference.cc
+  DEPS rise::model rise::linear
+  PRIVATE_DEPS Ceres::ceres)
+
+rise_add_library(io
+  SRCS io/atomic_file.cc io/bal.cc io/ply.cc io/synthetic_bal.cc
+  DEPS rise::model
+  PRIVATE_DEPS BZip2::BZip2)
+
+add_library(rise INTERFACE)
+add_library(rise::rise ALIAS rise)
+target_link_libraries(rise INTERFACE rise_core rise_model rise_linear rise_solve rise_io)
+set_target_properties(rise PROPERTIES EXPORT_NAME rise)
+install(TARGETS rise EXPORT riseTargets)

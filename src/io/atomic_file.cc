@@ -1,0 +1,98 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/io/atomic_file.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <system_error>
+
+namespace rise {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Creates `tmp` with O_EXCL so that we never truncate a file we did not make
+// (a stale temporary of a dead process that had our pid, or a user's file that
+// happens to have that name). Returns 0 or errno.
+int CreateExclusive(const fs::path& tmp) {
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+  if (fd < 0) return errno;
+  ::close(fd);
+  return 0;
+}
+
+// Flushes the temporary's data to disk before the rename, so that a crash
+// right after the rename cannot leave `path` empty (delayed allocation).
+// Best effort: a filesystem that cannot fsync still gets the atomic rename.
+void SyncFile(const fs::path& tmp) {
+  const int fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return;
+  ::fsync(fd);
+  ::close(fd);
+}
+
+}  // namespace
+
+Status WriteFileAtomically(const fs::path& path, const std::function<Status(std::ostream&)>& write, bool binary) {
+  // pid separates processes, the counter separates threads and calls within
+  // one process; the temporary sits beside `path` so that rename() stays on
+  // one filesystem and is atomic.
+  static std::atomic<unsigned long long> counter{0};
+  fs::path tmp;
+  int err = EEXIST;
+  for (int attempt = 0; attempt < 100 && err == EEXIST; ++attempt) {
+    tmp = path;
+    tmp += ".tmp." + std::to_string(static_cast<long long>(::getpid())) + "." + std::to_string(counter++);
+    err = CreateExclusive(tmp);
+  }
+  if (err != 0) {
+    return Status::IoError(path.string() + ": cannot create temporary file " + tmp.string() + ": " +
+                           std::strerror(err));
+  }
+
+  // Keep the permissions of a file we replace (rename would otherwise swap in
+  // the umask default).
+  std::error_code ec;
+  const fs::file_status old_status = fs::status(path, ec);
+  if (!ec && fs::is_regular_file(old_status)) {
+    fs::permissions(tmp, old_status.permissions(), fs::perm_options::replace, ec);
+  }
+
+  Status status;
+  {
+    std::ofstream out(tmp, binary ? std::ios::out | std::ios::trunc | std::ios::binary
+                                  : std::ios::out | std::ios::trunc);
+    if (!out) {
+      status = Status::IoError(path.string() + ": cannot open temporary file " + tmp.string() + " for writing");
+    } else {
+      try {
+        status = write(out);
+      } catch (...) {
+        // A throwing writer is a bug elsewhere, but it must not leave debris.
+        out.close();
+        fs::remove(tmp, ec);
+        throw;
+      }
+      if (status.ok()) {
+        out.flush();
+        if (!out) status = Status::IoError(path.string() + ": write failed (disk full or I/O error?)");
+      }
+      out.close();
+      if (status.ok() && out.fail()) status = Status::IoError(path.string() + ": closing the file failed");
+    }
+  }
+  if (status.ok()) {
+    SyncFile(tmp);
+    fs::rename(tmp, path, ec);
+    if (ec) status = Status::IoError(path.string() + ": cannot rename " + tmp.string() + " onto it: " + ec.message());
+  }
+  if (!status.ok()) fs::remove(tmp, ec);
+  return status;
+}
+
+}  // namespace rise

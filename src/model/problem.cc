@@ -1,0 +1,151 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/model/problem.h"
+
+#include <cmath>
+#include <limits>
+
+#include "rise/core/check.h"
+#include "rise/core/parallel.h"
+#include "rise/core/so3.h"
+
+namespace rise {
+
+int Problem::AddVariable(Manifold manifold, VariableRole role, const double* values, int dim) {
+  RISE_CHECK(dim > 0) << "dim " << dim;
+  RISE_CHECK(manifold != Manifold::kBalCamera || dim == 9) << "BAL camera needs 9 parameters, got " << dim;
+  RISE_CHECK(manifold != Manifold::kSe3 || dim == 6) << "SE(3) pose needs 6 parameters, got " << dim;
+  Variable v;
+  v.manifold = manifold;
+  v.role = role;
+  v.dim = dim;
+  v.offset = static_cast<int>(parameters_.size());
+  v.role_index = role_counts_[static_cast<int>(role)]++;
+  parameters_.insert(parameters_.end(), values, values + dim);
+  variables_.push_back(std::move(v));
+  return num_variables() - 1;
+}
+
+int Problem::AddFactor(std::unique_ptr<Factor> factor, const RobustKernel& kernel) {
+  RISE_CHECK(factor != nullptr);
+  const int id = num_factors();
+  for (int v : factor->variables()) {
+    RISE_CHECK(v >= 0 && v < num_variables()) << "factor " << id << " touches unknown variable " << v;
+    variables_[v].factors.push_back(id);
+  }
+  factors_.push_back({std::move(factor), kernel});
+  return id;
+}
+
+void Problem::SetConstant(int variable, bool constant) {
+  RISE_CHECK(variable >= 0 && variable < num_variables()) << variable;
+  variables_[variable].constant = constant;
+}
+
+std::string Problem::VariableName(int variable) const {
+  static const char* kRoleNames[] = {"camera", "point", "pose", "variable"};
+  const Variable& v = variables_[variable];
+  return std::string(kRoleNames[static_cast<int>(v.role)]) + " " + std::to_string(v.role_index);
+}
+
+void Problem::set_parameters(const std::vector<double>& p) {
+  RISE_CHECK(p.size() == parameters_.size()) << p.size() << " vs " << parameters_.size();
+  parameters_ = p;
+}
+
+void Problem::Plus(Manifold manifold, int dim, const double* x, const double* delta, double* out) {
+  switch (manifold) {
+    case Manifold::kEuclidean:
+      for (int i = 0; i < dim; ++i) out[i] = x[i] + delta[i];
+      return;
+    case Manifold::kBalCamera: {
+      const Eigen::Vector3d w = LeftPlus(Eigen::Map<const Eigen::Vector3d>(x), Eigen::Map<const Eigen::Vector3d>(delta));
+      for (int i = 3; i < 9; ++i) out[i] = x[i] + delta[i];
+      out[0] = w.x(), out[1] = w.y(), out[2] = w.z();
+      return;
+    }
+    case Manifold::kSe3: {
+      // (R, t) <- Exp(dw, dt) * (R, t): R' = Exp(dw) R, t' = Exp(dw) t + J_l(dw) dt.
+      const Eigen::Map<const Eigen::Vector3d> dw(delta), dt(delta + 3);
+      const Eigen::Vector3d t = Eigen::Map<const Eigen::Vector3d>(x + 3);
+      const Eigen::Vector3d w = LeftPlus(Eigen::Map<const Eigen::Vector3d>(x), dw);
+      const Eigen::Vector3d t_new = AngleAxisToRotationMatrix(dw) * t + LeftJacobian(dw) * dt;
+      for (int i = 0; i < 3; ++i) out[i] = w[i], out[3 + i] = t_new[i];
+      return;
+    }
+  }
+}
+
+bool Problem::Linearize(int i,
+                        double* residual,
+                        double* const* jacobians,
+                        const double* parameters,
+                        Robustification how) const {
+  const FactorEntry& entry = factors_[i];
+  const Factor& f = *entry.factor;
+  const std::vector<int>& vars = f.variables();
+  const int n = static_cast<int>(vars.size());
+  const double* base = parameters != nullptr ? parameters : parameters_.data();
+  // Small fixed buffers cover every factor in rise; larger arities fall back to the heap.
+  constexpr int kInline = 8;
+  const double* values_inline[kInline];
+  double* jac_inline[kInline];
+  int cols_inline[kInline];
+  std::vector<const double*> values_heap;
+  std::vector<double*> jac_heap;
+  std::vector<int> cols_heap;
+  const double** values = values_inline;
+  double** jac = jac_inline;
+  int* cols = cols_inline;
+  if (n > kInline) {
+    values_heap.resize(n), jac_heap.resize(n), cols_heap.resize(n);
+    values = values_heap.data(), jac = jac_heap.data(), cols = cols_heap.data();
+  }
+  for (int j = 0; j < n; ++j) {
+    const Variable& v = variables_[vars[j]];
+    values[j] = base + v.offset;
+    jac[j] = (jacobians != nullptr && !v.constant) ? jacobians[j] : nullptr;
+    cols[j] = v.dim;
+  }
+  if (!f.Evaluate(values, residual, jacobians != nullptr ? jac : nullptr)) return false;
+  const int k = f.residual_dim();
+  for (int r = 0; r < k; ++r) {
+    if (!std::isfinite(residual[r])) return false;
+  }
+  entry.kernel.Robustify(k, residual, n, jacobians != nullptr ? jac : nullptr, cols, how);
+  return true;
+}
+
+double Problem::Objective(int num_threads, const double* parameters) const {
+  const int m = num_factors();
+  const int chunks = NumChunks(m, num_threads);
+  std::vector<double> partial(chunks, 0.0);
+  ParallelFor(m, num_threads, [&](int begin, int end, int thread) {
+    const double* base = parameters != nullptr ? parameters : parameters_.data();
+    double sum = 0.0;
+    std::vector<double> r;
+    std::vector<const double*> values;
+    for (int i = begin; i < end; ++i) {
+      const FactorEntry& entry = factors_[i];
+      const Factor& f = *entry.factor;
+      r.resize(f.residual_dim());
+      values.clear();
+      for (int v : f.variables()) values.push_back(base + variables_[v].offset);
+      if (!f.Evaluate(values.data(), r.data(), nullptr)) {
+        sum = std::numeric_limits<double>::infinity();
+        break;
+      }
+      const double c = entry.kernel.ObjectiveOf(f.residual_dim(), r.data());
+      if (!std::isfinite(c)) {
+        sum = std::numeric_limits<double>::infinity();
+        break;
+      }
+      sum += c;
+    }
+    partial[thread] = sum;
+  });
+  double total = 0.0;
+  for (double p : partial) total += p;
+  return total;
+}
+
+}  // namespace rise

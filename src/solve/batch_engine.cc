@@ -1,0 +1,140 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "batch_engine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "rise/core/timer.h"
+
+namespace rise::internal {
+
+BatchEngine::BatchEngine(Problem* problem, const BatchSettings& settings)
+    : problem_(problem),
+      settings_(settings),
+      layout_(MakeParameterLayout(*problem, settings.linear_solver.type == LinearSolverType::kSchur)),
+      jacobian_(*problem, layout_) {
+  LinearSolverOptions lso = settings.linear_solver;
+  lso.num_threads = settings.num_threads;
+  solver_ = MakeLinearSolver(*problem, layout_, lso);
+  mu_ = settings.regularization;
+}
+
+Status BatchEngine::Linearize(Summary* summary) {
+  Timer timer;
+  Status status = jacobian_.Evaluate(*problem_, settings_.num_threads, settings_.robustification);
+  if (status.ok()) {
+    jacobian_.TransposeMultiply(jacobian_.residuals(), &g_, settings_.num_threads);
+    jacobian_.ColumnSquaredNorms(&diag_, settings_.num_threads);
+    // |r~|^2 is the objective only for kSqrtCost; evaluate C itself otherwise.
+    objective_ = settings_.robustification == Robustification::kSqrtCost
+                     ? jacobian_.residuals().squaredNorm()
+                     : problem_->Objective(settings_.num_threads);
+    if (scale_.size() != diag_.size() || settings_.rescale_every_iteration) {
+      if (settings_.jacobian_scaling) {
+        scale_ = (1.0 / (1.0 + diag_.array().sqrt())).matrix();
+      } else {
+        scale_ = Eigen::VectorXd::Ones(diag_.size());
+      }
+    }
+  }
+  summary->linearize_time_s += timer.ElapsedSeconds();
+  return status;
+}
+
+Status BatchEngine::SolveGaussNewton(Eigen::VectorXd* h, Summary* summary) {
+  Timer timer;
+  Status status;
+  // Restart each linearization from the configured mu: escalation is a local
+  // remedy for one ill-conditioned system, not a permanent damping.
+  for (double mu = settings_.regularization;; mu *= 10.0) {
+    Eigen::VectorXd D(diag_.size());
+    if (mu > 0.0) {
+      const Eigen::ArrayXd s2 = scale_.array().square();
+      D = (mu * (diag_.array() * s2).max(1e-6).min(1e32) / s2).matrix();
+    } else {
+      D.setZero();
+    }
+    status = solver_->Solve(jacobian_, D, h);
+    ++summary->linear_solves;
+    if (status.ok() || mu == 0.0 || mu * 10.0 > settings_.max_regularization) break;
+    std::ostringstream os;
+    os << "GN system not positive definite at mu = " << mu << " (" << status.message() << "); retrying with mu = "
+       << mu * 10.0;
+    if (summary->warnings.size() < 20) summary->warnings.push_back(os.str());
+  }
+  summary->linear_solve_time_s += timer.ElapsedSeconds();
+  return status;
+}
+
+Status BatchEngine::SolveDamped(double lambda, Eigen::VectorXd* h, Summary* summary) {
+  Timer timer;
+  const Eigen::VectorXd D = (lambda / scale_.array().square()).matrix();
+  Status status = solver_->Solve(jacobian_, D, h);
+  ++summary->linear_solves;
+  summary->linear_solve_time_s += timer.ElapsedSeconds();
+  return status;
+}
+
+double BatchEngine::PredictedReduction(const Eigen::VectorXd& h) const {
+  Eigen::VectorXd Jh;
+  jacobian_.Multiply(h, &Jh, settings_.num_threads);
+  return -(2.0 * g_.dot(h) + Jh.squaredNorm());
+}
+
+void BatchEngine::Retract(const Eigen::VectorXd& h, std::vector<double>* out) const {
+  *out = problem_->parameters();
+  for (int v = 0; v < problem_->num_variables(); ++v) {
+    const int col = layout_.offset[v];
+    if (col < 0) continue;
+    const int o = problem_->parameter_offset(v);
+    Problem::Plus(problem_->manifold(v), problem_->dim(v), problem_->values(v), h.data() + col, out->data() + o);
+  }
+}
+
+double BatchEngine::ObjectiveAt(const std::vector<double>& parameters, Summary* summary) const {
+  Timer timer;
+  const double value = problem_->Objective(settings_.num_threads, parameters.data());
+  summary->evaluate_time_s += timer.ElapsedSeconds();
+  return value;
+}
+
+double BatchEngine::ResidualMaxNorm() const {
+  return jacobian_.residuals().size() ? jacobian_.residuals().cwiseAbs().maxCoeff() : 0.0;
+}
+
+double BatchEngine::ParameterNorm() const {
+  double sq = 0.0;
+  for (int v = 0; v < problem_->num_variables(); ++v) {
+    if (layout_.offset[v] < 0) continue;
+    for (int i = 0; i < problem_->dim(v); ++i) sq += problem_->values(v)[i] * problem_->values(v)[i];
+  }
+  return std::sqrt(sq);
+}
+
+std::vector<std::string> BatchEngine::StructureWarnings() const {
+  std::vector<std::string> warnings;
+  int weak = 0, unobserved = 0;
+  std::string first;
+  for (int v : layout_.eliminated) {
+    const size_t n = problem_->factors_of(v).size();
+    if (n == 0) ++unobserved;
+    if (n < 2) {
+      if (weak == 0) first = problem_->VariableName(v);
+      ++weak;
+    }
+  }
+  for (int v : layout_.reduced) unobserved += problem_->factors_of(v).empty();
+  if (weak > 0) {
+    std::ostringstream os;
+    os << weak << " points (first: " << first << ") have fewer than 2 observations: their depth is"
+       << " unobservable and held only by the GN regularization";
+    warnings.push_back(os.str());
+  }
+  if (unobserved > 0) {
+    warnings.push_back(std::to_string(unobserved) + " free variables are touched by no factor: they do not move");
+  }
+  return warnings;
+}
+
+}  // namespace rise::internal

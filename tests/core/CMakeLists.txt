@@ -1,0 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
+rise_add_test(NAME core/so3_test SRCS so3_test.cc DEPS rise::rise)
+rise_add_test(NAME core/camera_test SRCS camera_test.cc DEPS rise::rise)
+rise_add_test(NAME core/parallel_test SRCS parallel_test.cc DEPS rise::rise)

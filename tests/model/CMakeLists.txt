@@ -1,0 +1,4 @@
+# SPDX-License-Identifier: BSD-3-Clause
+rise_add_test(NAME model/robust_kernel_test SRCS robust_kernel_test.cc DEPS rise::rise)
+rise_add_test(NAME model/problem_test SRCS problem_test.cc DEPS rise::rise)
+rise_add_test(NAME model/bal_reprojection_factor_test SRCS bal_reprojection_factor_test.cc DEPS rise::rise)
