@@ -17,7 +17,7 @@ namespace rise::app {
 
 Result<Summary> RunSolver(const SolverChoice& choice, Problem* problem, const IterationCallback& callback) {
   if (choice.solver == "dogleg") {
-    DogLegOptions o;
+    DogLegOptions o = choice.paper_preset ? DogLegOptions::PaperPreset() : DogLegOptions();
     o.settings.stop.max_iterations = choice.max_iterations;
     o.settings.num_threads = choice.threads;
     o.settings.linear_solver.type = choice.linear_solver;
@@ -25,7 +25,7 @@ Result<Summary> RunSolver(const SolverChoice& choice, Problem* problem, const It
     return SolveDogLeg(o, problem);
   }
   if (choice.solver == "gn") {
-    GaussNewtonOptions o;
+    GaussNewtonOptions o = choice.paper_preset ? GaussNewtonOptions::PaperPreset() : GaussNewtonOptions();
     o.settings.stop.max_iterations = choice.max_iterations;
     o.settings.num_threads = choice.threads;
     o.settings.linear_solver.type = choice.linear_solver;
@@ -33,7 +33,8 @@ Result<Summary> RunSolver(const SolverChoice& choice, Problem* problem, const It
     return SolveGaussNewton(o, problem);
   }
   if (choice.solver == "lm") {
-    LevenbergMarquardtOptions o;
+    LevenbergMarquardtOptions o =
+        choice.paper_preset ? LevenbergMarquardtOptions::PaperPreset() : LevenbergMarquardtOptions();
     o.settings.stop.max_iterations = choice.max_iterations;
     o.settings.num_threads = choice.threads;
     o.settings.linear_solver.type = choice.linear_solver;
@@ -69,6 +70,7 @@ struct BalArgs {
   std::vector<int> constant_cameras;
   std::string output, ply, report;
   bool quiet = false;
+  bool max_iterations_given = false;
 };
 
 int RunBal(const BalArgs& args) {
@@ -93,6 +95,7 @@ int RunBal(const BalArgs& args) {
     return 2;
   }
 
+  if (choice.paper_preset && !args.max_iterations_given) choice.max_iterations = 500;
   Timer timer;
   Result<BalProblem> bal = ReadBal(args.input);
   if (!bal.ok()) {
@@ -190,8 +193,13 @@ void RegisterBal(CLI::App* app, int* exit_code) {
       ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))
       ->capture_default_str();
   cmd->add_option("--loss-scale", args->loss_scale, "robust kernel scale b, in pixels")->capture_default_str();
-  cmd->add_option("--max-iterations", args->choice.max_iterations, "k_max")->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  CLI::Option* max_it = cmd->add_option("--max-iterations", args->choice.max_iterations, "k_max")
+                            ->check(CLI::NonNegativeNumber)
+                            ->capture_default_str();
+  cmd->add_flag("--paper-preset",
+                args->choice.paper_preset,
+                "the paper's settings: Delta_0 = 1, eps1 = eps2 = eps3 = 0.01, k_max = 500 (unless --max-iterations), "
+                "lambda_0 = 1e-6, no Jacobian scaling");
   cmd->add_option("--threads", args->choice.threads, "threads (results are deterministic per count)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
@@ -202,7 +210,10 @@ void RegisterBal(CLI::App* app, int* exit_code) {
   cmd->add_option("--ply", args->ply, "write points and camera centres as PLY");
   cmd->add_option("--report", args->report, "write a JSON report");
   cmd->add_flag("--quiet", args->quiet, "no per-iteration table");
-  cmd->callback([args, exit_code] { *exit_code = RunBal(*args); });
+  cmd->callback([args, exit_code, max_it] {
+    args->max_iterations_given = max_it->count() > 0;
+    *exit_code = RunBal(*args);
+  });
 }
 
 void RegisterGenerateBal(CLI::App* app, int* exit_code) {

@@ -17,6 +17,9 @@ struct SolverChoice {
   int max_iterations = 100;
   int threads = 1;
   LinearSolverType linear_solver = LinearSolverType::kSchur;
+  // The paper's Sec. VI settings (Delta_0 = 1, eps = 0.01, k_max = 500, lambda_0 = 1e-6,
+  // no Jacobian scaling) instead of the BA defaults; rise's own solvers only.
+  bool paper_preset = false;
 };
 
 // Runs the chosen method with its BA defaults (unknown name: InvalidArgument).

@@ -113,6 +113,8 @@ Result<std::string> DecompressBzip2(const fs::path& path, const std::string& in)
         return Status::IoError(path.string() + ": out of memory while decompressing bzip2 data");
       case BZ_DATA_ERROR_MAGIC:
         return CorruptBzip2(path, "bad stream header");
+      case BZ_DATA_ERROR:
+        return CorruptBzip2(path, "bad compressed block or checksum mismatch");
       default:
         return CorruptBzip2(path, "data error, code " + std::to_string(ret));
     }

@@ -178,7 +178,8 @@ Status SchurComplementSolver::Accumulate(const BlockJacobian& J, const Eigen::Ve
           const int rows = problem.dim(layout.reduced[block_row_[id]]);
           const int cols = problem.dim(layout.reduced[block_col_[id]]);
           RowMap<RD, RD> blk(S + block_value_[id], rows, cols);
-          AddOriented(Ja.transpose() * Jb, ra > rb, ra == rb && a != b, &blk);
+          // lazyProduct: 9x2 * 2x9 would otherwise take Eigen's GEMM path (dims sum >= 20).
+          AddOriented(Ja.transpose().lazyProduct(Jb), ra > rb, ra == rb && a != b, &blk);
         }
       }
     }
@@ -246,7 +247,7 @@ Status SchurComplementSolver::Accumulate(const BlockJacobian& J, const Eigen::Ve
         ConstRowMap<K, RD> Jc(J.slot_block(f, entry_slot_[a]), k, dc);
         ConstRowMap<K, ED> Je(J.slot_block(f, e_slot), k, de);
         RowMap<RD, ED> W(w_.data() + w_k, dc, de);
-        W.noalias() = Jc.transpose() * Je;
+        W.noalias() = Jc.transpose().lazyProduct(Je);
         RowMap<RD, 1>(rhs + layout.offset[layout.reduced[entry_reduced_[a]]], dc).noalias() -= W * Cinv_be;
         w_k += dc * de;
       }
@@ -265,7 +266,7 @@ Status SchurComplementSolver::Accumulate(const BlockJacobian& J, const Eigen::Ve
           const int cols = problem.dim(layout.reduced[block_col_[id]]);
           RowMap<RD, RD> blk(S + block_value_[id], rows, cols);
           const int ra = entry_reduced_[a], rb = entry_reduced_[b];
-          AddOriented(-(WaCinv * Wb.transpose()), ra > rb, ra == rb && a != b, &blk);
+          AddOriented(-(WaCinv.lazyProduct(Wb.transpose())), ra > rb, ra == rb && a != b, &blk);
           wb_off += db * de;
         }
         wa_off += da * de;

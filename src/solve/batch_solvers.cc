@@ -199,6 +199,8 @@ Status GaussNewtonOptions::Validate() const { return CheckBatchSettings(settings
 
 LevenbergMarquardtOptions LevenbergMarquardtOptions::PaperPreset() {
   LevenbergMarquardtOptions o;
+  o.initial_lambda = 1e-6;
+  o.lambda_factor = 10.0;
   o.settings = DogLegOptions::PaperPreset().settings;
   return o;
 }

@@ -68,7 +68,11 @@ struct GaussNewtonOptions {
 // Levenberg-Marquardt, Hartley-Zisserman A6.2: (J^T J + lambda I) h = -g in
 // the (scaled) variables, lambda / 10 on success, x 10 and retry on failure.
 struct LevenbergMarquardtOptions {
-  double initial_lambda = 1e-6;
+  // BA default 1e-4 = 1 / Ceres's initial trust radius 1e4 in the same scaled
+  // metric. The paper's 1e-6 (PaperPreset) is nearly undamped on BA: measured
+  // on dubrovnik-16, its first GN-like steps fall into a basin 3.7% above the
+  // optimum that 1e-4 avoids.
+  double initial_lambda = 1e-4;
   double lambda_factor = 10.0;
   double max_lambda = 1e32;  // stop (converged) once lambda exceeds.
   BatchSettings settings;

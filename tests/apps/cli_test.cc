@@ -1,0 +1,434 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// End-to-end tests of the `rise` command line: runs the built binary
+// (RISE_CLI_PATH) in a scratch directory and checks exit status, stdout,
+// stderr and the files it writes (STYLE.md section 4, "Errors").
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "rise/io/bal.h"
+
+#ifndef RISE_CLI_PATH
+#error "RISE_CLI_PATH must name the built rise binary"
+#endif
+
+namespace rise {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CliResult {
+  int exit_code = -1;  // -1 if the process did not exit normally (signal).
+  std::string out;
+  std::string err;
+};
+
+std::string ReadFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+void WriteFile(const fs::path& path, const std::string& content) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << content;
+  ASSERT_TRUE(out.good()) << "cannot write " << path;
+}
+
+// POSIX shell single-quoting.
+std::string ShellQuote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) {
+    if (c == '\'') {
+      q += "'\\''";
+    } else {
+      q += c;
+    }
+  }
+  return q + "'";
+}
+
+std::vector<std::string> Lines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+bool StartsWith(const std::string& s, const std::string& prefix) { return s.compare(0, prefix.size(), prefix) == 0; }
+
+bool Contains(const std::string& s, const std::string& needle) { return s.find(needle) != std::string::npos; }
+
+// Every file name in `dir` (not recursive).
+std::set<std::string> ListDir(const fs::path& dir) {
+  std::set<std::string> names;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+  return names;
+}
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string pattern = (fs::temp_directory_path() / "rise_cli_test_XXXXXX").string();
+    ASSERT_NE(mkdtemp(pattern.data()), nullptr) << "mkdtemp " << pattern;
+    dir_ = pattern;
+  }
+
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+  // Runs `rise args...` with stdout and stderr captured in files of dir_.
+  CliResult Run(const std::vector<std::string>& args) {
+    const fs::path out = dir_ / ".stdout";
+    const fs::path err = dir_ / ".stderr";
+    std::string command = ShellQuote(RISE_CLI_PATH);
+    for (const std::string& a : args) command += " " + ShellQuote(a);
+    command += " >" + ShellQuote(out.string()) + " 2>" + ShellQuote(err.string()) + " </dev/null";
+    CliResult r;
+    const int status = std::system(command.c_str());
+    if (status != -1 && WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+    r.out = ReadFile(out);
+    r.err = ReadFile(err);
+    fs::remove(out);
+    fs::remove(err);
+    return r;
+  }
+
+  // A small synthetic problem written by `rise generate-bal` (fast to solve).
+  fs::path Generate(const std::string& name = "scene.bal") {
+    const fs::path path = dir_ / name;
+    const CliResult r = Run({"generate-bal", path.string(), "--cameras", "6", "--points", "150"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(r.err, "");
+    EXPECT_TRUE(fs::exists(path)) << path;
+    return path;
+  }
+
+  fs::path dir_;
+};
+
+std::string Describe(const CliResult& r) {
+  return "exit " + std::to_string(r.exit_code) + "\n--- stdout:\n" + r.out + "\n--- stderr:\n" + r.err;
+}
+
+// ------------------------------------------------------------ happy paths
+
+TEST_F(CliTest, HelpExitsZero) {
+  const CliResult r = Run({"--help"});
+  EXPECT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_TRUE(Contains(r.out, "bal")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "generate-bal")) << r.out;
+}
+
+TEST_F(CliTest, GenerateBalIsDeterministicAndWritesTruth) {
+  const fs::path a = dir_ / "a.bal";
+  const fs::path b = dir_ / "b.bal";
+  const fs::path truth = dir_ / "truth.bal";
+  CliResult r = Run({"generate-bal", a.string(), "--cameras", "6", "--points", "150", "--seed", "7", "--truth",
+                     truth.string()});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  r = Run({"generate-bal", b.string(), "--cameras", "6", "--points", "150", "--seed", "7"});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_EQ(ReadFile(a), ReadFile(b));
+
+  Result<BalProblem> problem = ReadBal(a);
+  ASSERT_TRUE(problem.ok()) << problem.status().message();
+  EXPECT_EQ(problem->num_cameras(), 6);
+  EXPECT_EQ(problem->num_points(), 150);
+  EXPECT_GE(problem->num_observations(), 2 * 150);
+  Result<BalProblem> t = ReadBal(truth);
+  ASSERT_TRUE(t.ok()) << t.status().message();
+  EXPECT_EQ(t->num_cameras(), 6);
+  EXPECT_EQ(t->num_points(), 150);
+  EXPECT_EQ(t->num_observations(), problem->num_observations());
+}
+
+TEST_F(CliTest, BalRefinesAndWritesOutputPlyAndReport) {
+  const fs::path input = Generate();
+  const fs::path output = dir_ / "refined.bal";
+  const fs::path ply = dir_ / "refined.ply";
+  const fs::path report = dir_ / "report.json";
+  const CliResult r = Run({"bal", input.string(), "--threads", "1", "--output", output.string(), "--ply",
+                           ply.string(), "--report", report.string()});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_EQ(r.err, "");
+  // Not quiet: the per-iteration table is printed.
+  EXPECT_TRUE(Contains(r.out, "iter ")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "|gradient|")) << r.out;
+
+  // --output: a BAL file with the same structure as the input.
+  Result<BalProblem> in = ReadBal(input);
+  ASSERT_TRUE(in.ok()) << in.status().message();
+  Result<BalProblem> out = ReadBal(output);
+  ASSERT_TRUE(out.ok()) << out.status().message();
+  EXPECT_EQ(out->num_cameras(), in->num_cameras());
+  EXPECT_EQ(out->num_points(), in->num_points());
+  ASSERT_EQ(out->num_observations(), in->num_observations());
+  for (int i = 0; i < in->num_observations(); ++i) {
+    EXPECT_EQ(out->observations[i].camera, in->observations[i].camera);
+    EXPECT_EQ(out->observations[i].point, in->observations[i].point);
+    EXPECT_EQ(out->observations[i].x, in->observations[i].x);
+    EXPECT_EQ(out->observations[i].y, in->observations[i].y);
+  }
+  EXPECT_NE(out->points, in->points) << "the estimate was not refined";
+
+  // --ply: a binary little-endian PLY.
+  const std::string ply_text = ReadFile(ply);
+  EXPECT_TRUE(StartsWith(ply_text, "ply\n")) << ply_text.substr(0, 64);
+  EXPECT_TRUE(Contains(ply_text.substr(0, 512), "format binary_little_endian 1.0")) << ply_text.substr(0, 200);
+  EXPECT_TRUE(Contains(ply_text.substr(0, 512), "end_header\n"));
+
+  // --report: JSON with the documented fields.
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(ReadFile(report));
+  } catch (const nlohmann::json::exception& e) {
+    FAIL() << report << " is not JSON: " << e.what();
+  }
+  for (const char* field : {"solver", "loss", "loss_scale", "num_cameras", "num_points", "num_observations",
+                            "initial_cost", "final_cost", "iterations", "wall_time_s", "termination", "records"}) {
+    EXPECT_TRUE(j.contains(field)) << "report lacks \"" << field << "\":\n" << j.dump(2);
+  }
+  ASSERT_TRUE(j["records"].is_array());
+  ASSERT_FALSE(j["records"].empty());
+  EXPECT_EQ(j["solver"], "dogleg");
+  EXPECT_EQ(j["loss"], "pseudo-huber");
+  EXPECT_EQ(j["loss_scale"].get<double>(), 1.0);
+  EXPECT_EQ(j["num_cameras"].get<int>(), in->num_cameras());
+  EXPECT_EQ(j["num_points"].get<int>(), in->num_points());
+  EXPECT_EQ(j["num_observations"].get<int>(), in->num_observations());
+  EXPECT_TRUE(j["termination"].is_string());
+  EXPECT_NE(j["termination"], "failure");
+  const double initial_cost = j["initial_cost"].get<double>();
+  const double final_cost = j["final_cost"].get<double>();
+  EXPECT_TRUE(std::isfinite(initial_cost));
+  EXPECT_TRUE(std::isfinite(final_cost));
+  EXPECT_GE(final_cost, 0.0);
+  EXPECT_LE(final_cost, initial_cost);
+  EXPECT_GE(j["iterations"].get<int>(), 1);
+  EXPECT_GE(j["wall_time_s"].get<double>(), 0.0);
+  EXPECT_EQ(static_cast<int>(j["records"].size()), j["iterations"].get<int>());
+  for (const nlohmann::json& rec : j["records"]) {
+    for (const char* field : {"iteration", "cost", "gradient_max_norm", "step_norm", "radius", "rho", "accepted",
+                              "iteration_time_s"}) {
+      EXPECT_TRUE(rec.contains(field)) << "record lacks \"" << field << "\": " << rec.dump();
+    }
+    EXPECT_TRUE(rec["accepted"].is_boolean());
+    EXPECT_TRUE(rec["iteration"].is_number_integer());
+  }
+  EXPECT_EQ(j["records"].back()["cost"].get<double>(), final_cost);
+}
+
+class CliSolverTest : public CliTest, public ::testing::WithParamInterface<const char*> {};
+
+TEST_P(CliSolverTest, RunsOnGeneratedFile) {
+  const std::string solver = GetParam();
+  const fs::path input = Generate();
+  const fs::path report = dir_ / "report.json";
+  const fs::path output = dir_ / "out.bal";
+  const CliResult r = Run({"bal", input.string(), "--solver", solver, "--threads", "1", "--quiet", "--report",
+                           report.string(), "--output", output.string()});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_EQ(r.err, "");
+  // --quiet: no iteration table (neither header nor rows).
+  EXPECT_FALSE(Contains(r.out, "|gradient|")) << r.out;
+  for (const std::string& line : Lines(r.out)) EXPECT_FALSE(StartsWith(line, "   1  ")) << r.out;
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(ReadFile(report));
+  } catch (const nlohmann::json::exception& e) {
+    FAIL() << report << " is not JSON: " << e.what();
+  }
+  EXPECT_EQ(j["solver"], solver);
+  EXPECT_NE(j["termination"], "failure");
+  EXPECT_LE(j["final_cost"].get<double>(), j["initial_cost"].get<double>());
+  EXPECT_FALSE(j["records"].empty());
+  EXPECT_TRUE(ReadBal(output).ok());
+}
+
+INSTANTIATE_TEST_SUITE_P(AllSolvers, CliSolverTest,
+                         ::testing::Values("dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg"),
+                         [](const ::testing::TestParamInfo<const char*>& info) {
+                           std::string name = info.param;
+                           std::replace(name.begin(), name.end(), '-', '_');
+                           return name;
+                         });
+
+// -------------------------------------------------------------- bad input
+
+struct BadInput {
+  const char* name;
+  // Line the message must cite ("path:line:"); 0 = no line (file-level error).
+  int line;
+};
+
+class CliBadInputTest : public CliTest, public ::testing::WithParamInterface<BadInput> {
+ protected:
+  // Writes the bad file for GetParam() (nothing for "missing") and returns its path.
+  fs::path MakeBadFile() {
+    const std::string name = GetParam().name;
+    const fs::path path = dir_ / (name + ".bal");
+    if (name == "missing") return path;
+    if (name == "empty") {
+      WriteFile(path, "");
+      return path;
+    }
+    if (name == "garbage") {
+      WriteFile(path, std::string("hello, world\x01\x02\xff not a BAL file\n"));
+      return path;
+    }
+    const fs::path good = Generate("good.bal");
+    std::vector<std::string> lines = Lines(ReadFile(good));
+    fs::remove(good);
+    // Header "6 150 N"; lines 2..N+1 observations "camera point x y"; then
+    // one parameter per line: 9 per camera, then 3 per point.
+    EXPECT_GT(lines.size(), 100u);
+    if (name == "truncated") {
+      lines.resize(100);  // Ends inside the observations.
+      lines.back() = lines.back().substr(0, lines.back().find(' ') + 1);  // ... and mid-line.
+    } else if (name == "camera_index") {
+      lines[1] = "6" + lines[1].substr(lines[1].find(' '));  // Line 2: camera 6 of 6.
+    } else if (name == "nan") {
+      std::istringstream header(lines[0]);
+      int cameras = 0, points = 0, observations = 0;
+      header >> cameras >> points >> observations;
+      nan_line_ = observations + 1 + 4;  // Camera 0, parameter 3 (translation x).
+      lines[nan_line_ - 1] = "nan";
+    } else {
+      ADD_FAILURE() << "unknown case " << name;
+    }
+    std::string text;
+    for (const std::string& l : lines) text += l + "\n";
+    if (name == "truncated") text.pop_back();  // No final newline either.
+    WriteFile(path, text);
+    return path;
+  }
+
+  int ExpectedLine() const { return std::string(GetParam().name) == "nan" ? nan_line_ : GetParam().line; }
+
+  int nan_line_ = 0;
+};
+
+TEST_P(CliBadInputTest, ExitsOneWithOneLineAndWritesNothing) {
+  const fs::path bad = MakeBadFile();
+  const fs::path out_bal = dir_ / "OUT.bal";
+  const fs::path out_ply = dir_ / "OUT.ply";
+  const fs::path out_json = dir_ / "OUT.json";
+  const std::vector<std::string> args = {"bal",   bad.string(), "--output", out_bal.string(), "--ply",
+                                         out_ply.string(), "--report", out_json.string()};
+  for (const bool preexisting : {false, true}) {
+    SCOPED_TRACE(preexisting ? "OUT.bal existed before" : "no OUT.bal before");
+    const std::string sentinel = "precious user data, must survive\n";
+    if (preexisting) WriteFile(out_bal, sentinel);
+    const std::set<std::string> before = ListDir(dir_);
+
+    const CliResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 1) << Describe(r);
+    const std::vector<std::string> err_lines = Lines(r.err);
+    ASSERT_EQ(err_lines.size(), 1u) << Describe(r);
+    EXPECT_EQ(r.err.back(), '\n');
+    const std::string& line = err_lines[0];
+    EXPECT_TRUE(StartsWith(line, "rise bal: error: ")) << line;
+    EXPECT_TRUE(Contains(line, bad.string())) << line;
+    if (ExpectedLine() > 0) {
+      EXPECT_TRUE(Contains(line, bad.string() + ":" + std::to_string(ExpectedLine()) + ":"))
+          << "expected line " << ExpectedLine() << " in: " << line;
+    } else if (std::string(GetParam().name) == "truncated") {
+      // Some line of the file, whichever the reader reports.
+      const std::string prefix = bad.string() + ":";
+      const size_t at = line.find(prefix);
+      ASSERT_NE(at, std::string::npos) << line;
+      EXPECT_TRUE(std::isdigit(static_cast<unsigned char>(line[at + prefix.size()]))) << line;
+    }
+    EXPECT_FALSE(fs::exists(out_ply));
+    EXPECT_FALSE(fs::exists(out_json));
+    if (preexisting) {
+      EXPECT_EQ(ReadFile(out_bal), sentinel);
+    } else {
+      EXPECT_FALSE(fs::exists(out_bal));
+    }
+    // No temporary files left behind either.
+    EXPECT_EQ(ListDir(dir_), before);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Cases, CliBadInputTest,
+                         ::testing::Values(BadInput{"empty", 0}, BadInput{"garbage", 1}, BadInput{"truncated", 0},
+                                           BadInput{"camera_index", 2}, BadInput{"nan", 0},
+                                           BadInput{"missing", 0}),
+                         [](const ::testing::TestParamInfo<BadInput>& info) { return std::string(info.param.name); });
+
+// ----------------------------------------------------------- usage errors
+
+TEST_F(CliTest, UsageErrorsExitTwoAndWriteNothing) {
+  const fs::path input = Generate();
+  const fs::path out_bal = dir_ / "OUT.bal";
+  const std::vector<std::vector<std::string>> cases = {
+      {"bal", input.string(), "--solver", "newton"},
+      {"bal", input.string(), "--loss-scale", "-1"},
+      {"bal", input.string(), "--loss-scale=-1"},
+      {"bal", input.string(), "--loss-scale", "0"},
+      {"bal", input.string(), "--threads", "0"},
+      {"bal", input.string(), "--loss", "l2"},
+      {"bal", input.string(), "--linear-solver", "dense"},
+      {"bal", input.string(), "--no-such-flag"},
+      {"bal"},
+      {"bal", "--output", out_bal.string()},
+      {},
+      {"no-such-command"},
+  };
+  for (std::vector<std::string> args : cases) {
+    std::string shown;
+    for (const std::string& a : args) shown += " " + a;
+    SCOPED_TRACE("rise" + shown);
+    if (args.size() > 1 && args[0] == "bal" && args[1] == input.string()) {
+      args.insert(args.end(), {"--output", out_bal.string()});
+    }
+    const CliResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << Describe(r);
+    EXPECT_NE(r.err, "") << "a usage error must say what is wrong";
+    EXPECT_FALSE(fs::exists(out_bal));
+  }
+}
+
+// ------------------------------------------------------------------ bench
+
+TEST_F(CliTest, BenchBalPrintsMarkdownTable) {
+  const fs::path input = Generate();
+  const CliResult r = Run({"bench", "bal", input.string(), "--solvers", "dogleg,ceres-lm", "--threads", "1"});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_EQ(r.err, "");
+  const std::vector<std::string> lines = Lines(r.out);
+  std::vector<std::string> table;
+  for (const std::string& l : lines) {
+    if (StartsWith(l, "|")) table.push_back(l);
+  }
+  ASSERT_GE(table.size(), 2u) << r.out;
+  EXPECT_TRUE(Contains(table[0], "time / ceres-lm")) << table[0];
+  EXPECT_TRUE(StartsWith(table[1], "|---")) << table[1];
+  ASSERT_EQ(table.size(), 4u) << "header, separator and one row per solver:\n" << r.out;
+  const std::string name = input.filename().string();
+  EXPECT_TRUE(StartsWith(table[2], "| " + name + " | dogleg |")) << table[2];
+  EXPECT_TRUE(StartsWith(table[3], "| " + name + " | ceres-lm |")) << table[3];
+  // ceres-lm is its own reference.
+  EXPECT_TRUE(Contains(table[3], "| 1.00 |")) << table[3];
+  const auto columns = [](const std::string& row) { return std::count(row.begin(), row.end(), '|'); };
+  for (const std::string& row : table) EXPECT_EQ(columns(row), columns(table[0])) << row;
+}
+
+}  // namespace
+}  // namespace rise
