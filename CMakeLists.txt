@@ -29,6 +29,8 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenCV 4 QUIET COMPONENTS core imgproc imgcodecs features2d calib3d)
 
+# Before any target: rise_add_library's INSTALL_INTERFACE and install() read these.
+include(GNUInstallDirs)
 include(RiseHelpers)
 
 add_subdirectory(src)
@@ -45,7 +47,6 @@ if(RISE_BUILD_BENCHMARKS)
 endif()
 
 # Installation: library, public headers, the rise binary, and an exported package.
-include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 install(DIRECTORY include/rise DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(EXPORT riseTargets NAMESPACE rise:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rise)

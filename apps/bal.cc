@@ -6,7 +6,6 @@
 
 #include "commands.h"
 #include "rise/core/timer.h"
-#include "rise/io/atomic_file.h"
 #include "rise/io/bal.h"
 #include "rise/io/synthetic_bal.h"
 #include "rise/solve/batch_solvers.h"
@@ -142,39 +141,35 @@ int RunBal(const BalArgs& args) {
     return 1;
   }
   CopyEstimateToBal(problem, ids, &*bal);
-  if (!args.output.empty()) {
-    if (Status s = WriteBal(*bal, args.output); !s.ok()) {
-      PrintError(kCmd, s.message());
-      return 1;
-    }
-  }
-  if (!args.ply.empty()) {
-    if (Status s = WritePly(*bal, args.ply); !s.ok()) {
-      PrintError(kCmd, s.message());
-      return 1;
-    }
-  }
-  if (!args.report.empty()) {
+  // All outputs are staged first and published together: a failure in any of
+  // them leaves every one of the user's files as it was.
+  FileTransaction outputs;
+  Status s;
+  if (s.ok() && !args.output.empty()) s = WriteBal(*bal, args.output, &outputs);
+  if (s.ok() && !args.ply.empty()) s = WritePly(*bal, args.ply, &outputs);
+  if (s.ok() && !args.report.empty()) {
     nlohmann::json j = SummaryToJson(*summary);
     j["input"] = args.input;
     j["solver"] = choice.solver;
     j["loss"] = args.loss;
     j["loss_scale"] = args.loss_scale;
     j["linear_solver"] = LinearSolverTypeName(choice.linear_solver);
+    j["paper_preset"] = choice.paper_preset;
     j["num_cameras"] = bal->num_cameras();
     j["num_points"] = bal->num_points();
     j["num_observations"] = bal->num_observations();
     j["constant_cameras"] = args.constant_cameras;
     j["read_time_s"] = read_time;
     const std::string text = j.dump(2) + "\n";
-    Status s = WriteFileAtomically(args.report, [&](std::ostream& os) {
+    s = outputs.Add(args.report, [&](std::ostream& os) {
       os << text;
       return Status::Ok();
     });
-    if (!s.ok()) {
-      PrintError(kCmd, s.message());
-      return 1;
-    }
+  }
+  if (s.ok()) s = outputs.Commit();
+  if (!s.ok()) {
+    PrintError(kCmd, s.message() + " (no output written)");
+    return 1;
   }
   return 0;
 }
@@ -201,7 +196,7 @@ void RegisterBal(CLI::App* app, int* exit_code) {
                 "the paper's settings: Delta_0 = 1, eps1 = eps2 = eps3 = 0.01, k_max = 500 (unless --max-iterations), "
                 "lambda_0 = 1e-6, no Jacobian scaling");
   cmd->add_option("--threads", args->choice.threads, "threads (results are deterministic per count)")
-      ->check(CLI::PositiveNumber)
+      ->check(CLI::Range(1, 1024))
       ->capture_default_str();
   cmd->add_option("--linear-solver", args->linear_solver, "schur | sparse-qr")->capture_default_str();
   cmd->add_option("--constant-cameras", args->constant_cameras, "camera indices held constant (gauge)")
@@ -229,6 +224,11 @@ void RegisterGenerateBal(CLI::App* app, int* exit_code) {
   cmd->add_option("--outliers", options->outlier_fraction, "fraction of gross outliers")->capture_default_str();
   cmd->add_option("--seed", options->seed)->capture_default_str();
   cmd->callback([=] {
+    if (Status v = options->Validate(); !v.ok()) {
+      PrintError("generate-bal", v.message());
+      *exit_code = 2;
+      return;
+    }
     const SyntheticBal scene = MakeSyntheticBal(*options);
     Status s = WriteBal(scene.problem, *output);
     if (s.ok() && !truth->empty()) s = WriteBal(scene.truth, *truth);

@@ -89,13 +89,16 @@ void RegisterBench(CLI::App* app, int* exit_code) {
   args->threads = DefaultThreads();
   CLI::App* bal = bench->add_subcommand("bal", "dogleg, lm, ceres-lm, ceres-dogleg on each BAL file");
   bal->add_option("FILES", args->files, "BAL files")->required();
-  bal->add_option("--solvers", args->solvers, "methods to run")->delimiter(',')->capture_default_str();
+  bal->add_option("--solvers", args->solvers, "methods to run")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg"}))
+      ->capture_default_str();
   bal->add_option("--loss", args->loss)->capture_default_str();
   bal->add_option("--loss-scale", args->loss_scale)->capture_default_str();
-  bal->add_option("--threads", args->threads)->check(CLI::PositiveNumber)->capture_default_str();
+  bal->add_option("--threads", args->threads)->check(CLI::Range(1, 1024))->capture_default_str();
   bal->add_option("--max-iterations", args->max_iterations)->capture_default_str();
   bal->add_option("--repetitions", args->repetitions, "runs per method; the fastest is reported")
-      ->check(CLI::PositiveNumber)
+      ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   bal->callback([args, exit_code] { *exit_code = RunBenchBal(*args); });
 }

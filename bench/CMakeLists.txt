@@ -1,1 +1,6 @@
 # SPDX-License-Identifier: BSD-3-Clause
+# Micro-benchmarks of the hot kernels (Google Benchmark). Whole-solver
+# comparisons run in one process via `rise bench bal` (docs/benchmarks.md).
+add_executable(rise_kernels_benchmark ba_kernels_benchmark.cc)
+target_link_libraries(rise_kernels_benchmark PRIVATE rise::rise benchmark::benchmark benchmark::benchmark_main)
+target_compile_options(rise_kernels_benchmark PRIVATE ${RISE_WARNINGS})

@@ -15,7 +15,9 @@ function(rise_add_library name)
   target_compile_options(rise_${name} PRIVATE ${RISE_WARNINGS})
   set_target_properties(rise_${name} PROPERTIES EXPORT_NAME ${name})
   install(TARGETS rise_${name} EXPORT riseTargets
-    ARCHIVE DESTINATION lib LIBRARY DESTINATION lib RUNTIME DESTINATION bin)
+    ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endfunction()
 
 # rise_add_test(NAME module/name SRCS ... DEPS ...): registers ctest "module/name".

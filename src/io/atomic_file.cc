@@ -38,7 +38,7 @@ void SyncFile(const fs::path& tmp) {
 
 }  // namespace
 
-Status WriteFileAtomically(const fs::path& path, const std::function<Status(std::ostream&)>& write, bool binary) {
+Status FileTransaction::Add(const fs::path& path, const std::function<Status(std::ostream&)>& write, bool binary) {
   // pid separates processes, the counter separates threads and calls within
   // one process; the temporary sits beside `path` so that rename() stays on
   // one filesystem and is atomic.
@@ -86,13 +86,42 @@ Status WriteFileAtomically(const fs::path& path, const std::function<Status(std:
       if (status.ok() && out.fail()) status = Status::IoError(path.string() + ": closing the file failed");
     }
   }
-  if (status.ok()) {
-    SyncFile(tmp);
-    fs::rename(tmp, path, ec);
-    if (ec) status = Status::IoError(path.string() + ": cannot rename " + tmp.string() + " onto it: " + ec.message());
+  if (!status.ok()) {
+    fs::remove(tmp, ec);
+    return status;
   }
-  if (!status.ok()) fs::remove(tmp, ec);
+  SyncFile(tmp);
+  staged_.emplace_back(tmp, path);
+  return Status::Ok();
+}
+
+Status FileTransaction::Commit() {
+  Status status;
+  std::error_code ec;
+  for (auto& [tmp, target] : staged_) {
+    if (status.ok()) {
+      fs::rename(tmp, target, ec);
+      if (ec) {
+        status = Status::IoError(target.string() + ": cannot rename " + tmp.string() + " onto it: " + ec.message());
+        fs::remove(tmp, ec);
+      }
+    } else {
+      fs::remove(tmp, ec);
+    }
+  }
+  staged_.clear();
   return status;
+}
+
+FileTransaction::~FileTransaction() {
+  std::error_code ec;
+  for (auto& staged : staged_) fs::remove(staged.first, ec);
+}
+
+Status WriteFileAtomically(const fs::path& path, const std::function<Status(std::ostream&)>& write, bool binary) {
+  FileTransaction transaction;
+  if (Status s = transaction.Add(path, write, binary); !s.ok()) return s;
+  return transaction.Commit();
 }
 
 }  // namespace rise

@@ -413,8 +413,14 @@ Result<BalProblem> ReadBal(const fs::path& path) {
 }
 
 Status WriteBal(const BalProblem& bal, const fs::path& path) {
+  FileTransaction transaction;
+  if (Status s = WriteBal(bal, path, &transaction); !s.ok()) return s;
+  return transaction.Commit();
+}
+
+Status WriteBal(const BalProblem& bal, const fs::path& path, FileTransaction* transaction) {
   if (Status s = ValidateForWriting(bal); !s.ok()) return s;
-  return WriteFileAtomically(path, [&bal, &path](std::ostream& out) -> Status {
+  return transaction->Add(path, [&bal, &path](std::ostream& out) -> Status {
     // Format into a buffer and hand it over in large pieces: one ostream
     // call per megabyte instead of one per number.
     constexpr size_t kFlushBytes = size_t{1} << 20;

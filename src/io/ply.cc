@@ -30,7 +30,13 @@ void AppendVertex(const Eigen::Vector3d& p, unsigned char r, unsigned char g, un
 }  // namespace
 
 Status WritePly(const BalProblem& bal, const std::filesystem::path& path) {
-  return WriteFileAtomically(
+  FileTransaction transaction;
+  if (Status s = WritePly(bal, path, &transaction); !s.ok()) return s;
+  return transaction.Commit();
+}
+
+Status WritePly(const BalProblem& bal, const std::filesystem::path& path, FileTransaction* transaction) {
+  return transaction->Add(
       path,
       [&bal](std::ostream& out) -> Status {
         const long long num_vertices = static_cast<long long>(bal.num_points()) + bal.num_cameras();

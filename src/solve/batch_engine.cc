@@ -20,16 +20,18 @@ BatchEngine::BatchEngine(Problem* problem, const BatchSettings& settings)
   mu_ = settings.regularization;
 }
 
-Status BatchEngine::Linearize(Summary* summary) {
+Status BatchEngine::Linearize(Summary* summary, double known_objective) {
   Timer timer;
   Status status = jacobian_.Evaluate(*problem_, settings_.num_threads, settings_.robustification);
   if (status.ok()) {
     jacobian_.TransposeMultiply(jacobian_.residuals(), &g_, settings_.num_threads);
     jacobian_.ColumnSquaredNorms(&diag_, settings_.num_threads);
     // |r~|^2 is the objective only for kSqrtCost; evaluate C itself otherwise.
-    objective_ = settings_.robustification == Robustification::kSqrtCost
-                     ? jacobian_.residuals().squaredNorm()
-                     : problem_->Objective(settings_.num_threads);
+    if (settings_.robustification == Robustification::kSqrtCost) {
+      objective_ = jacobian_.residuals().squaredNorm();
+    } else {
+      objective_ = known_objective >= 0.0 ? known_objective : problem_->Objective(settings_.num_threads);
+    }
     if (scale_.size() != diag_.size() || settings_.rescale_every_iteration) {
       if (settings_.jacobian_scaling) {
         scale_ = (1.0 / (1.0 + diag_.array().sqrt())).matrix();

@@ -20,8 +20,9 @@ class BatchEngine {
  public:
   BatchEngine(Problem* problem, const BatchSettings& settings);
 
-  // J, r, g at the problem's current estimate (the scaling is fixed at the first call).
-  Status Linearize(Summary* summary);
+  // J, r, g at the problem's current estimate. `known_objective` (>= 0) is the
+  // objective there when the caller already evaluated it (saves a pass).
+  Status Linearize(Summary* summary, double known_objective = -1.0);
   // Regularized GN step (J^T J + mu diag) h = -g, escalating mu on failure.
   Status SolveGaussNewton(Eigen::VectorXd* h, Summary* summary);
   // (J^T J + lambda / s^2) h = -g: additive lambda in the scaled variables.
@@ -32,6 +33,11 @@ class BatchEngine {
   void Retract(const Eigen::VectorXd& h, std::vector<double>* out) const;
   double ObjectiveAt(const std::vector<double>& parameters, Summary* summary) const;
   void Commit(const std::vector<double>& parameters) { problem_->set_parameters(parameters); }
+  // Commits and relinearizes at a point whose objective is known.
+  Status CommitAndLinearize(const std::vector<double>& parameters, double objective, Summary* summary) {
+    Commit(parameters);
+    return Linearize(summary, objective);
+  }
 
   double objective() const { return objective_; }
   const Eigen::VectorXd& gradient() const { return g_; }

@@ -261,8 +261,7 @@ Summary SolveDogLeg(const DogLegOptions& options, Problem* problem) {
     record.accepted = record.rho > 0.0;  // Algorithm 3, line 14.
     delta = std::min(UpdateTrustRadius(record.rho, record.step_norm, delta), options.max_radius);
     if (record.accepted) {
-      engine.Commit(proposed);
-      Status status = engine.Linearize(&run.summary());
+      Status status = engine.CommitAndLinearize(proposed, after, &run.summary());
       if (!status.ok()) {
         run.Fail(status.message());
         break;
@@ -362,8 +361,7 @@ Summary SolveLevenbergMarquardt(const LevenbergMarquardtOptions& options, Proble
     record.step_norm = h.cwiseQuotient(engine.scale()).norm();
     record.accepted = std::isfinite(after) && after < before;
     if (record.accepted) {
-      engine.Commit(proposed);
-      status = engine.Linearize(&run.summary());
+      status = engine.CommitAndLinearize(proposed, after, &run.summary());
       if (!status.ok()) {
         run.Fail(status.message());
         break;

@@ -1,10 +1,12 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "rise/solve/ceres_reference.h"
 
+#include <algorithm>
 #include <memory>
 #include <vector>
 
 #include <ceres/ceres.h>
+#include <glog/logging.h>
 
 #include "rise/core/so3.h"
 #include "rise/core/timer.h"
@@ -185,7 +187,12 @@ Summary SolveWithCeres(const CeresReferenceOptions& options, Problem* problem) {
   so.update_state_every_iteration = false;
 
   ceres::Solver::Summary cs;
+  // Ceres logs every rejected LM factorization as a glog warning on stderr;
+  // rise reports through the Summary instead, so keep glog quiet meanwhile.
+  const int saved_minloglevel = FLAGS_minloglevel;
+  FLAGS_minloglevel = std::max(saved_minloglevel, 2);
   ceres::Solve(so, &ceres_problem, &cs);
+  FLAGS_minloglevel = saved_minloglevel;
   summary.total_time_s = timer.ElapsedSeconds();
   summary.initial_cost = cs.initial_cost;
   summary.final_cost = cs.final_cost;

@@ -2,6 +2,8 @@
 // Accuracy regression on the staged BAL problems: rise's Dog-Leg and LM must
 // reach Ceres LM's final cost within 0.1% (same loss, same threads), and must
 // not drift from the values recorded in bal_expected.json.
+#include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <string>
 
@@ -25,6 +27,9 @@ constexpr double kVsCeresTolerance = 1e-3;
 // 1e-6 of the cost. 1e-4 leaves margin while catching any real change.
 constexpr double kRegressionTolerance = 1e-4;
 constexpr int kThreads = 2;
+// Absolute floor for problems whose optimum is an exact fit (dubrovnik-3-7 has
+// 38 residuals for 48 unknowns: cost 0): 0.05 is an RMS error of 0.05 px.
+constexpr double kAbsoluteFloor = 0.05;
 
 nlohmann::json LoadExpected() {
   std::ifstream in(testing::SourceDir() / "tests" / "solve" / "bal_expected.json");
@@ -44,9 +49,9 @@ Problem LoadProblem(const std::filesystem::path& path, BalProblem* bal) {
 
 void ExpectMatches(const Summary& summary, double expected_self, double ceres_lm) {
   ASSERT_TRUE(summary.IsSolutionUsable()) << summary.BriefReport();
-  EXPECT_NEAR(summary.final_cost, ceres_lm, kVsCeresTolerance * ceres_lm)
+  EXPECT_NEAR(summary.final_cost, ceres_lm, std::max(kVsCeresTolerance * ceres_lm, kAbsoluteFloor))
       << summary.method << " vs Ceres LM; " << summary.BriefReport();
-  EXPECT_NEAR(summary.final_cost, expected_self, kRegressionTolerance * expected_self)
+  EXPECT_NEAR(summary.final_cost, expected_self, std::max(kRegressionTolerance * expected_self, kAbsoluteFloor))
       << summary.method << " drifted from its recorded value; " << summary.BriefReport();
 }
 

@@ -5,6 +5,8 @@
 #include <filesystem>
 #include <functional>
 #include <ostream>
+#include <utility>
+#include <vector>
 
 #include "rise/core/status.h"
 
@@ -16,6 +18,28 @@ namespace rise {
 Status WriteFileAtomically(const std::filesystem::path& path,
                            const std::function<Status(std::ostream&)>& write,
                            bool binary = false);
+
+// Several outputs published together (a command's BAL, PLY and report): Add
+// writes each to a temporary beside its path; Commit renames them all onto
+// their paths. If an Add fails, or the transaction is destroyed uncommitted,
+// every temporary is removed and no target is touched.
+class FileTransaction {
+ public:
+  FileTransaction() = default;
+  FileTransaction(const FileTransaction&) = delete;
+  FileTransaction& operator=(const FileTransaction&) = delete;
+  ~FileTransaction();
+
+  Status Add(const std::filesystem::path& path,
+             const std::function<Status(std::ostream&)>& write,
+             bool binary = false);
+  // Renames in Add order. A rename can only fail for reasons outside rise
+  // (e.g. the directory vanished); the remaining temporaries are then removed.
+  Status Commit();
+
+ private:
+  std::vector<std::pair<std::filesystem::path, std::filesystem::path>> staged_;  // (temporary, target)
+};
 
 }  // namespace rise
 

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "rise/core/status.h"
+#include "rise/io/atomic_file.h"
 #include "rise/model/problem.h"
 #include "rise/model/robust_kernel.h"
 
@@ -45,10 +46,13 @@ Result<BalProblem> ReadBal(const std::filesystem::path& path);
 // Writes BAL text (%.16e, round-trips exactly) to a temporary file next to
 // `path`, then renames it over `path`: on failure `path` is untouched.
 Status WriteBal(const BalProblem& bal, const std::filesystem::path& path);
+// Stages the same file in `transaction` (published by its Commit).
+Status WriteBal(const BalProblem& bal, const std::filesystem::path& path, FileTransaction* transaction);
 
 // Binary little-endian PLY with the points (grey) and camera centres (red),
 // viewable in MeshLab / CloudCompare. Atomic like WriteBal.
 Status WritePly(const BalProblem& bal, const std::filesystem::path& path);
+Status WritePly(const BalProblem& bal, const std::filesystem::path& path, FileTransaction* transaction);
 
 // Variable ids of a BAL problem inside a Problem.
 struct BalProblemIds {
