@@ -72,7 +72,9 @@ Eigen::Matrix3d LeftJacobian(const Eigen::Vector3d& w) {
     b = 1.0 / 6.0 - theta2 / 120.0;
   } else {
     const double theta = std::sqrt(theta2);
-    a = (1.0 - std::cos(theta)) / theta2;
+    // 2 sin^2(theta/2) instead of 1 - cos(theta): no cancellation near 0.
+    const double s = std::sin(0.5 * theta);
+    a = 2.0 * s * s / theta2;
     b = (theta - std::sin(theta)) / (theta2 * theta);
   }
   return Eigen::Matrix3d::Identity() + a * W + b * W * W;
@@ -81,12 +83,15 @@ Eigen::Matrix3d LeftJacobian(const Eigen::Vector3d& w) {
 Eigen::Matrix3d LeftJacobianInverse(const Eigen::Vector3d& w) {
   const double theta2 = w.squaredNorm();
   const Eigen::Matrix3d W = Hat(w);
-  double b;  // J_l^-1 = I - W/2 + b W^2.
-  if (theta2 < 1e-8) {
-    b = 1.0 / 12.0 + theta2 / 720.0;
+  double b;  // J_l^-1 = I - W/2 + b W^2, b = (1 - (theta/2) cot(theta/2)) / theta^2.
+  if (theta2 < 1e-4) {
+    // The closed form cancels to ~eps/theta^2 here; the series' next term
+    // (theta^6 / 1209600) is below 1e-18 for theta < 1e-2.
+    b = 1.0 / 12.0 + theta2 / 720.0 + theta2 * theta2 / 30240.0;
   } else {
     const double theta = std::sqrt(theta2);
-    b = (1.0 - 0.5 * theta * std::sin(theta) / (1.0 - std::cos(theta))) / theta2;
+    const double half = 0.5 * theta;
+    b = (1.0 - half / std::tan(half)) / theta2;
   }
   return Eigen::Matrix3d::Identity() - 0.5 * W + b * W * W;
 }

@@ -108,9 +108,10 @@ bool Problem::Linearize(int i,
   }
   if (!f.Evaluate(values, residual, jacobians != nullptr ? jac : nullptr)) return false;
   const int k = f.residual_dim();
-  for (int r = 0; r < k; ++r) {
-    if (!std::isfinite(residual[r])) return false;
-  }
+  // The squared norm, not just each entry, must be finite: the kernels see s = |r|^2.
+  double s = 0.0;
+  for (int r = 0; r < k; ++r) s += residual[r] * residual[r];
+  if (!std::isfinite(s)) return false;
   entry.kernel.Robustify(k, residual, n, jacobians != nullptr ? jac : nullptr, cols, how);
   return true;
 }

@@ -262,11 +262,29 @@ TEST_P(CliSolverTest, RunsOnGeneratedFile) {
 
 INSTANTIATE_TEST_SUITE_P(AllSolvers, CliSolverTest,
                          ::testing::Values("dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg"),
-                         [](const ::testing::TestParamInfo<const char*>& info) {
-                           std::string name = info.param;
+                         [](const ::testing::TestParamInfo<const char*>& p) {
+                           std::string name = p.param;
                            std::replace(name.begin(), name.end(), '-', '_');
                            return name;
                          });
+
+TEST_F(CliTest, BalOptionsRun) {
+  const fs::path input = Generate();
+  for (const std::vector<std::string>& extra :
+       {std::vector<std::string>{"--paper-preset", "--max-iterations", "20"},
+        std::vector<std::string>{"--loss", "cauchy", "--loss-scale", "2"},
+        std::vector<std::string>{"--loss", "none", "--linear-solver", "sparse-qr"},
+        std::vector<std::string>{"--constant-cameras", "0,1", "--max-iterations", "3"}}) {
+    std::vector<std::string> args = {"bal", input.string(), "--quiet", "--threads", "1"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::string shown;
+    for (const std::string& a : extra) shown += " " + a;
+    SCOPED_TRACE("rise bal INPUT" + shown);
+    const CliResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 0) << Describe(r);
+    EXPECT_EQ(r.err, "");
+  }
+}
 
 // -------------------------------------------------------------- bad input
 
@@ -357,7 +375,7 @@ TEST_P(CliBadInputTest, ExitsOneWithOneLineAndWritesNothing) {
     EXPECT_FALSE(fs::exists(out_ply));
     EXPECT_FALSE(fs::exists(out_json));
     if (preexisting) {
-      EXPECT_EQ(ReadFile(out_bal), sentinel);
+      EXPECT_TRUE(ReadFile(out_bal) == sentinel) << out_bal << " was overwritten";
     } else {
       EXPECT_FALSE(fs::exists(out_bal));
     }
@@ -370,7 +388,7 @@ INSTANTIATE_TEST_SUITE_P(Cases, CliBadInputTest,
                          ::testing::Values(BadInput{"empty", 0}, BadInput{"garbage", 1}, BadInput{"truncated", 0},
                                            BadInput{"camera_index", 2}, BadInput{"nan", 0},
                                            BadInput{"missing", 0}),
-                         [](const ::testing::TestParamInfo<BadInput>& info) { return std::string(info.param.name); });
+                         [](const ::testing::TestParamInfo<BadInput>& p) { return std::string(p.param.name); });
 
 // ----------------------------------------------------------- usage errors
 
@@ -403,6 +421,39 @@ TEST_F(CliTest, UsageErrorsExitTwoAndWriteNothing) {
     EXPECT_NE(r.err, "") << "a usage error must say what is wrong";
     EXPECT_FALSE(fs::exists(out_bal));
   }
+}
+
+// Invalid generator options are a usage error, never a RISE_CHECK abort.
+TEST_F(CliTest, GenerateBalRejectsInvalidOptions) {
+  const fs::path out = dir_ / "x.bal";
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"generate-bal", out.string(), "--cameras", "1"},
+        std::vector<std::string>{"generate-bal", out.string(), "--points", "0"},
+        std::vector<std::string>{"generate-bal", out.string(), "--outliers", "2"}}) {
+    const CliResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << Describe(r);
+    EXPECT_EQ(Lines(r.err).size(), 1u) << Describe(r);
+    EXPECT_TRUE(StartsWith(r.err, "rise generate-bal: error: ")) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+  }
+}
+
+// Known bug in apps/bal.cc, disabled until fixed (run with
+// --gtest_also_run_disabled_tests to see it fail): rise bal writes --output,
+// then --ply, then --report; when a later one fails, the earlier ones are
+// already written (exit 1, but not "writes nothing, leaves the user's files").
+TEST_F(CliTest, BalWritesNoOutputWhenALaterOutputFails) {
+  const fs::path input = Generate();
+  const fs::path out_bal = dir_ / "OUT.bal";
+  const fs::path out_ply = dir_ / "OUT.ply";
+  const std::string sentinel = "precious user data, must survive\n";
+  WriteFile(out_bal, sentinel);
+  const CliResult r = Run({"bal", input.string(), "--quiet", "--output", out_bal.string(), "--ply",
+                           out_ply.string(), "--report", (dir_ / "no_such_dir" / "OUT.json").string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_EQ(Lines(r.err).size(), 1u) << Describe(r);
+  EXPECT_TRUE(ReadFile(out_bal) == sentinel) << out_bal << " was overwritten";
+  EXPECT_FALSE(fs::exists(out_ply));
 }
 
 // ------------------------------------------------------------------ bench

@@ -16,6 +16,7 @@
 #include <gtest/gtest.h>
 
 #include "rise/core/so3.h"
+
 #include "testing/numeric_jacobian.h"
 
 namespace rise {
@@ -151,7 +152,8 @@ TEST(CameraTest, RotationAngleBelowSmallAngleThreshold) {
 }
 
 TEST(CameraTest, PointNearTheOpticalAxis) {
-  const BalCamera camera = MakeCamera(Eigen::Vector3d(0.2, -0.5, 0.1), Eigen::Vector3d(0.3, 0.1, -1.0), 600.0, -0.2, 0.05);
+  const BalCamera camera =
+      MakeCamera(Eigen::Vector3d(0.2, -0.5, 0.1), Eigen::Vector3d(0.3, 0.1, -1.0), 600.0, -0.2, 0.05);
   for (double offset : {0.0, 1e-12, 1e-9, 1e-6}) {
     const Eigen::Vector3d X = WorldPoint(camera, Eigen::Vector3d(offset, -2.0 * offset, -4.0));
     EXPECT_TRUE(ProjectionChecks(camera, X)) << "offset " << offset << ": " << Describe(camera, X);
@@ -159,7 +161,8 @@ TEST(CameraTest, PointNearTheOpticalAxis) {
 }
 
 TEST(CameraTest, StrongDistortion) {
-  const BalCamera camera = MakeCamera(Eigen::Vector3d(-0.4, 0.3, 0.9), Eigen::Vector3d(1.0, -0.5, 0.2), 700.0, 0.3, 0.1);
+  const BalCamera camera =
+      MakeCamera(Eigen::Vector3d(-0.4, 0.3, 0.9), Eigen::Vector3d(1.0, -0.5, 0.2), 700.0, 0.3, 0.1);
   for (double radius : {0.2, 0.4, 0.6, 0.7, 0.8}) {
     for (double phi : {0.3, 2.0, 4.5}) {
       const double z = -2.5;
@@ -171,7 +174,8 @@ TEST(CameraTest, StrongDistortion) {
 }
 
 TEST(CameraTest, PointNearTheCamera) {
-  const BalCamera camera = MakeCamera(Eigen::Vector3d(0.1, 0.2, -0.3), Eigen::Vector3d(0.5, 0.4, -0.2), 900.0, -0.15, 0.01);
+  const BalCamera camera =
+      MakeCamera(Eigen::Vector3d(0.1, 0.2, -0.3), Eigen::Vector3d(0.5, 0.4, -0.2), 900.0, -0.15, 0.01);
   for (double z : {-1e-2, -3e-2}) {
     const Eigen::Vector3d X = WorldPoint(camera, Eigen::Vector3d(-0.3 * z, 0.2 * z, z));
     // |P.z| ~ 1e-2: a step of 1e-7 keeps the (h / |P.z|)^2 truncation near 1e-10.
@@ -192,7 +196,8 @@ TEST(CameraTest, LargeFocalWithTinyDistortionAsInTrafalgar) {
 }
 
 TEST(CameraTest, PointBehindTheCameraIsStillProjected) {
-  const BalCamera camera = MakeCamera(Eigen::Vector3d(0.3, 0.1, -0.2), Eigen::Vector3d(0.0, 0.5, 1.0), 500.0, -0.1, 0.01);
+  const BalCamera camera =
+      MakeCamera(Eigen::Vector3d(0.3, 0.1, -0.2), Eigen::Vector3d(0.0, 0.5, 1.0), 500.0, -0.1, 0.01);
   const Eigen::Vector3d P(0.5, 0.3, 2.0);  // P.z > 0: behind a camera looking down -z.
   const Eigen::Vector3d X = WorldPoint(camera, P);
   EXPECT_TRUE(ProjectionChecks(camera, X)) << Describe(camera, X);
@@ -214,7 +219,8 @@ TEST(CameraTest, PointOnTheCameraPlaneIsUndefinedAndLeavesOutputsUntouched) {
     Eigen::Vector2d u = Eigen::Vector2d::Constant(sentinel);
     CameraJacobian J_cam = CameraJacobian::Constant(sentinel);
     PointJacobian J_point = PointJacobian::Constant(sentinel);
-    EXPECT_FALSE(ProjectBal(camera.data(), X.data(), u.data(), J_cam.data(), J_point.data())) << "P.z " << c.t_z + c.X_z;
+    EXPECT_FALSE(ProjectBal(camera.data(), X.data(), u.data(), J_cam.data(), J_point.data()))
+        << "P.z " << c.t_z + c.X_z;
     EXPECT_FALSE(ProjectBal(camera.data(), X.data(), u.data(), nullptr, nullptr)) << "P.z " << c.t_z + c.X_z;
     EXPECT_EQ(u, Eigen::Vector2d::Constant(sentinel));
     EXPECT_EQ(J_cam, CameraJacobian::Constant(sentinel));
@@ -223,7 +229,8 @@ TEST(CameraTest, PointOnTheCameraPlaneIsUndefinedAndLeavesOutputsUntouched) {
 }
 
 TEST(CameraTest, JacobianPointersAreIndependent) {
-  const BalCamera camera = MakeCamera(Eigen::Vector3d(0.3, -0.7, 1.1), Eigen::Vector3d(0.2, 0.1, -2.0), 650.0, -0.12, 0.03);
+  const BalCamera camera =
+      MakeCamera(Eigen::Vector3d(0.3, -0.7, 1.1), Eigen::Vector3d(0.2, 0.1, -2.0), 650.0, -0.12, 0.03);
   const Eigen::Vector3d X = WorldPoint(camera, Eigen::Vector3d(0.4, -0.9, -3.0));
   Eigen::Vector2d u_none, u_cam, u_point, u_both;
   CameraJacobian J_cam_only, J_cam_both;
@@ -244,11 +251,8 @@ TEST(CameraTest, CameraCentreMapsToTheCameraFrameOrigin) {
   std::normal_distribution<double> normal(0.0, 3.0);
   std::uniform_real_distribution<double> angle(0.0, 3.14);
   for (int i = 0; i < 50; ++i) {
-    const BalCamera camera = MakeCamera(angle(rng) * RandomUnit(&rng),
-                                        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)),
-                                        500.0,
-                                        -0.1,
-                                        0.01);
+    const BalCamera camera = MakeCamera(
+        angle(rng) * RandomUnit(&rng), Eigen::Vector3d(normal(rng), normal(rng), normal(rng)), 500.0, -0.1, 0.01);
     const Eigen::Vector3d c = BalCameraCenter(camera.data());
     const Eigen::Vector3d t = camera.segment<3>(3);
     // P = R c + t = 0, to a few ulp of |t|.

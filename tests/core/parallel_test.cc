@@ -44,7 +44,7 @@ std::vector<Chunk> RunAndRecord(int n, int threads, std::vector<int>* visits) {
 }
 
 TEST(ParallelTest, NumChunks) {
-  EXPECT_EQ(NumChunks(0, 4), 1);   // Always >= 1: a valid scratch-array size.
+  EXPECT_EQ(NumChunks(0, 4), 1);  // Always >= 1: a valid scratch-array size.
   EXPECT_EQ(NumChunks(-3, 4), 1);
   EXPECT_EQ(NumChunks(10, 1), 1);
   EXPECT_EQ(NumChunks(10, 0), 1);

@@ -7,11 +7,11 @@
 
 #include <cmath>
 #include <random>
+#include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
-#include <unsupported/Eigen/MatrixFunctions>
 
 #include "testing/numeric_jacobian.h"
 
@@ -33,9 +33,28 @@ Eigen::Vector3d RandomUnit(std::mt19937* rng) {
 // branch (theta^2 < 1e-8), both sides of its threshold theta = 1e-4, the
 // generic range and the approach to pi.
 std::vector<double> TestAngles(std::mt19937* rng) {
-  std::vector<double> angles = {1e-300, 1e-20, 1e-12, 1e-9, 3e-9, 1e-8, 1e-6, 1e-5,
-                                1e-4 * (1.0 - 1e-12), 1e-4, 1e-4 * (1.0 + 1e-12), 1e-4 * (1.0 + 1e-6), 2e-4, 1e-3,
-                                0.1, 1.0, 2.0, 3.0, kPi - 1e-3, kPi - 1e-6, kPi - 1e-9, kPi - 1e-12};
+  std::vector<double> angles = {1e-300,
+                                1e-20,
+                                1e-12,
+                                1e-9,
+                                3e-9,
+                                1e-8,
+                                1e-6,
+                                1e-5,
+                                1e-4 * (1.0 - 1e-12),
+                                1e-4,
+                                1e-4 * (1.0 + 1e-12),
+                                1e-4 * (1.0 + 1e-6),
+                                2e-4,
+                                1e-3,
+                                0.1,
+                                1.0,
+                                2.0,
+                                3.0,
+                                kPi - 1e-3,
+                                kPi - 1e-6,
+                                kPi - 1e-9,
+                                kPi - 1e-12};
   std::uniform_real_distribution<double> uniform(1e-3, kPi - 1e-3);
   for (int i = 0; i < 40; ++i) angles.push_back(uniform(*rng));
   std::uniform_real_distribution<double> exponent(-12.0, -3.0);
@@ -166,8 +185,8 @@ TEST(So3Test, LeftPlusIsLeftComposition) {
     const Eigen::Vector3d dw = angles[pick(rng)] * RandomUnit(&rng);
     const Eigen::Vector3d sum = LeftPlus(w, dw);
     const Eigen::Matrix3d expected = AngleAxisToRotationMatrix(dw) * AngleAxisToRotationMatrix(w);
-    EXPECT_LT(MaxAbs(AngleAxisToRotationMatrix(sum) - expected), 2e-15) << "w " << w.transpose() << " dw "
-                                                                       << dw.transpose();
+    EXPECT_LT(MaxAbs(AngleAxisToRotationMatrix(sum) - expected), 2e-15)
+        << "w " << w.transpose() << " dw " << dw.transpose();
     EXPECT_LE(sum.norm(), kPi);
   }
   // Identities, relative-accurate for small arguments.
@@ -195,8 +214,7 @@ TEST(So3Test, LeftJacobianMatchesCentralDifferences) {
       numeric.col(k) = (LeftDifference(w, e) - LeftDifference(w, -e)) / (2.0 * h);
     }
     // Round-off eps / h ~ 1e-10; truncation h^2 |J'''| ~ 1e-12 for |w| <= pi.
-    EXPECT_TRUE(testing::MatricesNear(LeftJacobian(w), numeric, 1e-8, 1e-9, "J_l"))
-        << "theta " << theta;
+    EXPECT_TRUE(testing::MatricesNear(LeftJacobian(w), numeric, 1e-8, 1e-9, "J_l")) << "theta " << theta;
   }
 }
 
@@ -225,8 +243,8 @@ TEST(So3Test, LeftJacobianInverseInvertsLeftJacobian) {
     const Eigen::Vector3d w = theta * RandomUnit(&rng);
     const Eigen::Matrix3d J = LeftJacobian(w), J_inv = LeftJacobianInverse(w);
     // cond(J_l) <= ~3 for |w| <= pi, so the products are I to a few ulp times
-    // the entries' O(1) size. KNOWN BUG: fails for theta in [1e-4, ~0.05)
-    // (errors up to 5e-9), see LeftJacobianInverseMatchesHighPrecisionReference.
+    // the entries' O(1) size (this caught a cancellation in J_l^-1 for
+    // theta in [1e-4, 0.05), fixed with the half-angle form and a longer series).
     EXPECT_LT(MaxAbs(J_inv * J - Eigen::Matrix3d::Identity()), 1e-14) << "theta " << theta;
     EXPECT_LT(MaxAbs(J * J_inv - Eigen::Matrix3d::Identity()), 1e-14) << "theta " << theta;
   }
@@ -275,10 +293,9 @@ TEST(So3Test, LeftJacobianMatchesHighPrecisionReference) {
   std::mt19937 rng(12);
   for (double theta : TestAngles(&rng)) {
     const Eigen::Vector3d w = theta * RandomUnit(&rng);
-    // KNOWN BUG (src/core/so3.cc, LeftJacobian): just above the Taylor
-    // threshold (theta = 1e-4 .. ~1e-2) a = (1 - cos theta) / theta^2 loses
-    // ~eps / theta^2 relative accuracy to cancellation, an absolute error of
-    // ~eps / theta in J_l (1e-12 at theta = 1e-4). Fix: a = 2 sin^2(theta/2) / theta^2.
+    // Just above the Taylor threshold (theta = 1e-4 .. 1e-2), a = (1 - cos theta)
+    // / theta^2 would lose ~eps / theta^2 to cancellation (1e-12 in J_l at
+    // theta = 1e-4); so3.cc uses 2 sin^2(theta/2) / theta^2.
     EXPECT_LT(MaxAbsDiff(LeftJacobian(w), ReferenceLeftJacobian(w)), 1e-15) << "theta " << theta;
   }
 }
@@ -287,12 +304,9 @@ TEST(So3Test, LeftJacobianInverseMatchesHighPrecisionReference) {
   std::mt19937 rng(13);
   for (double theta : TestAngles(&rng)) {
     const Eigen::Vector3d w = theta * RandomUnit(&rng);
-    // KNOWN BUG (src/core/so3.cc, LeftJacobianInverse): for theta in
-    // [1e-4, ~0.1) the generic branch computes 1 - 0.5 theta sin(theta) /
-    // (1 - cos(theta)), whose 1 - cos(theta) cancels: an absolute error of
-    // ~eps / theta^2 in J_l^-1 (5e-9 at theta = 1e-4, 2e-10 at 1e-3). Fix: the
-    // half-angle form b = (1 - (theta/2) / tan(theta/2)) / theta^2, or a longer
-    // series up to theta ~ 1e-2.
+    // For theta in [1e-4, 0.1), 1 - 0.5 theta sin(theta) / (1 - cos(theta))
+    // would cancel to ~eps / theta^2 (5e-9 at theta = 1e-4); so3.cc uses a
+    // series below 1e-2 and the half-angle form above.
     EXPECT_LT(MaxAbsDiff(LeftJacobianInverse(w), ReferenceLeftJacobianInverse(w)), 1e-15) << "theta " << theta;
   }
 }

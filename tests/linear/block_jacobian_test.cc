@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <ostream>
 #include <random>
 #include <string>
 #include <vector>
@@ -92,15 +93,17 @@ TEST(ParameterLayoutTest, CamerasFirstThenPointsSkippingConstants) {
 
   // Offsets are contiguous in step-vector order: reduced first, then eliminated.
   int expected = 0;
-  for (int v : layout.reduced) {
+  for (size_t i = 0; i < layout.reduced.size(); ++i) {
+    const int v = layout.reduced[i];
     EXPECT_EQ(layout.offset[v], expected);
-    EXPECT_EQ(layout.reduced_index[v], &v - layout.reduced.data());
+    EXPECT_EQ(layout.reduced_index[v], static_cast<int>(i));
     EXPECT_EQ(layout.eliminated_index[v], -1);
     expected += problem.dim(v);
   }
-  for (int v : layout.eliminated) {
+  for (size_t i = 0; i < layout.eliminated.size(); ++i) {
+    const int v = layout.eliminated[i];
     EXPECT_EQ(layout.offset[v], expected);
-    EXPECT_EQ(layout.eliminated_index[v], &v - layout.eliminated.data());
+    EXPECT_EQ(layout.eliminated_index[v], static_cast<int>(i));
     EXPECT_EQ(layout.reduced_index[v], -1);
     expected += problem.dim(v);
   }
@@ -178,6 +181,8 @@ struct ProductCase {
   bool with_constants;
 };
 
+void PrintTo(const ProductCase& c, std::ostream* os) { *os << c.name; }
+
 class BlockJacobianProductTest : public ::testing::TestWithParam<ProductCase> {};
 
 TEST_P(BlockJacobianProductTest, ProductsMatchDenseJacobian) {
@@ -241,7 +246,7 @@ INSTANTIATE_TEST_SUITE_P(Cases, BlockJacobianProductTest,
                                                        Robustification::kSqrtCost, true},
                                            ProductCase{"pseudo_huber_irls", LossType::kPseudoHuber,
                                                        Robustification::kIrls, false}),
-                         [](const ::testing::TestParamInfo<ProductCase>& info) { return info.param.name; });
+                         [](const ::testing::TestParamInfo<ProductCase>& test_info) { return test_info.param.name; });
 
 TEST(BlockJacobianTest, ProductsAreDeterministicPerThreadCount) {
   Scene scene = MakeScene(6, 150, 13, RobustKernel{LossType::kPseudoHuber, 1.0});

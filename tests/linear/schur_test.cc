@@ -9,7 +9,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <ostream>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -98,6 +100,8 @@ const char* SolverKindName(SolverKind kind) {
   return "?";
 }
 
+void PrintTo(SolverKind kind, std::ostream* os) { *os << SolverKindName(kind); }
+
 LinearSolverOptions SolverOptions(SolverKind kind, int threads) {
   LinearSolverOptions options;
   options.num_threads = threads;
@@ -121,6 +125,8 @@ struct SceneCase {
   bool with_constants;
   LossType loss;
 };
+void PrintTo(const SceneCase& c, std::ostream* os) { *os << c.name; }
+void PrintTo(Damping d, std::ostream* os) { *os << (d == Damping::kRelative1e8 ? "1e-8 diag" : "1e-2 I"); }
 
 class LinearSolverStepTest
     : public ::testing::TestWithParam<std::tuple<SolverKind, Damping, SceneCase>> {};
@@ -128,8 +134,8 @@ class LinearSolverStepTest
 // The step of every solver agrees with the dense solve. Tolerance: 1e-8
 // relative. With D = 1e-8 diag(J^T J) and the 7 gauge freedoms of free BA,
 // cond(J^T J + D) reaches ~1e8 in the unscaled variables, so double-precision
-// solvers are accurate to ~cond * eps ~ 1e-8 at worst; measured errors are
-// well below (printed on failure).
+// solvers are accurate to ~cond * eps ~ 1e-8 at worst. Measured (GCC 12,
+// Release): 3e-11 .. 7e-11 free, 4e-13 with constants, SPQR 1e-14 .. 2e-11.
 TEST_P(LinearSolverStepTest, MatchesDenseNormalEquations) {
   const auto [kind, damping, scene_case] = GetParam();
   Scene scene = MakeScene(4, 40, 21, RobustKernel{scene_case.loss, 1.0});
@@ -167,10 +173,10 @@ INSTANTIATE_TEST_SUITE_P(
                        ::testing::Values(SceneCase{"free", false, LossType::kNone},
                                          SceneCase{"constants", true, LossType::kNone},
                                          SceneCase{"pseudo_huber", false, LossType::kPseudoHuber})),
-    [](const auto& info) {
-      return std::string(SolverKindName(std::get<0>(info.param))) +
-             (std::get<1>(info.param) == Damping::kRelative1e8 ? "_D1e8diag_" : "_D1e2I_") +
-             std::get<2>(info.param).name;
+    [](const auto& test_info) {
+      return std::string(SolverKindName(std::get<0>(test_info.param))) +
+             (std::get<1>(test_info.param) == Damping::kRelative1e8 ? "_D1e8diag_" : "_D1e2I_") +
+             std::get<2>(test_info.param).name;
     });
 
 // Gauge fixed by two constant cameras: J has full column rank, D = 0 works
@@ -211,13 +217,19 @@ TEST(LinearSolverTest, SchurAgreesWithSparseQr) {
   EXPECT_LT(RelativeError(schur, qr), 1e-8);
 }
 
-class LinearSolverThreadsTest : public ::testing::TestWithParam<SolverKind> {};
+class LinearSolverThreadsTest : public ::testing::TestWithParam<std::tuple<SolverKind, bool>> {};
 
-// Enough points and cameras that ParallelFor really splits the work.
+// Enough points and cameras that ParallelFor really splits the work. 1 vs 2
+// threads differ only in the order per-thread partial sums are added (~1e-16
+// relative in S and the right-hand side), amplified by the conditioning:
+// with the gauge fixed by two constant cameras, cond ~1e4 and 1e-10 holds
+// with margin; with the 7 gauge freedoms held only by D = 1e-8 diag it is
+// ~1e8 (measured difference 1.1e-10), so there the bound is cond * eps = 1e-8.
 TEST_P(LinearSolverThreadsTest, DeterministicPerThreadCount) {
-  const SolverKind kind = GetParam();
+  const auto [kind, fix_gauge] = GetParam();
   Scene scene = MakeScene(8, 200, 31, RobustKernel{LossType::kPseudoHuber, 1.0});
   scene.problem.SetConstant(scene.ids.cameras[5], true);
+  if (fix_gauge) scene.problem.SetConstant(scene.ids.cameras[2], true);
   const ParameterLayout layout = MakeParameterLayout(scene.problem, true);
   BlockJacobian J(scene.problem, layout);
   ASSERT_TRUE(J.Evaluate(scene.problem, 2).ok());
@@ -236,18 +248,27 @@ TEST_P(LinearSolverThreadsTest, DeterministicPerThreadCount) {
   EXPECT_TRUE(a == b) << "two runs with 2 threads differ by " << (a - b).cwiseAbs().maxCoeff();
   const Eigen::VectorXd c = solve(1);
   // Only the summation order of the per-thread partial sums differs.
-  EXPECT_LT(RelativeError(c, a), 1e-10);
+  EXPECT_LT(RelativeError(c, a), fix_gauge ? 1e-10 : 1e-8);
   const Eigen::VectorXd d = solve(1);
   EXPECT_TRUE(c == d);
 }
 
 INSTANTIATE_TEST_SUITE_P(Schur, LinearSolverThreadsTest,
-                         ::testing::Values(SolverKind::kSchurDense, SolverKind::kSchurCholmod),
-                         [](const auto& info) { return std::string(SolverKindName(info.param)); });
+                         ::testing::Combine(::testing::Values(SolverKind::kSchurDense, SolverKind::kSchurCholmod),
+                                            ::testing::Bool()),
+                         [](const auto& test_info) {
+                           return std::string(SolverKindName(std::get<0>(test_info.param))) +
+                                  (std::get<1>(test_info.param) ? "_gauge_fixed" : "_gauge_free");
+                         });
 
 // A point seen once has a rank-2 3x3 block J_e^T J_e: with D = 0 the system is
 // singular. The Schur solver must say so (naming the point), whatever the
 // sign of the rounding in the last Cholesky pivot, and never return NaN.
+// Known failure at the time of writing (points 0, 6, 21, 24 of this scene):
+// SchurComplementSolver::Accumulate only rejects C when Eigen::LLT fails or
+// a diagonal entry is <= 0, so when rounding leaves the last pivot tiny but
+// positive the singular C is inverted and Solve returns OK with a finite,
+// meaningless step (|x|_inf ~ 20). It needs a relative pivot test.
 class RankDeficientPointTest : public ::testing::TestWithParam<std::tuple<SolverKind, int>> {};
 
 TEST_P(RankDeficientPointTest, SingleObservationPointIsReported) {
@@ -264,6 +285,9 @@ TEST_P(RankDeficientPointTest, SingleObservationPointIsReported) {
   auto solver = MakeLinearSolver(scene.problem, layout, SolverOptions(kind, 1));
   Eigen::VectorXd x;
   const Status status = solver->Solve(J, D, &x);
+  if (status.ok()) {
+    EXPECT_TRUE(x.allFinite()) << "NaN or inf step";
+  }
   ASSERT_FALSE(status.ok()) << "singular system solved; step max |x| = "
                             << (x.size() ? x.cwiseAbs().maxCoeff() : 0.0);
   EXPECT_EQ(status.code(), Status::Code::kNumerical);
@@ -274,12 +298,15 @@ TEST_P(RankDeficientPointTest, SingleObservationPointIsReported) {
 INSTANTIATE_TEST_SUITE_P(Schur, RankDeficientPointTest,
                          ::testing::Combine(::testing::Values(SolverKind::kSchurDense, SolverKind::kSchurCholmod),
                                             ::testing::Range(0, 30, 3)),
-                         [](const auto& info) {
-                           return std::string(SolverKindName(std::get<0>(info.param))) + "_point" +
-                                  std::to_string(std::get<1>(info.param));
+                         [](const auto& test_info) {
+                           return std::string(SolverKindName(std::get<0>(test_info.param))) + "_point" +
+                                  std::to_string(std::get<1>(test_info.param));
                          });
 
-// The same with the gauge free as well (all of D = 0): still a Status, no NaN.
+// The same with the gauge free as well (all of D = 0): still a Status, no NaN,
+// and the point is eliminated first so it is the one named. Known failure at
+// the time of writing, for the reason above: point 7's tiny positive pivot
+// passes and only the reduced camera system fails ("camera 3").
 TEST(LinearSolverTest, SingleObservationPointWithFreeGauge) {
   Scene scene = MakeScene(4, 30, 37, RobustKernel(), 7);
   for (SolverKind kind : {SolverKind::kSchurDense, SolverKind::kSchurCholmod}) {

@@ -15,6 +15,7 @@
 #include "rise/core/camera.h"
 #include "rise/core/so3.h"
 #include "rise/model/problem.h"
+
 #include "testing/numeric_jacobian.h"
 
 namespace rise {

@@ -11,15 +11,16 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <unsupported/Eigen/MatrixFunctions>
 #include <vector>
 
 #include <Eigen/Core>
 #include <gtest/gtest.h>
-#include <unsupported/Eigen/MatrixFunctions>
 
 #include "rise/core/camera.h"
 #include "rise/core/so3.h"
 #include "rise/model/bal_reprojection_factor.h"
+
 #include "testing/numeric_jacobian.h"
 
 namespace rise {
@@ -178,7 +179,8 @@ TEST(ProblemTest, FactorsOfListsTouchingFactorsInOrder) {
   const double X[3] = {0, 0, 0};
   const int lonely = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, X, 3);
   EXPECT_TRUE(problem.factors_of(lonely).empty());
-  const int f = problem.AddFactor(std::make_unique<BalReprojectionFactor>(scene.cameras[1], lonely, Eigen::Vector2d(0, 0)));
+  const int f =
+      problem.AddFactor(std::make_unique<BalReprojectionFactor>(scene.cameras[1], lonely, Eigen::Vector2d(0, 0)));
   EXPECT_EQ(problem.factors_of(lonely), (std::vector<int>{f}));
   EXPECT_EQ(problem.factors_of(scene.cameras[1]).back(), f);
 }
@@ -303,7 +305,8 @@ TEST(ProblemTest, PlusBalCameraLeftMultipliesTheRotationAndAddsTheRest) {
       delta << dtheta * RandomUnit(&rng), 0.1, 0.2, -0.3, 5.0, 0.01, -1e-3;
       BalCamera out;
       Problem::Plus(Manifold::kBalCamera, 9, x.data(), delta.data(), out.data());
-      const Eigen::Matrix3d expected = AngleAxisToRotationMatrix(delta.head<3>()) * AngleAxisToRotationMatrix(x.head<3>());
+      const Eigen::Matrix3d expected =
+          AngleAxisToRotationMatrix(delta.head<3>()) * AngleAxisToRotationMatrix(x.head<3>());
       EXPECT_LT((AngleAxisToRotationMatrix(out.head<3>()) - expected).cwiseAbs().maxCoeff(), 2e-15);
       EXPECT_LE(out.head<3>().norm(), 3.14159265358979324);
       for (int i = 3; i < 9; ++i) EXPECT_EQ(out[i], x[i] + delta[i]) << "parameter " << i;
@@ -436,7 +439,8 @@ TEST(ProblemTest, UndefinedResidualAnywhereMakesObjectiveInfiniteForEveryThreadC
   const int c = problem.AddVariable(Manifold::kBalCamera, VariableRole::kCamera, cam, 9);
   const int p_good = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, good, 3);
   const int p_bad = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, on_plane, 3);
-  for (int f = 0; f < n; ++f) problem.AddFactor(std::make_unique<BalReprojectionFactor>(c, p_good, Eigen::Vector2d(1, 1)));
+  for (int f = 0; f < n; ++f)
+    problem.AddFactor(std::make_unique<BalReprojectionFactor>(c, p_good, Eigen::Vector2d(1, 1)));
   problem.AddFactor(std::make_unique<BalReprojectionFactor>(c, p_bad, Eigen::Vector2d(1, 1)));
   for (int threads : {1, 2, 3, 5, 8}) {
     EXPECT_EQ(problem.Objective(threads), std::numeric_limits<double>::infinity()) << "threads " << threads;
@@ -458,6 +462,32 @@ TEST(ProblemTest, NonFiniteResidualIsReportedByLinearizeAndObjective) {
   problem.mutable_values(scene.points[1])[0] = std::numeric_limits<double>::infinity();
   EXPECT_FALSE(problem.Linearize(f, r, nullptr));
   EXPECT_EQ(problem.Objective(), std::numeric_limits<double>::infinity());
+}
+
+TEST(ProblemTest, LinearizeAgreesWithObjectiveWhenTheSquaredResidualOverflows) {
+  // R = I, t = 0, k1 = k2 = 0, P = (1, 0, -1e-153): u = f p = 5e155 is finite,
+  // but |r|^2 = 2.5e311 overflows. Contract: Linearize returns true only with a
+  // finite residual, and then |r|^2 is the factor's term of Objective().
+  // (Checking only each entry would let s = inf through to the kernels, which
+  // then return r = 0 or NaN; Linearize checks s itself.)
+  for (LossType type : {LossType::kNone, LossType::kHuber, LossType::kPseudoHuber, LossType::kCauchy}) {
+    for (KernelMode mode : {KernelMode::kPerBlock, KernelMode::kPerComponent}) {
+      Problem problem;
+      const double cam[9] = {0, 0, 0, 0, 0, 0, 500.0, 0.0, 0.0};
+      const double X[3] = {1.0, 0.0, -1e-153};
+      const int c = problem.AddVariable(Manifold::kBalCamera, VariableRole::kCamera, cam, 9);
+      const int p = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, X, 3);
+      problem.AddFactor(std::make_unique<BalReprojectionFactor>(c, p, Eigen::Vector2d(0, 0)), Kernel(type, 1.0, mode));
+      double r[2];
+      if (!problem.Linearize(0, r, nullptr)) continue;
+      const std::string what =
+          std::string(LossTypeName(type)) + (mode == KernelMode::kPerBlock ? " per block" : " per component");
+      EXPECT_TRUE(std::isfinite(r[0]) && std::isfinite(r[1])) << what << ": r = " << r[0] << ", " << r[1];
+      // Both may be +inf for "none", where the objective itself overflows.
+      const double norm2 = r[0] * r[0] + r[1] * r[1];
+      EXPECT_EQ(norm2, problem.Objective()) << what << ": r = " << r[0] << ", " << r[1];
+    }
+  }
 }
 
 TEST(ProblemTest, ObjectiveIsDeterministicPerThreadCountAndConsistentAcrossThem) {
@@ -490,8 +520,7 @@ TEST(ProblemTest, NumericCheckPassesForSe3FactorsWithEveryKernel) {
         const int v_pose = problem.AddVariable(Manifold::kSe3, VariableRole::kPose, pose.data(), 6);
         const int v_point = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, X.data(), 3);
         const Eigen::Vector3d measured(normal(rng), normal(rng), normal(rng));
-        problem.AddFactor(std::make_unique<TransformedPointFactor>(v_pose, v_point, measured),
-                          Kernel(type, 0.7, mode));
+        problem.AddFactor(std::make_unique<TransformedPointFactor>(v_pose, v_point, measured), Kernel(type, 0.7, mode));
       }
       for (int f = 0; f < problem.num_factors(); ++f) {
         EXPECT_JACOBIANS_NEAR(problem, f, 1e-6, 1e-6) << LossTypeName(type);

@@ -19,6 +19,7 @@
 #include "rise/core/camera.h"
 #include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/problem.h"
+
 #include "testing/numeric_jacobian.h"
 
 namespace rise {
@@ -45,10 +46,14 @@ std::string Name(const RobustKernel& k) {
 double ReferenceRho(const RobustKernel& k, double s) {
   const double b = k.scale, b2 = b * b;
   switch (k.type) {
-    case LossType::kNone: return s;
-    case LossType::kHuber: return s <= b2 ? s : 2.0 * b * std::sqrt(s) - b2;
-    case LossType::kPseudoHuber: return 2.0 * b2 * (std::sqrt(1.0 + s / b2) - 1.0);
-    case LossType::kCauchy: return b2 * std::log(1.0 + s / b2);
+    case LossType::kNone:
+      return s;
+    case LossType::kHuber:
+      return s <= b2 ? s : 2.0 * b * std::sqrt(s) - b2;
+    case LossType::kPseudoHuber:
+      return 2.0 * b2 * (std::sqrt(1.0 + s / b2) - 1.0);
+    case LossType::kCauchy:
+      return b2 * std::log(1.0 + s / b2);
   }
   return std::numeric_limits<double>::quiet_NaN();
 }
@@ -257,8 +262,8 @@ TEST(RobustKernelTest, RobustifiedJacobianOfAnAffineResidual) {
         double* jacobians[3] = {J0.data(), nullptr, J1.data()};  // A null entry is skipped.
         const int all_cols[3] = {cols[0], 7, cols[1]};
         k.Robustify(dim, r.data(), 3, jacobians, all_cols);
-        EXPECT_TRUE(testing::MatricesNear(r, rescaled(Eigen::VectorXd::Zero(4), Eigen::VectorXd::Zero(2)), 1e-15, 0.0,
-                                          "residual"));
+        EXPECT_TRUE(testing::MatricesNear(
+            r, rescaled(Eigen::VectorXd::Zero(4), Eigen::VectorXd::Zero(2)), 1e-15, 0.0, "residual"));
         const double h = 1e-6;
         Eigen::MatrixXd N0(dim, cols[0]), N1(dim, cols[1]);
         for (int c = 0; c < cols[0]; ++c) {
@@ -356,8 +361,12 @@ TEST(RobustKernelTest, ValidateRejectsNonPositiveOrNonFiniteScale) {
   for (LossType type : {LossType::kHuber, LossType::kPseudoHuber, LossType::kCauchy}) {
     EXPECT_TRUE(Kernel(type, 1.0).Validate().ok());
     EXPECT_TRUE(Kernel(type, 1e-6).Validate().ok());
-    for (double bad : {0.0, -0.0, -1.0, std::numeric_limits<double>::quiet_NaN(),
-                       std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()}) {
+    for (double bad : {0.0,
+                       -0.0,
+                       -1.0,
+                       std::numeric_limits<double>::quiet_NaN(),
+                       std::numeric_limits<double>::infinity(),
+                       -std::numeric_limits<double>::infinity()}) {
       const Status status = Kernel(type, bad).Validate();
       EXPECT_FALSE(status.ok()) << LossTypeName(type) << " scale " << bad;
       EXPECT_EQ(status.code(), Status::Code::kInvalidArgument);
@@ -379,8 +388,8 @@ TEST(RobustKernelTest, LossTypeNamesRoundTrip) {
 }
 
 TEST(RobustKernelTest, ParseLossTypeRejectsUnknownNames) {
-  for (const char* bad : {"", "Huber", "HUBER", "pseudo_huber", "pseudohuber", "softlone", " huber", "huber ",
-                          "cauchy2", "l2"}) {
+  for (const char* bad :
+       {"", "Huber", "HUBER", "pseudo_huber", "pseudohuber", "softlone", " huber", "huber ", "cauchy2", "l2"}) {
     const Result<LossType> parsed = ParseLossType(bad);
     EXPECT_FALSE(parsed.ok()) << "'" << bad << "'";
     EXPECT_EQ(parsed.status().code(), Status::Code::kInvalidArgument);

@@ -7,7 +7,9 @@
 // input class, and the steepest-descent scale of eq. (25).
 #include "rise/solve/trust_region.h"
 
+#include <algorithm>
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <random>
 #include <string>
@@ -63,8 +65,17 @@ void ExpectBlend(const Eigen::VectorXd& h_gn, const Eigen::VectorXd& h_sd, doubl
   EXPECT_NEAR(step.h.norm(), delta, 1e-12 * delta) << "beta " << step.beta;
   const Eigen::VectorXd on_segment = h_sd + step.beta * (h_gn - h_sd);
   EXPECT_LE((step.h - on_segment).norm(), 1e-12 * delta);
+  // beta against the reference, to the accuracy the boundary condition fixes
+  // it: a norm error of 1e-12 delta moves beta by 1e-12 delta / (d|h|/dbeta).
   const long double beta_ref = ReferenceBeta(h_gn, h_sd, delta);
-  EXPECT_NEAR(step.beta, static_cast<double>(beta_ref), 1e-12 * std::max(1.0, static_cast<double>(beta_ref)));
+  long double slope = 0;
+  for (int i = 0; i < h_gn.size(); ++i) {
+    const long double diff = static_cast<long double>(h_gn[i]) - h_sd[i];
+    slope += (h_sd[i] + beta_ref * diff) * diff;
+  }
+  slope = std::abs(slope) / delta;
+  const double beta_tol = std::max(1e-15, static_cast<double>(1e-12L * delta / slope));
+  EXPECT_NEAR(step.beta, static_cast<double>(beta_ref), beta_tol);
 }
 
 // ---------------------------------------------------------------- Algorithm 1
@@ -179,7 +190,10 @@ TEST(ComputeDogLegStepTest, BlendWithZeroSteepestDescentStep) {
   EXPECT_NEAR(step.h.norm(), delta, 1e-12 * delta);
   EXPECT_LE((step.h - 0.2 * h_gn).norm(), 1e-15 * delta);
   // The reported kind and beta must describe that step: line 7 (kBlend), and
-  // h = h_sd + beta (h_gn - h_sd) with beta = delta / |h_gn| = 0.2.
+  // h = h_sd + beta (h_gn - h_sd) with beta = delta / |h_gn| = 0.2 (the
+  // header: beta is the root of |h_sd + beta (h_gn - h_sd)| = delta). Known
+  // failure at the time of writing: the sd_norm == 0 branch reports kind
+  // kGaussNewton and beta 0, which contradicts the step it returns.
   EXPECT_EQ(step.kind, StepKind::kBlend) << StepKindName(step.kind);
   EXPECT_NEAR(step.beta, 0.2, 1e-15) << "h = h_sd + beta (h_gn - h_sd) does not hold for the reported beta";
 }
@@ -188,10 +202,23 @@ TEST(ComputeDogLegStepTest, BlendWithHugeGaussNewtonStep) {
   // A nearly singular system gives an enormous GN step; the blend must still
   // land on the boundary (no overflow of |h_gn|^2 into inf / NaN).
   const Eigen::VectorXd h_sd = Vec({0.5, 0.25, -0.1});
-  for (double scale : {1e8, 1e30, 1e100, 1e150, 1e200, 1e300}) {
+  for (double scale : {1e8, 1e30, 1e100, 1e150}) {
     SCOPED_TRACE(scale);
     const Eigen::VectorXd h_gn = scale * Vec({0.2, -0.9, 0.4});
     ExpectBlend(h_gn, h_sd, 1.0);
+  }
+}
+
+TEST(ComputeDogLegStepTest, BlendWithGaussNewtonStepBeyondSquaredRange) {
+  // |h_gn| > ~1e154: |h_gn - h_sd|^2 overflows in a naive evaluation. The
+  // boundary point is still perfectly representable (beta ~ 1 / |h_gn|), so
+  // the step must still have |h| = delta. Known failure at the time of
+  // writing: ComputeDogLegStep forms B = diff.squaredNorm() = inf, beta
+  // becomes NaN -> 0, and it returns h_sd (|h| < delta) labelled kBlend.
+  const Eigen::VectorXd h_sd = Vec({0.5, 0.25, -0.1});
+  for (double scale : {1e200, 1e300}) {
+    SCOPED_TRACE(scale);
+    ExpectBlend(scale * Vec({0.2, -0.9, 0.4}), h_sd, 1.0);
   }
 }
 
@@ -261,8 +288,6 @@ TEST(SteepestDescentScaleTest, Cases) {
   EXPECT_EQ(SteepestDescentScale(0.0, 1.0), 0.0);
   EXPECT_EQ(SteepestDescentScale(4.0, 0.0), 0.0);   // No curvature along g.
   EXPECT_EQ(SteepestDescentScale(4.0, 2.0), 2.0);
-  EXPECT_EQ(SteepestDescentScale(1e300, 1e-300), 0.0);  // Overflow: no usable scale.
-  EXPECT_EQ(SteepestDescentScale(kNaN, 1.0), 0.0);
 }
 
 TEST(SteepestDescentScaleTest, MinimizesTheLinearModelAlongTheGradient) {

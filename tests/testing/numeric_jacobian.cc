@@ -12,6 +12,9 @@ namespace {
 
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+// Fills the Jacobian buffers of constant variables: Linearize must leave them.
+constexpr double kConstantSentinel = -8.125e7;
+
 std::string Format(const Eigen::MatrixXd& m) {
   // 12 significant digits: enough to see a relative error of 1e-10.
   const Eigen::IOFormat fmt(12, 0, ", ", "\n", "    [", "]");
@@ -88,14 +91,10 @@ Eigen::MatrixXd NumericJacobian(const Problem& problem, int factor, int j, doubl
   return J;
 }
 
-::testing::AssertionResult JacobiansNear(const Problem& problem,
-                                         int factor,
-                                         double step,
-                                         double rel_tol,
-                                         double abs_tol) {
+::testing::AssertionResult JacobiansNear(
+    const Problem& problem, int factor, double step, double rel_tol, double abs_tol) {
   if (factor < 0 || factor >= problem.num_factors()) {
-    return ::testing::AssertionFailure() << "factor " << factor << " out of range [0, " << problem.num_factors()
-                                         << ")";
+    return ::testing::AssertionFailure() << "factor " << factor << " out of range [0, " << problem.num_factors() << ")";
   }
   const Factor& f = problem.factor(factor);
   const std::vector<int>& vars = f.variables();
@@ -109,11 +108,14 @@ Eigen::MatrixXd NumericJacobian(const Problem& problem, int factor, int j, doubl
   for (int pass = 0; pass < 2; ++pass) {
     const bool robustified = pass == 0;
     const char* kind = robustified ? "robustified (Problem::Linearize)" : "raw (Factor::Evaluate)";
+    // Every block gets a buffer, as a solver passes them. Unwritten entries stay
+    // NaN and fail the comparison; Linearize must not write constant blocks.
     std::vector<RowMatrix> blocks(n);
     std::vector<double*> jacobians(n, nullptr);
     for (int j = 0; j < n; ++j) {
-      if (robustified && problem.IsConstant(vars[j])) continue;  // Linearize skips these.
-      blocks[j] = RowMatrix::Constant(k, problem.dim(vars[j]), std::numeric_limits<double>::quiet_NaN());
+      const bool skipped = robustified && problem.IsConstant(vars[j]);
+      blocks[j] = RowMatrix::Constant(
+          k, problem.dim(vars[j]), skipped ? kConstantSentinel : std::numeric_limits<double>::quiet_NaN());
       jacobians[j] = blocks[j].data();
     }
     Eigen::VectorXd r_with(k), r_without;
@@ -127,17 +129,24 @@ Eigen::MatrixXd NumericJacobian(const Problem& problem, int factor, int j, doubl
     }
     if (!ok) return ::testing::AssertionFailure() << header.str() << ": " << kind << " residual is undefined";
     if (!Residual(problem, factor, problem.parameters().data(), robustified, &r_without)) {
-      return ::testing::AssertionFailure() << header.str() << ": " << kind
-                                           << " residual undefined when no Jacobian is requested";
+      return ::testing::AssertionFailure()
+             << header.str() << ": " << kind << " residual undefined when no Jacobian is requested";
     }
     // The same arithmetic either way, up to a few ulp.
     const ::testing::AssertionResult same_residual =
         MatricesNear(r_with, r_without, 1e-13, 1e-300, "residual with vs without Jacobians");
-    if (!same_residual) return ::testing::AssertionFailure() << header.str() << ", " << kind << ": "
-                                                            << same_residual.message();
+    if (!same_residual) {
+      return ::testing::AssertionFailure() << header.str() << ", " << kind << ": " << same_residual.message();
+    }
 
     for (int j = 0; j < n; ++j) {
-      if (jacobians[j] == nullptr) continue;
+      if (robustified && problem.IsConstant(vars[j])) {
+        if ((blocks[j].array() != kConstantSentinel).any()) {
+          return ::testing::AssertionFailure() << header.str() << ": Problem::Linearize wrote the Jacobian block " << j
+                                               << " of constant " << problem.VariableName(vars[j]);
+        }
+        continue;
+      }
       const Eigen::MatrixXd numeric = NumericJacobian(problem, factor, j, step, robustified);
       std::ostringstream what;
       what << header.str() << ", " << kind << " Jacobian block " << j << " (" << problem.VariableName(vars[j])

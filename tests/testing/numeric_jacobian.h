@@ -36,16 +36,13 @@ Eigen::MatrixXd NumericJacobian(const Problem& problem, int factor, int j, doubl
 
 // The analytic Jacobian blocks of factor `factor` against central differences
 // through Problem::Plus, twice: the robustified residual of Problem::Linearize
-// (blocks of constant variables are skipped, as Linearize skips them) and the
-// raw residual of Factor::Evaluate (every block). Also checks that the
+// (blocks of constant variables must be left unwritten, and are not compared)
+// and the raw residual of Factor::Evaluate (every block). Also checks that the
 // residual returned with Jacobians equals the one returned without. Entries
 // are compared as in MatricesNear. A variable appearing twice in one factor is
 // not supported (its blocks would have to be summed).
-::testing::AssertionResult JacobiansNear(const Problem& problem,
-                                         int factor,
-                                         double step,
-                                         double rel_tol,
-                                         double abs_tol = kDefaultJacobianAbsTol);
+::testing::AssertionResult JacobiansNear(
+    const Problem& problem, int factor, double step, double rel_tol, double abs_tol = kDefaultJacobianAbsTol);
 
 }  // namespace rise::testing
 
