@@ -438,10 +438,8 @@ TEST_F(CliTest, GenerateBalRejectsInvalidOptions) {
   }
 }
 
-// Known bug in apps/bal.cc, disabled until fixed (run with
-// --gtest_also_run_disabled_tests to see it fail): rise bal writes --output,
-// then --ply, then --report; when a later one fails, the earlier ones are
-// already written (exit 1, but not "writes nothing, leaves the user's files").
+// All outputs are published together: when the last one cannot be written,
+// none is, and the user's existing file survives.
 TEST_F(CliTest, BalWritesNoOutputWhenALaterOutputFails) {
   const fs::path input = Generate();
   const fs::path out_bal = dir_ / "OUT.bal";
