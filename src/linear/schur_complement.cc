@@ -35,6 +35,12 @@ void AddOriented(const Mat& M, bool transpose, bool symmetrize, Block* block) {
   }
 }
 
+// Relative pivot below which a point's 3x3 block counts as singular: rounding
+// in a rank-2 block leaves pivots near 1e-16 of its scale; real points, even
+// with a small triangulation angle, stay many orders above (and the default
+// GN regularization alone lifts every pivot to >= 1e-8 of the scale).
+constexpr double kSingularPivot = 1e-12;
+
 }  // namespace
 
 SchurComplementSolver::SchurComplementSolver(const Problem& problem,
@@ -222,7 +228,13 @@ Status SchurComplementSolver::Accumulate(const BlockJacobian& J, const Eigen::Ve
         be.noalias() -= Je.transpose() * ConstRowMap<K, 1>(r.data() + J.row_offset(f), k);
       }
       Eigen::LLT<Eigen::Matrix<double, ED, ED>> llt(C);
-      if (llt.info() != Eigen::Success || !(C.diagonal().minCoeff() > 0.0)) {
+      // A pivot that rounding left barely positive is still a singular block
+      // (a point seen once, D = 0): compare the pivots with the block's scale.
+      const double scale = C.diagonal().cwiseAbs().maxCoeff();
+      const double min_pivot = llt.info() == Eigen::Success
+                                   ? llt.matrixLLT().diagonal().cwiseAbs2().minCoeff()
+                                   : 0.0;
+      if (llt.info() != Eigen::Success || !(min_pivot > kSingularPivot * scale) || !(scale > 0.0)) {
         int expected = failed.load();
         while (e < expected && !failed.compare_exchange_weak(expected, e)) {
         }

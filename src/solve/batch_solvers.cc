@@ -30,7 +30,7 @@ Status CheckBatchSettings(const BatchSettings& s, const char* owner) {
 class Run {
  public:
   Run(const char* method, const BatchSettings& settings, Problem* problem)
-      : settings_(settings), engine_(problem, settings) {
+      : settings_(settings), engine_(problem, settings), problem_(problem), initial_(problem->parameters()) {
     summary_.method = method;
     summary_.num_threads = settings.num_threads;
     summary_.iterations = 0;
@@ -114,6 +114,13 @@ class Run {
   }
 
   Summary Done() {
+    if (summary_.termination == TerminationType::kFailure) {
+      // The contract: a failed solve leaves the estimate exactly as it was.
+      problem_->set_parameters(initial_);
+      summary_.final_cost = summary_.initial_cost;
+      summary_.total_time_s = timer_.ElapsedSeconds();
+      return std::move(summary_);
+    }
     summary_.final_cost = 0.5 * engine_.objective();
     summary_.total_time_s = timer_.ElapsedSeconds();
     return std::move(summary_);
@@ -133,6 +140,8 @@ class Run {
  private:
   const BatchSettings& settings_;
   internal::BatchEngine engine_;
+  Problem* problem_;
+  std::vector<double> initial_;
   Summary summary_;
   Timer timer_;
   double last_time_ = 0.0;

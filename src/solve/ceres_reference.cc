@@ -116,11 +116,16 @@ class Recorder final : public ceres::IterationCallback {
     r.iteration_time_s = it.iteration_time_in_seconds;
     r.cumulative_time_s = it.cumulative_time_in_seconds;
     summary_->records.push_back(r);
-    if (user_ && !user_(r)) return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    if (user_ && !user_(r)) {
+      stopped_ = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
     return ceres::SOLVER_CONTINUE;
   }
+  bool stopped() const { return stopped_; }
 
  private:
+  bool stopped_ = false;
   Summary* summary_;
   const rise::IterationCallback& user_;
 };
@@ -197,7 +202,9 @@ Summary SolveWithCeres(const CeresReferenceOptions& options, Problem* problem) {
   summary.initial_cost = cs.initial_cost;
   summary.final_cost = cs.final_cost;
   summary.iterations = static_cast<int>(summary.records.size());
-  summary.accepted_steps = cs.num_successful_steps;
+  // Ceres counts its iteration 0 (the initial point) as a successful step.
+  summary.accepted_steps = 0;
+  for (const IterationRecord& r : summary.records) summary.accepted_steps += r.accepted;
   summary.linear_solves = cs.num_linear_solves;
   summary.linearize_time_s = cs.jacobian_evaluation_time_in_seconds;
   summary.linear_solve_time_s = cs.linear_solver_time_in_seconds;
@@ -214,6 +221,10 @@ Summary SolveWithCeres(const CeresReferenceOptions& options, Problem* problem) {
     default:
       summary.termination = TerminationType::kFailure;
       break;
+  }
+  if (recorder.stopped()) {
+    summary.termination = TerminationType::kNoConvergence;
+    summary.message = "stopped by callback";
   }
   if (summary.IsSolutionUsable()) problem->set_parameters(params);
   return summary;

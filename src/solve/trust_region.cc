@@ -9,39 +9,42 @@ namespace rise {
 
 DogLegStep ComputeDogLegStep(const Eigen::VectorXd& h_gn, const Eigen::VectorXd& h_sd, double delta) {
   DogLegStep step;
-  const double gn_norm = h_gn.norm();
+  // stableNorm: a GN step along a near-null direction can exceed 1e154, where
+  // the squared norm overflows.
+  const double gn_norm = h_gn.stableNorm();
   if (gn_norm <= delta) {
     step.h = h_gn;
     step.kind = StepKind::kGaussNewton;
     step.beta = 1.0;
     return step;
   }
-  const double sd_norm = h_sd.norm();
-  if (sd_norm >= delta || sd_norm == 0.0) {
-    // sd_norm == 0 (g = 0 or no curvature) leaves only the GN direction, cut to the boundary.
-    const Eigen::VectorXd& dir = sd_norm == 0.0 ? h_gn : h_sd;
-    const double norm = sd_norm == 0.0 ? gn_norm : sd_norm;
-    step.h = (delta / norm) * dir;
-    step.kind = sd_norm == 0.0 ? StepKind::kGaussNewton : StepKind::kSteepestDescent;
+  const double sd_norm = h_sd.stableNorm();
+  if (sd_norm >= delta) {
+    step.h = (delta / sd_norm) * h_sd;
+    step.kind = StepKind::kSteepestDescent;
     step.beta = 0.0;
     return step;
   }
-  // |a + beta (b - a)|^2 = delta^2 with a = h_sd, b = h_gn: B beta^2 + 2 c beta - (delta^2 - A) = 0.
+  // |h_sd + t u| = delta along the unit direction u = (h_gn - h_sd) / U, then
+  // beta = t / U: every square involved is of the size of delta^2, so neither
+  // a huge h_gn (U ~ 1e300) nor a tiny delta overflows or underflows.
+  //   t^2 + 2 c t - (delta^2 - A) = 0,  A = |h_sd|^2,  c = h_sd . u.
   const Eigen::VectorXd diff = h_gn - h_sd;
-  const double A = sd_norm * sd_norm;
-  const double B = diff.squaredNorm();
-  const double c = h_sd.dot(diff);
-  const double rest = delta * delta - A;  // > 0 here.
-  const double disc = std::sqrt(std::max(0.0, c * c + B * rest));
-  double beta;
-  // Pick the form without cancellation between -c and disc.
-  if (c <= 0.0) {
-    beta = B > 0.0 ? (disc - c) / B : 1.0;
-  } else {
-    beta = rest / (c + disc);
+  const double U = diff.stableNorm();
+  double beta = 1.0;
+  if (U > 0.0 && std::isfinite(U)) {
+    const Eigen::VectorXd u = diff / U;
+    const double A = sd_norm * sd_norm;
+    const double c = h_sd.dot(u);
+    const double rest = delta * delta - A;  // > 0 here.
+    const double disc = std::sqrt(std::max(0.0, c * c + rest));
+    // Pick the root's form without cancellation between -c and disc.
+    const double t = c <= 0.0 ? disc - c : rest / (c + disc);
+    beta = t / U;
   }
   if (!std::isfinite(beta)) beta = 0.0;
   beta = std::clamp(beta, 0.0, 1.0);
+  // h_sd = 0 (g = 0, or no curvature along g) lands here too: beta = delta / |h_gn|.
   step.h = h_sd + beta * diff;
   step.kind = StepKind::kBlend;
   step.beta = beta;

@@ -264,11 +264,8 @@ INSTANTIATE_TEST_SUITE_P(Schur, LinearSolverThreadsTest,
 // A point seen once has a rank-2 3x3 block J_e^T J_e: with D = 0 the system is
 // singular. The Schur solver must say so (naming the point), whatever the
 // sign of the rounding in the last Cholesky pivot, and never return NaN.
-// Known failure at the time of writing (points 0, 6, 21, 24 of this scene):
-// SchurComplementSolver::Accumulate only rejects C when Eigen::LLT fails or
-// a diagonal entry is <= 0, so when rounding leaves the last pivot tiny but
-// positive the singular C is inverted and Solve returns OK with a finite,
-// meaningless step (|x|_inf ~ 20). It needs a relative pivot test.
+// (Points 0, 6, 21 and 24 of this scene leave the last pivot tiny but
+// positive; the solver's relative pivot test must still catch them.)
 class RankDeficientPointTest : public ::testing::TestWithParam<std::tuple<SolverKind, int>> {};
 
 TEST_P(RankDeficientPointTest, SingleObservationPointIsReported) {
@@ -304,9 +301,8 @@ INSTANTIATE_TEST_SUITE_P(Schur, RankDeficientPointTest,
                          });
 
 // The same with the gauge free as well (all of D = 0): still a Status, no NaN,
-// and the point is eliminated first so it is the one named. Known failure at
-// the time of writing, for the reason above: point 7's tiny positive pivot
-// passes and only the reduced camera system fails ("camera 3").
+// and the point is eliminated first so it is the one named (point 7's pivot is
+// tiny but positive, as above).
 TEST(LinearSolverTest, SingleObservationPointWithFreeGauge) {
   Scene scene = MakeScene(4, 30, 37, RobustKernel(), 7);
   for (SolverKind kind : {SolverKind::kSchurDense, SolverKind::kSchurCholmod}) {

@@ -85,8 +85,8 @@ INSTANTIATE_TEST_SUITE_P(Staged,
                                            "bal/trafalgar/problem-21-11315-pre.txt.bz2",
                                            "bal/ladybug/problem-73-11032-pre.txt",
                                            "bal/dubrovnik/problem-16-22106-pre.txt.bz2"),
-                         [](const ::testing::TestParamInfo<std::string>& info) {
-                           std::string n = info.param.substr(info.param.find_last_of('/') + 1);
+                         [](const ::testing::TestParamInfo<std::string>& param_info) {
+                           std::string n = param_info.param.substr(param_info.param.find_last_of('/') + 1);
                            for (char& c : n) {
                              if (!isalnum(static_cast<unsigned char>(c))) c = '_';
                            }

@@ -212,9 +212,7 @@ TEST(ComputeDogLegStepTest, BlendWithHugeGaussNewtonStep) {
 TEST(ComputeDogLegStepTest, BlendWithGaussNewtonStepBeyondSquaredRange) {
   // |h_gn| > ~1e154: |h_gn - h_sd|^2 overflows in a naive evaluation. The
   // boundary point is still perfectly representable (beta ~ 1 / |h_gn|), so
-  // the step must still have |h| = delta. Known failure at the time of
-  // writing: ComputeDogLegStep forms B = diff.squaredNorm() = inf, beta
-  // becomes NaN -> 0, and it returns h_sd (|h| < delta) labelled kBlend.
+  // the step must still have |h| = delta.
   const Eigen::VectorXd h_sd = Vec({0.5, 0.25, -0.1});
   for (double scale : {1e200, 1e300}) {
     SCOPED_TRACE(scale);
