@@ -1,10 +1,10 @@
 # SPDX-License-Identifier: BSD-3-Clause
 rise_add_library(core
-  SRCS core/check.cc core/so3.cc core/camera.cc core/parallel.cc
+  SRCS core/check.cc core/so3.cc core/camera.cc core/parallel.cc core/se3.cc
   DEPS Eigen3::Eigen Threads::Threads)
 
 rise_add_library(model
-  SRCS model/robust_kernel.cc model/problem.cc model/bal_reprojection_factor.cc
+  SRCS model/robust_kernel.cc model/problem.cc model/bal_reprojection_factor.cc model/se3_factors.cc
   DEPS rise::core)
 
 rise_add_library(linear
@@ -18,7 +18,7 @@ rise_add_library(solve
   PRIVATE_DEPS Ceres::ceres)
 
 rise_add_library(io
-  SRCS io/atomic_file.cc io/bal.cc io/ply.cc io/synthetic_bal.cc
+  SRCS io/atomic_file.cc io/bal.cc io/ply.cc io/synthetic_bal.cc io/pose_graph.cc
   DEPS rise::model
   PRIVATE_DEPS BZip2::BZip2)
 

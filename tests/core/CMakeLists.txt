@@ -2,3 +2,4 @@
 rise_add_test(NAME core/so3_test SRCS so3_test.cc DEPS rise::rise)
 rise_add_test(NAME core/camera_test SRCS camera_test.cc DEPS rise::rise)
 rise_add_test(NAME core/parallel_test SRCS parallel_test.cc DEPS rise::rise)
+rise_add_test(NAME core/se3_test SRCS se3_test.cc DEPS rise::rise)

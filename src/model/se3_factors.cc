@@ -1,0 +1,78 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/model/se3_factors.h"
+
+#include <cmath>
+
+#include <Eigen/Core>
+
+namespace rise {
+namespace {
+
+using Jacobian = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
+
+bool AllFinite(const double* x, int n) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(x[i])) return false;
+  }
+  return true;
+}
+
+// r = S Log(E) and, if wanted, d = S J_r^-1(Log E) Ad(T^-1), the Jacobian for
+// E <- E Exp(Ad(T^-1) xi), i.e. T <- Exp(xi) T with T the right-most factor of E.
+bool ResidualAndJacobian(const Matrix6d& S, const Vector6d& E, const Vector6d& T, double* residual, Jacobian* d) {
+  const Vector6d e = Se3Log(E);
+  Eigen::Map<Vector6d> r(residual);
+  r = S * e;
+  if (!AllFinite(residual, 6)) return false;
+  if (d != nullptr) {
+    *d = S * Se3RightJacobianInverse(e) * Se3Adjoint(Se3Inverse(T));
+    if (!AllFinite(d->data(), 36)) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+Se3BetweenFactor::Se3BetweenFactor(int pose_i, int pose_j, const Vector6d& measured, const Matrix6d& sqrt_information)
+    : Factor(6, {pose_i, pose_j}),
+      measured_(measured),
+      measured_inverse_(Se3Inverse(measured)),
+      sqrt_information_(sqrt_information) {}
+
+bool Se3BetweenFactor::Evaluate(const double* const* values, double* residual, double* const* jacobians) const {
+  if (!AllFinite(values[0], 6) || !AllFinite(values[1], 6)) return false;
+  const Eigen::Map<const Vector6d> T_i(values[0]);
+  const Eigen::Map<const Vector6d> T_j(values[1]);
+  const Vector6d E = Se3Compose(measured_inverse_, Se3Compose(Se3Inverse(T_i), T_j));
+  double* dres_dpose_i = jacobians != nullptr ? jacobians[0] : nullptr;
+  double* dres_dpose_j = jacobians != nullptr ? jacobians[1] : nullptr;
+  if (dres_dpose_i == nullptr && dres_dpose_j == nullptr) {
+    return ResidualAndJacobian(sqrt_information_, E, T_j, residual, nullptr);
+  }
+  Jacobian d;
+  if (!ResidualAndJacobian(sqrt_information_, E, T_j, residual, &d)) return false;
+  // T_i <- Exp(xi) T_i turns T_i^-1 into T_i^-1 Exp(-xi): E Exp(-Ad(T_j^-1) xi).
+  if (dres_dpose_i != nullptr) Eigen::Map<Jacobian>{dres_dpose_i} = -d;
+  if (dres_dpose_j != nullptr) Eigen::Map<Jacobian>{dres_dpose_j} = d;
+  return true;
+}
+
+Se3PriorFactor::Se3PriorFactor(int pose, const Vector6d& measured, const Matrix6d& sqrt_information)
+    : Factor(6, {pose}),
+      measured_(measured),
+      measured_inverse_(Se3Inverse(measured)),
+      sqrt_information_(sqrt_information) {}
+
+bool Se3PriorFactor::Evaluate(const double* const* values, double* residual, double* const* jacobians) const {
+  if (!AllFinite(values[0], 6)) return false;
+  const Eigen::Map<const Vector6d> T(values[0]);
+  const Vector6d E = Se3Compose(measured_inverse_, T);
+  double* dres_dpose = jacobians != nullptr ? jacobians[0] : nullptr;
+  if (dres_dpose == nullptr) return ResidualAndJacobian(sqrt_information_, E, T, residual, nullptr);
+  Jacobian d;
+  if (!ResidualAndJacobian(sqrt_information_, E, T, residual, &d)) return false;
+  Eigen::Map<Jacobian>{dres_dpose} = d;
+  return true;
+}
+
+}  // namespace rise
