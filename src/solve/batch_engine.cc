@@ -17,7 +17,6 @@ BatchEngine::BatchEngine(Problem* problem, const BatchSettings& settings)
   LinearSolverOptions lso = settings.linear_solver;
   lso.num_threads = settings.num_threads;
   solver_ = MakeLinearSolver(*problem, layout_, lso);
-  mu_ = settings.regularization;
 }
 
 Status BatchEngine::Linearize(Summary* summary, double known_objective) {

@@ -56,7 +56,6 @@ class BatchEngine {
   std::unique_ptr<LinearSolver> solver_;
   Eigen::VectorXd g_, diag_, scale_;
   double objective_ = 0.0;
-  double mu_ = 0.0;
 };
 
 }  // namespace rise::internal
