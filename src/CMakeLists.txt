@@ -18,7 +18,7 @@ rise_add_library(solve
   PRIVATE_DEPS Ceres::ceres)
 
 rise_add_library(io
-  SRCS io/atomic_file.cc io/bal.cc io/ply.cc io/synthetic_bal.cc io/pose_graph.cc
+  SRCS io/atomic_file.cc io/file_bytes.cc io/bal.cc io/ply.cc io/synthetic_bal.cc io/pose_graph.cc
   DEPS rise::model
   PRIVATE_DEPS BZip2::BZip2)
 
