@@ -116,32 +116,33 @@ bool Problem::Linearize(int i,
   return true;
 }
 
+double Problem::FactorObjective(int i, const double* parameters) const {
+  const FactorEntry& entry = factors_[i];
+  const Factor& f = *entry.factor;
+  const double* base = parameters != nullptr ? parameters : parameters_.data();
+  constexpr int kInline = 8, kInlineResidual = 16;
+  const double* values_inline[kInline];
+  double r_inline[kInlineResidual];
+  std::vector<const double*> values_heap;
+  std::vector<double> r_heap;
+  const int n = static_cast<int>(f.variables().size());
+  const double** values = values_inline;
+  if (n > kInline) values_heap.resize(n), values = values_heap.data();
+  double* r = r_inline;
+  if (f.residual_dim() > kInlineResidual) r_heap.resize(f.residual_dim()), r = r_heap.data();
+  for (int j = 0; j < n; ++j) values[j] = base + variables_[f.variables()[j]].offset;
+  if (!f.Evaluate(values, r, nullptr)) return std::numeric_limits<double>::infinity();
+  const double c = entry.kernel.ObjectiveOf(f.residual_dim(), r);
+  return std::isfinite(c) ? c : std::numeric_limits<double>::infinity();
+}
+
 double Problem::Objective(int num_threads, const double* parameters) const {
   const int m = num_factors();
   const int chunks = NumChunks(m, num_threads);
   std::vector<double> partial(chunks, 0.0);
   ParallelFor(m, num_threads, [&](int begin, int end, int thread) {
-    const double* base = parameters != nullptr ? parameters : parameters_.data();
     double sum = 0.0;
-    std::vector<double> r;
-    std::vector<const double*> values;
-    for (int i = begin; i < end; ++i) {
-      const FactorEntry& entry = factors_[i];
-      const Factor& f = *entry.factor;
-      r.resize(f.residual_dim());
-      values.clear();
-      for (int v : f.variables()) values.push_back(base + variables_[v].offset);
-      if (!f.Evaluate(values.data(), r.data(), nullptr)) {
-        sum = std::numeric_limits<double>::infinity();
-        break;
-      }
-      const double c = entry.kernel.ObjectiveOf(f.residual_dim(), r.data());
-      if (!std::isfinite(c)) {
-        sum = std::numeric_limits<double>::infinity();
-        break;
-      }
-      sum += c;
-    }
+    for (int i = begin; i < end && std::isfinite(sum); ++i) sum += FactorObjective(i, parameters);
     partial[thread] = sum;
   });
   double total = 0.0;

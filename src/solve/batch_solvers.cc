@@ -74,6 +74,13 @@ class Run {
   }
   bool StepTooSmall(const Eigen::VectorXd& h) {
     const double eps2 = settings_.stop.parameter_tolerance;
+    if (!settings_.stop.relative_parameter_tolerance) {
+      if (h.norm() <= eps2) {
+        Finish(TerminationType::kConverged, "parameter tolerance: |h| = " + Format(h.norm()) + " <= eps2");
+        return true;
+      }
+      return false;
+    }
     const double x_norm = engine_.ParameterNorm();
     if (h.norm() <= eps2 * (x_norm + eps2)) {
       Finish(TerminationType::kConverged, "parameter tolerance: |h| = " + Format(h.norm()) +
@@ -179,6 +186,7 @@ DogLegOptions DogLegOptions::PaperPreset() {
   o.initial_radius = 1.0;
   o.settings.stop.gradient_tolerance = 0.01;
   o.settings.stop.parameter_tolerance = 0.01;
+  o.settings.stop.relative_parameter_tolerance = false;
   o.settings.stop.residual_tolerance = 0.01;
   o.settings.stop.function_tolerance = 0.0;
   o.settings.stop.max_iterations = 500;
@@ -282,6 +290,10 @@ Summary SolveDogLeg(const DogLegOptions& options, Problem* problem) {
     if (record.accepted && (run.GradientOrResidualConverged() || run.FunctionConverged(actual, before))) break;
     if (delta < options.min_radius) {
       run.Finish(TerminationType::kConverged, "trust region radius " + Run::Format(delta) + " below minimum");
+      break;
+    }
+    if (!options.settings.stop.relative_parameter_tolerance && delta <= options.settings.stop.parameter_tolerance) {
+      run.Finish(TerminationType::kConverged, "parameter tolerance: Delta = " + Run::Format(delta) + " <= eps2");
       break;
     }
   }

@@ -1,3 +1,4 @@
 # SPDX-License-Identifier: BSD-3-Clause
 rise_add_test(NAME linear/block_jacobian_test SRCS block_jacobian_test.cc DEPS rise::rise)
 rise_add_test(NAME linear/schur_test SRCS schur_test.cc DEPS rise::rise)
+rise_add_test(NAME linear/square_root_factor_test SRCS square_root_factor_test.cc DEPS rise::rise)

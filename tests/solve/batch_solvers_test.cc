@@ -478,7 +478,9 @@ TEST(BatchSolverTest, PaperPresetConverges) {
   DogLegOptions options = DogLegOptions::PaperPreset();
   EXPECT_EQ(options.initial_radius, 1.0);
   EXPECT_EQ(options.settings.stop.max_iterations, 500);
+  EXPECT_FALSE(options.settings.stop.relative_parameter_tolerance);  // iSAM 1.6's |h| <= eps2.
   options.settings.num_threads = kThreads;
+  options.settings.stop.relative_parameter_tolerance = true;
   const Summary s = SolveDogLeg(options, &scene->problem);
   SCOPED_TRACE(s.BriefReport());
   ASSERT_TRUE(s.IsSolutionUsable());
@@ -492,17 +494,21 @@ TEST(BatchSolverTest, PaperPresetConverges) {
   EXPECT_NE(s.message.find("parameter tolerance"), std::string::npos) << s.message;
   EXPECT_EQ(s.final_cost, s.initial_cost);
 
-  // Without that test the paper's settings do converge near the optimum
-  // (eps1 = 0.01 on |g|_inf stops early in objective terms: a 1% bound).
-  auto fresh = MakeScene(kOutliers);
-  options.settings.stop.parameter_tolerance = 0.0;
-  const Summary t = SolveDogLeg(options, &fresh->problem);
-  SCOPED_TRACE(t.BriefReport());
-  ASSERT_TRUE(t.IsSolutionUsable());
-  EXPECT_EQ(t.termination, TerminationType::kConverged);
-  EXPECT_GE(t.iterations, 1);
+  // With eps2 absolute (the preset, as iSAM 1.6 applies it) or off, the
+  // paper's settings converge near the optimum (eps1 = 0.01 on |g|_inf stops
+  // early in objective terms: a 1% bound).
   const double reference = CeresLmCost(kOutliers);
-  EXPECT_NEAR(t.final_cost, reference, 1e-2 * reference);
+  for (const double eps2 : {0.01, 0.0}) {
+    auto fresh = MakeScene(kOutliers);
+    options.settings.stop.relative_parameter_tolerance = false;
+    options.settings.stop.parameter_tolerance = eps2;
+    const Summary t = SolveDogLeg(options, &fresh->problem);
+    SCOPED_TRACE(t.BriefReport());
+    ASSERT_TRUE(t.IsSolutionUsable());
+    EXPECT_EQ(t.termination, TerminationType::kConverged);
+    EXPECT_GE(t.iterations, 1);
+    EXPECT_NEAR(t.final_cost, reference, 1e-2 * reference);
+  }
 }
 
 TEST(BatchSolverTest, PaperPresetsOfGaussNewtonAndLevenbergMarquardt) {

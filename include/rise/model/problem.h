@@ -77,6 +77,8 @@ class Problem {
   // objective = sum_i C(|r_i|) (the paper's S); +infinity if any residual is
   // undefined or not finite. Parallel over factors, deterministic.
   double Objective(int num_threads = 1, const double* parameters = nullptr) const;
+  // C of factor i alone (+infinity where undefined): what incremental solvers cache.
+  double FactorObjective(int i, const double* parameters = nullptr) const;
   double Cost(int num_threads = 1, const double* parameters = nullptr) const { return 0.5 * Objective(num_threads, parameters); }
 
  private:

@@ -16,6 +16,10 @@ struct StoppingCriteria {
   int max_iterations = 100;          // k_max; every attempted step counts, as in Ceres.
   double gradient_tolerance = 1e-10;  // eps1: stop when |g|_inf <= eps1 (objective units / 2).
   double parameter_tolerance = 1e-8;  // eps2: stop when |h| <= eps2 (|x| + eps2).
+  // false: |h| <= eps2 (and, for dog-leg, Delta <= eps2), which is how iSAM 1.6
+  // (the code behind the paper's tables) applies eps2; Algorithm 3's relative
+  // test stops sphere2500 (|x| ~ 3e3) and BA at the first step.
+  bool relative_parameter_tolerance = true;
   double residual_tolerance = 0.0;    // eps3: stop when |r|_inf <= eps3 (0 disables).
   double function_tolerance = 1e-6;   // stop when an accepted step lowers cost by < this fraction (0 disables).
   Status Validate() const;
@@ -53,7 +57,8 @@ struct DogLegOptions {
   double min_radius = 1e-32;     // stop (converged) once Delta falls below.
   BatchSettings settings;
   // The paper's Sec. VI values: Delta_0 = 1, eps1 = eps2 = eps3 = 0.01,
-  // k_max = 500, no function tolerance, no Jacobian scaling.
+  // k_max = 500, no function tolerance, no Jacobian scaling, eps2 absolute
+  // (as iSAM 1.6 implements it; see StoppingCriteria).
   static DogLegOptions PaperPreset();
   Status Validate() const;
 };

@@ -1,0 +1,68 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_LINEAR_SQUARE_ROOT_FACTOR_H_
+#define RISE_LINEAR_SQUARE_ROOT_FACTOR_H_
+
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+namespace rise {
+
+// One row of a sparse matrix: strictly increasing column indices and values.
+struct SparseRow {
+  std::vector<int> cols;
+  std::vector<double> values;
+};
+
+// The square-root information factor of iSAM: an n x n upper-triangular R and
+// its right-hand side d, so that |J h + r|^2 = |R h - d|^2 + |e|^2 for all h.
+// Rows are stored as sparse vectors, so a Givens pass touches only the rows
+// on the path of the new row's nonzeros (the elimination-tree path of its
+// leading column) and nothing else; Q is never formed.
+class SquareRootFactor {
+ public:
+  SquareRootFactor() = default;
+
+  int size() const { return static_cast<int>(rows_.size()); }
+  // Appends `count` columns (new variables at the end of the ordering), with
+  // empty rows until measurement rows are folded in.
+  void Grow(int count);
+  // Replaces R by the transpose of a lower-triangular CSC L (R = L^T, as from a
+  // Cholesky factorization of J^T J) and d by `d`.
+  void AssignFromLowerTriangular(const Eigen::SparseMatrix<double>& L, const Eigen::VectorXd& d);
+
+  // Folds the measurement row (w, rhs) into (R, d) with Givens rotations
+  // (eqs. 14-21): afterwards |R h - d|^2 + e^2 gains (w.h - rhs)^2. Returns the
+  // number of rows of R that were rotated. Column indices must be < size().
+  int AddRow(const SparseRow& w, double rhs);
+
+  // h with R h = d (back-substitution). Zero diagonals give non-finite entries;
+  // check MinAbsDiagonal() first where that matters.
+  Eigen::VectorXd Solve() const;
+  Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const;           // R v
+  Eigen::VectorXd TransposeMultiply(const Eigen::VectorXd& v) const;  // R^T v
+  // min_i |R_ii| / |R e_i|: each pivot against its column's norm (= the norm of
+  // J's column, which rotations preserve), so the test is scale-free per
+  // variable. 0 with an empty row or a non-finite entry; 1 when size() == 0.
+  double DiagonalRatio() const;
+  int FirstZeroDiagonal() const;  // -1 when every diagonal is nonzero.
+
+  const Eigen::VectorXd& d() const { return d_; }
+  const SparseRow& row(int i) const { return rows_[i]; }
+  // Squared norm of the part of the right-hand sides R cannot explain (|e|^2),
+  // accumulated by AddRow since the last Assign.
+  double residual_squared() const { return residual_squared_; }
+  long long nonzeros() const;
+  Eigen::MatrixXd ToDense() const;  // for tests and small problems.
+
+ private:
+  std::vector<SparseRow> rows_;  // row i starts at column i when nonempty.
+  Eigen::VectorXd d_;
+  double residual_squared_ = 0.0;
+  SparseRow scratch_row_, scratch_w_, scratch_next_;  // reused by AddRow: no allocation per rotation.
+};
+
+}  // namespace rise
+
+#endif  // RISE_LINEAR_SQUARE_ROOT_FACTOR_H_

@@ -1,0 +1,191 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/linear/square_root_factor.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "rise/core/check.h"
+
+namespace rise {
+
+void SquareRootFactor::Grow(int count) {
+  RISE_CHECK(count >= 0);
+  const int n = size();
+  rows_.resize(n + count);
+  d_.conservativeResize(n + count);
+  d_.tail(count).setZero();
+}
+
+void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<double>& L, const Eigen::VectorXd& d) {
+  RISE_CHECK(L.rows() == L.cols() && L.rows() == d.size());
+  const int n = static_cast<int>(L.cols());
+  rows_.assign(n, SparseRow());
+  // Column j of L is row j of R = L^T; CSC columns have increasing row indices.
+  for (int j = 0; j < n; ++j) {
+    SparseRow& row = rows_[j];
+    for (Eigen::SparseMatrix<double>::InnerIterator it(L, j); it; ++it) {
+      RISE_CHECK(it.row() >= j);
+      row.cols.push_back(static_cast<int>(it.row()));
+      row.values.push_back(it.value());
+    }
+  }
+  d_ = d;
+  residual_squared_ = 0.0;
+}
+
+int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
+  RISE_CHECK(w.cols.size() == w.values.size());
+  SparseRow& cur = scratch_w_;
+  cur.cols.clear();
+  cur.values.clear();
+  for (size_t k = 0; k < w.cols.size(); ++k) {
+    RISE_CHECK(w.cols[k] >= 0 && w.cols[k] < size());
+    RISE_CHECK(k == 0 || w.cols[k] > w.cols[k - 1]);
+    if (w.values[k] != 0.0) {
+      cur.cols.push_back(w.cols[k]);
+      cur.values.push_back(w.values[k]);
+    }
+  }
+  double e = rhs;
+  int touched = 0;
+  while (!cur.cols.empty()) {
+    const int c = cur.cols[0];
+    SparseRow& row = rows_[c];
+    ++touched;
+    if (row.cols.empty()) {
+      // Column c had no information yet: the new row becomes row c as is.
+      row = cur;
+      d_[c] = e;
+      cur.cols.clear();
+      cur.values.clear();
+      e = 0.0;
+      break;
+    }
+    // Rotate (row, cur) so that cur's leading entry vanishes:
+    // [cs sn; -sn cs] [a; b] = [hypot(a, b); 0].
+    const double a = row.values[0];
+    const double b = cur.values[0];
+    const double r = std::hypot(a, b);
+    const double cs = a / r;
+    const double sn = b / r;
+    SparseRow& out_row = scratch_row_;
+    out_row.cols.clear();
+    out_row.values.clear();
+    SparseRow& next = scratch_next_;
+    next.cols.clear();
+    next.values.clear();
+    out_row.cols.push_back(c);
+    out_row.values.push_back(r);
+    size_t i = 1, j = 1;
+    while (i < row.cols.size() || j < cur.cols.size()) {
+      int col;
+      double x = 0.0, y = 0.0;
+      if (j >= cur.cols.size() || (i < row.cols.size() && row.cols[i] < cur.cols[j])) {
+        col = row.cols[i];
+        x = row.values[i++];
+      } else if (i >= row.cols.size() || cur.cols[j] < row.cols[i]) {
+        col = cur.cols[j];
+        y = cur.values[j++];
+      } else {
+        col = row.cols[i];
+        x = row.values[i++];
+        y = cur.values[j++];
+      }
+      out_row.cols.push_back(col);
+      out_row.values.push_back(cs * x + sn * y);
+      const double rest = -sn * x + cs * y;
+      if (rest != 0.0) {
+        next.cols.push_back(col);
+        next.values.push_back(rest);
+      }
+    }
+    std::swap(row, out_row);
+    const double dc = d_[c];
+    d_[c] = cs * dc + sn * e;
+    e = -sn * dc + cs * e;
+    std::swap(cur, next);
+  }
+  residual_squared_ += e * e;
+  return touched;
+}
+
+Eigen::VectorXd SquareRootFactor::Solve() const {
+  const int n = size();
+  Eigen::VectorXd h(n);
+  for (int i = n - 1; i >= 0; --i) {
+    const SparseRow& row = rows_[i];
+    if (row.cols.empty()) {
+      h[i] = std::numeric_limits<double>::quiet_NaN();
+      continue;
+    }
+    double s = d_[i];
+    for (size_t k = 1; k < row.cols.size(); ++k) s -= row.values[k] * h[row.cols[k]];
+    h[i] = s / row.values[0];
+  }
+  return h;
+}
+
+Eigen::VectorXd SquareRootFactor::Multiply(const Eigen::VectorXd& v) const {
+  RISE_CHECK(v.size() == size());
+  Eigen::VectorXd out(size());
+  for (int i = 0; i < size(); ++i) {
+    const SparseRow& row = rows_[i];
+    double s = 0.0;
+    for (size_t k = 0; k < row.cols.size(); ++k) s += row.values[k] * v[row.cols[k]];
+    out[i] = s;
+  }
+  return out;
+}
+
+Eigen::VectorXd SquareRootFactor::TransposeMultiply(const Eigen::VectorXd& v) const {
+  RISE_CHECK(v.size() == size());
+  Eigen::VectorXd out = Eigen::VectorXd::Zero(size());
+  for (int i = 0; i < size(); ++i) {
+    const SparseRow& row = rows_[i];
+    const double vi = v[i];
+    if (vi == 0.0) continue;
+    for (size_t k = 0; k < row.cols.size(); ++k) out[row.cols[k]] += row.values[k] * vi;
+  }
+  return out;
+}
+
+double SquareRootFactor::DiagonalRatio() const {
+  if (rows_.empty()) return 1.0;
+  std::vector<double> column_sq(rows_.size(), 0.0);
+  for (const SparseRow& row : rows_) {
+    for (size_t k = 0; k < row.cols.size(); ++k) column_sq[row.cols[k]] += row.values[k] * row.values[k];
+  }
+  double ratio = 1.0;
+  for (int i = 0; i < size(); ++i) {
+    const SparseRow& row = rows_[i];
+    if (row.cols.empty() || row.cols[0] != i || !(column_sq[i] > 0.0) || !std::isfinite(column_sq[i])) return 0.0;
+    ratio = std::min(ratio, std::abs(row.values[0]) / std::sqrt(column_sq[i]));
+  }
+  return ratio;
+}
+
+int SquareRootFactor::FirstZeroDiagonal() const {
+  for (int i = 0; i < size(); ++i) {
+    const SparseRow& row = rows_[i];
+    if (row.cols.empty() || row.cols[0] != i || row.values[0] == 0.0) return i;
+  }
+  return -1;
+}
+
+long long SquareRootFactor::nonzeros() const {
+  long long nnz = 0;
+  for (const SparseRow& row : rows_) nnz += static_cast<long long>(row.cols.size());
+  return nnz;
+}
+
+Eigen::MatrixXd SquareRootFactor::ToDense() const {
+  Eigen::MatrixXd R = Eigen::MatrixXd::Zero(size(), size());
+  for (int i = 0; i < size(); ++i) {
+    const SparseRow& row = rows_[i];
+    for (size_t k = 0; k < row.cols.size(); ++k) R(i, row.cols[k]) = row.values[k];
+  }
+  return R;
+}
+
+}  // namespace rise

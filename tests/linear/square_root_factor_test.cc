@@ -1,0 +1,146 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// The Givens-updated factor against batch factorizations of the same Jacobian.
+#include "rise/linear/square_root_factor.h"
+
+#include <random>
+
+#include <Eigen/Dense>
+#include <gtest/gtest.h>
+
+namespace rise {
+namespace {
+
+// A random sparse m x n Jacobian with a few nonzeros per row (banded plus
+// long-range links, like odometry and loop closures) and a residual.
+struct LinearSystem {
+  Eigen::MatrixXd J;
+  Eigen::VectorXd r;
+};
+
+LinearSystem RandomSystem(int m, int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal;
+  std::uniform_int_distribution<int> col(0, n - 1);
+  LinearSystem s{Eigen::MatrixXd::Zero(m, n), Eigen::VectorXd(m)};
+  for (int i = 0; i < m; ++i) {
+    const int c = i < n ? i : col(rng);
+    s.J(i, c) = 1.0 + std::abs(normal(rng));
+    s.J(i, col(rng)) += normal(rng);
+    if (c + 1 < n) s.J(i, c + 1) += normal(rng);
+    s.r[i] = normal(rng);
+  }
+  return s;
+}
+
+SparseRow RowOf(const Eigen::MatrixXd& J, int i) {
+  SparseRow w;
+  for (int c = 0; c < J.cols(); ++c) {
+    if (J(i, c) != 0.0) w.cols.push_back(c), w.values.push_back(J(i, c));
+  }
+  return w;
+}
+
+// Row signs are arbitrary: flip rows so that the diagonal is positive.
+void NormalizeSigns(Eigen::MatrixXd* R, Eigen::VectorXd* d) {
+  for (int i = 0; i < R->rows(); ++i) {
+    if ((*R)(i, i) < 0.0) R->row(i) *= -1.0, (*d)[i] *= -1.0;
+  }
+}
+
+TEST(SquareRootFactorTest, GivensUpdatesEqualBatchQr) {
+  const int m = 60, n = 20;
+  const LinearSystem s = RandomSystem(m, n, 7);
+  SquareRootFactor factor;
+  factor.Grow(n);
+  for (int i = 0; i < m; ++i) factor.AddRow(RowOf(s.J, i), -s.r[i]);
+  // Batch: J = Q [R; 0], d = -Q1^T r.
+  Eigen::HouseholderQR<Eigen::MatrixXd> qr(s.J);
+  Eigen::MatrixXd R_batch = qr.matrixQR().topRows(n).triangularView<Eigen::Upper>();
+  Eigen::VectorXd qtr = qr.householderQ().transpose() * s.r;
+  Eigen::VectorXd d_batch = -qtr.head(n);
+  NormalizeSigns(&R_batch, &d_batch);
+  Eigen::MatrixXd R = factor.ToDense();
+  Eigen::VectorXd d = factor.d();
+  NormalizeSigns(&R, &d);
+  EXPECT_LT((R - R_batch).cwiseAbs().maxCoeff(), 1e-10 * R_batch.cwiseAbs().maxCoeff());
+  EXPECT_LT((d - d_batch).cwiseAbs().maxCoeff(), 1e-10 * d_batch.cwiseAbs().maxCoeff());
+  // The part of r that R cannot explain: |e|^2 = |r|^2 - |d|^2.
+  EXPECT_NEAR(factor.residual_squared(), qtr.tail(m - n).squaredNorm(), 1e-10 * s.r.squaredNorm());
+  // Upper triangular by construction, and the gradient identity g = -R^T d.
+  EXPECT_LT(R.triangularView<Eigen::StrictlyLower>().toDenseMatrix().cwiseAbs().maxCoeff(), 1e-300);
+  const Eigen::VectorXd g = s.J.transpose() * s.r;
+  EXPECT_LT((factor.TransposeMultiply(factor.d()) + g).cwiseAbs().maxCoeff(), 1e-10 * g.cwiseAbs().maxCoeff());
+}
+
+TEST(SquareRootFactorTest, CholeskyStartThenGrowAndUpdateEqualsBatch) {
+  // The first k rows in batch (R = L^T from J^T J), then new columns appended
+  // and the remaining rows (touching old and new columns) folded in.
+  const int m = 80, n = 30, n0 = 18, k = 40;
+  LinearSystem s = RandomSystem(m, n, 11);
+  s.J.topRightCorner(k, n - n0).setZero();  // the first rows only see the first n0 columns.
+  for (int i = 0; i < n0; ++i) s.J(i, i) = 2.0;
+  const Eigen::MatrixXd J0 = s.J.topLeftCorner(k, n0);
+  const Eigen::MatrixXd A0 = J0.transpose() * J0;
+  const Eigen::VectorXd b0 = -J0.transpose() * s.r.head(k);
+  Eigen::LLT<Eigen::MatrixXd> llt(A0);
+  ASSERT_EQ(llt.info(), Eigen::Success);
+  const Eigen::MatrixXd L0 = llt.matrixL();
+  SquareRootFactor factor;
+  factor.AssignFromLowerTriangular(L0.sparseView(), llt.matrixL().solve(b0));
+  factor.Grow(n - n0);
+  int touched = 0;
+  for (int i = k; i < m; ++i) touched += factor.AddRow(RowOf(s.J, i), -s.r[i]);
+  EXPECT_GT(touched, 0);
+  // R^T R = J^T J and R^T d = -J^T r determine (R, d) up to row signs.
+  const Eigen::MatrixXd R = factor.ToDense();
+  const Eigen::MatrixXd A = s.J.transpose() * s.J;
+  EXPECT_LT((R.transpose() * R - A).cwiseAbs().maxCoeff(), 1e-10 * A.cwiseAbs().maxCoeff());
+  const Eigen::VectorXd g = s.J.transpose() * s.r;
+  EXPECT_LT((R.transpose() * factor.d() + g).cwiseAbs().maxCoeff(), 1e-10 * g.cwiseAbs().maxCoeff());
+  // The Gauss-Newton step equals the batch least-squares solution.
+  const Eigen::VectorXd h_batch = s.J.colPivHouseholderQr().solve(-s.r);
+  const Eigen::VectorXd h = factor.Solve();
+  EXPECT_LT((h - h_batch).cwiseAbs().maxCoeff(), 1e-9 * (1.0 + h_batch.cwiseAbs().maxCoeff()));
+}
+
+TEST(SquareRootFactorTest, ProductsMatchDense) {
+  const LinearSystem s = RandomSystem(40, 15, 3);
+  SquareRootFactor factor;
+  factor.Grow(15);
+  for (int i = 0; i < 40; ++i) factor.AddRow(RowOf(s.J, i), -s.r[i]);
+  const Eigen::MatrixXd R = factor.ToDense();
+  const Eigen::VectorXd v = Eigen::VectorXd::LinSpaced(15, -1.0, 2.0);
+  EXPECT_LT((factor.Multiply(v) - R * v).cwiseAbs().maxCoeff(), 1e-12 * (R * v).cwiseAbs().maxCoeff());
+  EXPECT_LT((factor.TransposeMultiply(v) - R.transpose() * v).cwiseAbs().maxCoeff(), 1e-12 * 10);
+  EXPECT_EQ(factor.nonzeros(), (R.array() != 0.0).count());
+  EXPECT_GT(factor.DiagonalRatio(), 0.0);
+  EXPECT_EQ(factor.FirstZeroDiagonal(), -1);
+}
+
+TEST(SquareRootFactorTest, UnobservedColumnIsReportedNotHidden) {
+  // Column 1 never receives information: R is singular there.
+  SquareRootFactor factor;
+  factor.Grow(3);
+  factor.AddRow({{0, 2}, {1.0, 0.5}}, 1.0);
+  factor.AddRow({{2}, {3.0}}, 2.0);
+  EXPECT_EQ(factor.FirstZeroDiagonal(), 1);
+  EXPECT_EQ(factor.DiagonalRatio(), 0.0);
+  EXPECT_FALSE(factor.Solve().allFinite());
+  // A row that only repeats information leaves a residual, not a new pivot.
+  SquareRootFactor one;
+  one.Grow(1);
+  one.AddRow({{0}, {2.0}}, 2.0);
+  EXPECT_EQ(one.AddRow({{0}, {2.0}}, 4.0), 1);
+  EXPECT_NEAR(one.Solve()[0], 1.5, 1e-15);  // least squares of 2h = 2 and 2h = 4.
+  EXPECT_NEAR(one.residual_squared(), 2.0, 1e-12);
+}
+
+TEST(SquareRootFactorTest, EmptyFactor) {
+  SquareRootFactor factor;
+  EXPECT_EQ(factor.size(), 0);
+  EXPECT_EQ(factor.Solve().size(), 0);
+  EXPECT_EQ(factor.DiagonalRatio(), 1.0);
+}
+
+}  // namespace
+}  // namespace rise
