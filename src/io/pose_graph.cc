@@ -14,7 +14,6 @@
 #include <string_view>
 #include <utility>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 #include <climits>
 
@@ -23,6 +22,7 @@
 #include "rise/model/se3_factors.h"
 
 #include "file_bytes.h"
+#include "pose_graph_information.h"
 
 namespace rise {
 namespace {
@@ -267,34 +267,8 @@ class PoseGraphParser {
     bool square_root = tag == Tag::kEdge3;
     if (convention_ == InformationConvention::kSquareRoot) square_root = true;
     if (convention_ == InformationConvention::kInformation) square_root = false;
-    Matrix6d lambda_file;
-    if (square_root) {
-      lambda_file = M.transpose() * M;
-    } else {
-      lambda_file = M.selfadjointView<Eigen::Upper>();
-    }
-    if (tag == Tag::kEdgeQuat) {
-      // g2o's rotation error is qvec = phi / 2 to first order (header comment):
-      // Lambda_phi = D^T Lambda_q D with D = diag(I, I/2).
-      lambda_file.bottomRightCorner<3, 3>() *= 0.25;
-      lambda_file.topRightCorner<3, 3>() *= 0.5;
-      lambda_file.bottomLeftCorner<3, 3>() *= 0.5;
-    }
-    // File order is (translation, rotation); rise's is (rotation, translation).
-    static constexpr int kFileIndex[6] = {3, 4, 5, 0, 1, 2};
-    Matrix6d lambda;
-    for (int r = 0; r < 6; ++r) {
-      for (int c = 0; c < 6; ++c) lambda(r, c) = lambda_file(kFileIndex[r], kFileIndex[c]);
-    }
-    const Eigen::LLT<Matrix6d> llt(lambda);
-    bool ok = llt.info() == Eigen::Success;
-    if (ok) {
-      *S = llt.matrixU();
-      // A pivot this small relative to its diagonal means a numerically
-      // singular matrix that rounding let through.
-      for (int k = 0; k < 6; ++k)
-        ok = ok && std::isfinite((*S)(k, k)) && (*S)(k, k) * (*S)(k, k) > 1e-12 * lambda(k, k);
-    }
+    const bool ok = internal::FileMatrixToSqrtInformation(
+        M, square_root, tag == Tag::kEdge3 ? internal::EdgeMatrixLayout::kEdge3 : internal::EdgeMatrixLayout::kSe3Quat, S);
     if (!ok) {
       return Error(line,
                    std::string(fields_[0]) + ": expected a positive-definite " +
