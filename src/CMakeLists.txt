@@ -21,11 +21,17 @@ rise_add_library(solve
 
 rise_add_library(io
   SRCS io/atomic_file.cc io/file_bytes.cc io/bal.cc io/ply.cc io/synthetic_bal.cc io/pose_graph.cc
+       io/pose_graph_information.cc io/pose_graph_writer.cc io/sphere_generator.cc
   DEPS rise::model
   PRIVATE_DEPS BZip2::BZip2)
 
+# Online runs that feed problems to the incremental solvers step by step.
+rise_add_library(online
+  SRCS online/feeds.cc
+  DEPS rise::io rise::solve)
+
 add_library(rise INTERFACE)
 add_library(rise::rise ALIAS rise)
-target_link_libraries(rise INTERFACE rise_core rise_model rise_linear rise_solve rise_io)
+target_link_libraries(rise INTERFACE rise_core rise_model rise_linear rise_solve rise_io rise_online)
 set_target_properties(rise PROPERTIES EXPORT_NAME rise)
 install(TARGETS rise EXPORT riseTargets)

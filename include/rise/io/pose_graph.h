@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "rise/core/status.h"
+#include "rise/io/atomic_file.h"
 #include "rise/model/problem.h"
 #include "rise/model/robust_kernel.h"
 
@@ -73,6 +74,30 @@ enum class InformationConvention {
 // file give a ParseError "path:line: expected ..., found ...".
 Result<PoseGraph> ReadPoseGraph(const std::filesystem::path& path,
                                 InformationConvention convention = InformationConvention::kAuto);
+
+// Writes `graph` as TORO / iSAM text that ReadPoseGraph reads back: when
+// write_vertices, "VERTEX3 id x y z roll pitch yaw" for every pose, then per
+// edge "EDGE3 i j x y z roll pitch yaw" and the 21 entries of an
+// upper-triangular square-root information in (x, y, z, roll, pitch, yaw)
+// order (iSAM's EDGE3 reading, so InformationConvention::kAuto reads it back).
+// Numbers are printed with 17 significant digits: reading back reproduces
+// poses, measurements and S up to the rounding of the roll-pitch-yaw and
+// Cholesky conversions (~1e-15 relative). Without vertices a reader chains
+// poses from odometry at the identity instead of using graph.poses.
+// Atomic: a temporary beside `path`, renamed into place (or staged in
+// `transaction` when given, published by its Commit).
+Status WritePoseGraphEdge3(const PoseGraph& graph,
+                           const std::filesystem::path& path,
+                           bool write_vertices = true,
+                           FileTransaction* transaction = nullptr);
+
+// Writes `graph` as g2o text: "VERTEX_SE3:QUAT id x y z qx qy qz qw" per pose,
+// then "EDGE_SE3:QUAT i j x y z qx qy qz qw" with the 21 entries of the upper
+// triangle of g2o's information (x, y, z, qx, qy, qz order; the inverse of the
+// reader's conversion), 17 significant digits. Atomic like WritePoseGraphEdge3.
+Status WritePoseGraphG2o(const PoseGraph& graph,
+                         const std::filesystem::path& path,
+                         FileTransaction* transaction = nullptr);
 
 // Variable and factor ids of a pose graph inside a Problem.
 struct PoseGraphIds {
