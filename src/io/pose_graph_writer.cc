@@ -49,17 +49,14 @@ Status CheckIds(const PoseGraph& graph) {
   for (int e = 0; e < graph.num_edges(); ++e) {
     const PoseGraph::Edge& edge = graph.edges[e];
     if (edge.i < 0 || edge.j < 0 || edge.i >= graph.num_poses() || edge.j >= graph.num_poses() || edge.i == edge.j) {
-      return Status::InvalidArgument("pose graph edge " + std::to_string(e) + ": " + std::to_string(edge.i) +
-                                     " -> " + std::to_string(edge.j) + " with " +
-                                     std::to_string(graph.num_poses()) + " poses");
+      return Status::InvalidArgument("pose graph edge " + std::to_string(e) + ": " + std::to_string(edge.i) + " -> " +
+                                     std::to_string(edge.j) + " with " + std::to_string(graph.num_poses()) + " poses");
     }
   }
   return Status::Ok();
 }
 
-Status Publish(const fs::path& path,
-               const std::function<Status(std::ostream&)>& write,
-               FileTransaction* transaction) {
+Status Publish(const fs::path& path, const std::function<Status(std::ostream&)>& write, FileTransaction* transaction) {
   if (transaction != nullptr) return transaction->Add(path, write);
   return WriteFileAtomically(path, write);
 }

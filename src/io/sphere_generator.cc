@@ -53,8 +53,7 @@ class Generator {
   // T_a^-1 T_b as (x, y, z, yaw, pitch, roll), each perturbed by its sigma.
   PoseGraph::Edge Measure(int a, int b, const std::vector<std::array<double, 6>>& truth) {
     const Vector6d relative = Se3Compose(Se3Inverse(ToVector(truth[a])), ToVector(truth[b]));
-    const Eigen::Vector3d rpy =
-        RotationMatrixToRollPitchYaw(AngleAxisToRotationMatrix(relative.head<3>()));
+    const Eigen::Vector3d rpy = RotationMatrixToRollPitchYaw(AngleAxisToRotationMatrix(relative.head<3>()));
     double v[6] = {relative[3], relative[4], relative[5], rpy[2], rpy[1], rpy[0]};
     if (options_.noise) {
       // Drawn in this order, one edge after another, as the original does.
@@ -86,9 +85,9 @@ Status SphereOptions::Validate() const {
   if (steps < 1) return bad("steps", steps, "must be >= 1");
   if (slices < 1) return bad("slices", slices, "must be >= 1");
   if (static_cast<long long>(steps) * slices > kMaxPoses) {
-    return Status::InvalidArgument("SphereOptions: steps * slices = " +
-                                   std::to_string(static_cast<long long>(steps) * slices) + ": must be <= " +
-                                   std::to_string(kMaxPoses));
+    return Status::InvalidArgument(
+        "SphereOptions: steps * slices = " + std::to_string(static_cast<long long>(steps) * slices) +
+        ": must be <= " + std::to_string(kMaxPoses));
   }
   if (!(radius > 0.0) || !std::isfinite(radius)) return bad("radius", radius, "must be finite and > 0");
   if (!(start_radius > 0.0) || !(start_radius < radius)) {

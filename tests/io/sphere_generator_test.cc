@@ -5,12 +5,11 @@
 // truth), and the EDGE3 / g2o writers round-trip through ReadPoseGraph.
 #include "rise/io/sphere_generator.h"
 
-#include <unistd.h>
-
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <unistd.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -46,7 +45,8 @@ class SphereGeneratorTest : public ::testing::Test {
  protected:
   void SetUp() override {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() / ("rise_sphere_generator_test_" + std::to_string(::getpid()) + "_" + info->name());
+    dir_ =
+        fs::temp_directory_path() / ("rise_sphere_generator_test_" + std::to_string(::getpid()) + "_" + info->name());
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
@@ -180,7 +180,8 @@ TEST_F(SphereGeneratorTest, WrittenAsEdge3AndG2oReadsBackTheSameGraph) {
       EXPECT_LT(PoseDistance(a.measurement, b.measurement), 1e-12) << path << " edge " << e;
       EXPECT_LT((a.sqrt_information - b.sqrt_information).cwiseAbs().maxCoeff(), 1e-12) << path << " edge " << e;
     }
-    EXPECT_NEAR(Chi2(*read, instance.ground_truth), Chi2(graph, instance.ground_truth),
+    EXPECT_NEAR(Chi2(*read, instance.ground_truth),
+                Chi2(graph, instance.ground_truth),
                 1e-9 * Chi2(graph, instance.ground_truth));
   }
   // Without vertices the reader chains odometry from the identity: the same
@@ -209,7 +210,7 @@ TEST_F(SphereGeneratorTest, WritersKeepAFullInformationMatrix) {
   for (const char* name : {"full.txt", "full.g2o"}) {
     const fs::path path = dir_ / name;
     const Status s = std::string(name).find("g2o") != std::string::npos ? WritePoseGraphG2o(graph, path)
-                                                                         : WritePoseGraphEdge3(graph, path);
+                                                                        : WritePoseGraphEdge3(graph, path);
     ASSERT_TRUE(s.ok()) << s.message();
     const Result<PoseGraph> read = ReadPoseGraph(path);
     ASSERT_TRUE(read.ok()) << read.status().message();

@@ -15,8 +15,8 @@ namespace rise {
 // way iSAM 1.6's generateSpheresICRA2012.cpp makes them (same geometry, edge
 // order, noise model and information), with rise's own random stream.
 struct SphereOptions {
-  int steps = 50;    // poses per turn around the sphere.
-  int slices = 50;   // turns; steps * slices poses in all.
+  int steps = 50;             // poses per turn around the sphere.
+  int slices = 50;            // turns; steps * slices poses in all.
   double radius = 50.0;       // sphere radius.
   double start_radius = 2.0;  // horizontal radius of the first turn.
   // Noise sigmas in iSAM's Pose3d vector order (x, y, z, yaw, pitch, roll):
