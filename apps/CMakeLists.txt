@@ -4,3 +4,8 @@ set_target_properties(rise_cli PROPERTIES OUTPUT_NAME rise)
 target_link_libraries(rise_cli PRIVATE rise::rise CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(rise_cli PRIVATE ${RISE_WARNINGS})
 install(TARGETS rise_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# rise spheres and rise posegraph (pose graphs, the paper's Sec. VI experiment).
+target_sources(rise_cli PRIVATE spheres.cc posegraph.cc pose_graph_solve.cc external_tool.cc)
+# --plot finds scripts/plot_spheres.py here when run from the build tree.
+target_compile_definitions(rise_cli PRIVATE RISE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+install(PROGRAMS ${PROJECT_SOURCE_DIR}/scripts/plot_spheres.py DESTINATION ${CMAKE_INSTALL_DATADIR}/rise)

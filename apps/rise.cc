@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// The rise command: subcommands bal, bench, generate-bal.
+// The rise command: subcommands bal, bench, generate-bal, spheres, posegraph.
 #include <cstdio>
 
 #include "commands.h"
@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
   rise::app::RegisterBal(&app, &exit_code);
   rise::app::RegisterBench(&app, &exit_code);
   rise::app::RegisterGenerateBal(&app, &exit_code);
+  rise::app::RegisterSpheres(&app, &exit_code);
+  rise::app::RegisterPoseGraph(&app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

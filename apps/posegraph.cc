@@ -1,0 +1,239 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// rise posegraph: solve a 3-D pose-graph file (EDGE3/VERTEX3 or g2o), batch or incremental.
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "rise/core/timer.h"
+#include "rise/io/atomic_file.h"
+#include "rise/io/pose_graph.h"
+
+#include "commands.h"
+#include "pose_graph_solve.h"
+#include "solver_choice.h"
+
+namespace rise::app {
+namespace {
+
+constexpr const char* kCmd = "posegraph";
+
+struct PoseGraphArgs {
+  std::string input;
+  std::string solver = "dogleg";
+  std::string loss = "none";
+  double loss_scale = 1.0;
+  std::string kernel_mode = "component";
+  std::string information = "auto";
+  std::string robustification = "irls";
+  std::string init = "predict";
+  int relinearize_every = 100;
+  int max_iterations = 100;
+  bool max_iterations_given = false;
+  bool paper_preset = false;
+  int threads = 1;
+  std::string report, output;
+  bool quiet = false;
+};
+
+std::string UpdateRow(const UpdateSummary& u) {
+  char buf[256];
+  std::snprintf(buf,
+                sizeof(buf),
+                "%6d  %13.6e  %-5s  %-5s  %10.3e  %10.3e  %-3s  %8.4fs%s%s",
+                u.update,
+                u.objective,
+                u.relinearized ? "yes" : "no",
+                StepKindName(u.step_kind),
+                u.radius,
+                u.rho,
+                u.accepted ? "yes" : "no",
+                u.time_s,
+                u.failed ? "  FAILED: " : "",
+                u.failed ? u.message.c_str() : "");
+  return buf;
+}
+
+int RunPoseGraph(const PoseGraphArgs& args) {
+  Result<LossType> loss = ParseLossType(args.loss);
+  if (!loss.ok()) {
+    PrintError(kCmd, "--loss: " + loss.status().message());
+    return 2;
+  }
+  PoseGraphSolveOptions o;
+  o.method = args.solver;
+  o.kernel = RobustKernel{
+      *loss, args.loss_scale, args.kernel_mode == "block" ? KernelMode::kPerBlock : KernelMode::kPerComponent};
+  if (Status s = o.kernel.Validate(); !s.ok()) {
+    PrintError(kCmd, "--loss-scale " + std::to_string(args.loss_scale) + ": must be finite and > 0");
+    return 2;
+  }
+  Result<Robustification> how = ParseRobustification(args.robustification);
+  if (!how.ok()) {
+    PrintError(kCmd, how.status().message());
+    return 2;
+  }
+  o.batch_robustification = *how;
+  o.paper_preset = args.paper_preset;
+  o.max_iterations = args.max_iterations_given ? args.max_iterations : (args.paper_preset ? -1 : args.max_iterations);
+  o.relinearize_every = args.relinearize_every;
+  o.init = args.init == "initial" ? IncrementalInit::kInitial : IncrementalInit::kPredict;
+  o.num_threads = args.threads;
+  const InformationConvention convention = args.information == "sqrt"   ? InformationConvention::kSquareRoot
+                                           : args.information == "info" ? InformationConvention::kInformation
+                                                                        : InformationConvention::kAuto;
+
+  const Timer timer;
+  Result<PoseGraph> graph = ReadPoseGraph(args.input, convention);
+  if (!graph.ok()) {
+    PrintError(kCmd, graph.status().message());
+    return 1;
+  }
+  const double read_time = timer.ElapsedSeconds();
+  const bool incremental = IsIncrementalMethod(args.solver);
+  if (!args.quiet) {
+    std::cout << "rise posegraph: " << args.input << ": " << graph->num_poses() << " poses, " << graph->num_edges()
+              << " edges (" << (graph->has_initial_poses ? "vertices given" : "poses chained from odometry")
+              << ", read in " << read_time << " s)\n"
+              << "solver " << args.solver << ", loss " << args.loss << " (scale " << args.loss_scale << ", per "
+              << args.kernel_mode << "), threads " << args.threads << ", pose 0 held constant";
+    if (incremental) {
+      std::cout << ", relinearize every " << args.relinearize_every << ", new poses " << args.init << "\n"
+                << "update  objective S      relin  kind   radius      rho         acc  time\n";
+    } else {
+      std::cout << ", " << (args.paper_preset ? "paper preset" : "BA-style defaults") << "\n"
+                << IterationTableHeader() << "\n";
+    }
+    std::cout << std::flush;
+    // One line per relinearization (and every failure) keeps 2500 updates readable.
+    o.update_callback = [](const UpdateSummary& u) {
+      if (u.relinearized || u.failed || u.update == 1) std::cout << UpdateRow(u) << std::endl;
+    };
+    o.batch_callback = [](const IterationRecord& r) {
+      std::cout << IterationTableRow(r) << std::endl;
+      return true;
+    };
+  }
+  Result<PoseGraphRun> run = SolvePoseGraph(*graph, o);
+  if (!run.ok()) {
+    PrintError(kCmd, run.status().message());
+    return 2;
+  }
+  if (!args.quiet) {
+    for (const std::string& w : run->summary.warnings) std::cout << "warning: " << w << "\n";
+    char buf[512];
+    std::snprintf(buf,
+                  sizeof(buf),
+                  "%s: %s; objective S %.6e -> %.6e (cost S/2 %.6e -> %.6e), %d %s, %.3f s; %s",
+                  args.solver.c_str(),
+                  run->termination.c_str(),
+                  run->initial_objective,
+                  run->objective,
+                  0.5 * run->initial_objective,
+                  0.5 * run->objective,
+                  run->iterations,
+                  incremental ? "updates" : "iterations",
+                  run->time_s,
+                  run->message.c_str());
+    std::cout << buf << std::endl;
+  }
+  if (run->failed) {
+    PrintError(kCmd, args.solver + " failed: " + run->message + " (no output written)");
+    return 1;
+  }
+
+  FileTransaction outputs;
+  Status s;
+  if (!args.output.empty()) {
+    PoseGraph solved = *graph;
+    solved.poses = run->estimate;
+    solved.has_initial_poses = true;
+    s = WritePoseGraphG2o(solved, args.output, &outputs);
+  }
+  if (s.ok() && !args.report.empty()) {
+    nlohmann::json j = SummaryToJson(run->summary);
+    j["input"] = args.input;
+    j["solver"] = args.solver;
+    j["loss"] = args.loss;
+    j["loss_scale"] = args.loss_scale;
+    j["kernel_mode"] = args.kernel_mode;
+    j["information"] = args.information;
+    j["num_poses"] = graph->num_poses();
+    j["num_edges"] = graph->num_edges();
+    j["initial_objective"] = run->initial_objective;
+    j["objective"] = run->objective;
+    j["cost"] = 0.5 * run->objective;
+    j["time_s"] = run->time_s;
+    j["read_time_s"] = read_time;
+    if (incremental) {
+      j["relinearize_every"] = args.relinearize_every;
+      j["incremental_init"] = args.init;
+      j["updates"] = run->iterations;
+    } else {
+      j["paper_preset"] = args.paper_preset;
+      j["robustification"] = args.robustification;
+    }
+    const std::string text = j.dump(2) + "\n";
+    s = outputs.Add(args.report, [&](std::ostream& os) {
+      os << text;
+      return Status::Ok();
+    });
+  }
+  if (s.ok()) s = outputs.Commit();
+  if (!s.ok()) {
+    PrintError(kCmd, s.message() + " (no output written)");
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterPoseGraph(CLI::App* app, int* exit_code) {
+  auto args = std::make_shared<PoseGraphArgs>();
+  args->threads = DefaultThreads();
+  CLI::App* cmd = app->add_subcommand("posegraph", "Solve a 3-D pose graph (EDGE3/VERTEX3 or g2o SE3:QUAT)");
+  cmd->add_option("FILE", args->input, "pose-graph file")->required();
+  cmd->add_option("--solver", args->solver, "dogleg | gn | lm (batch) or rise | isam (one pose per update)")
+      ->check(CLI::IsMember({"dogleg", "gn", "lm", "rise", "isam"}))
+      ->capture_default_str();
+  cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")
+      ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))
+      ->capture_default_str();
+  cmd->add_option("--loss-scale", args->loss_scale, "kernel scale b (whitened units)")->capture_default_str();
+  cmd->add_option("--kernel-mode", args->kernel_mode, "component (each whitened scalar) | block (each edge)")
+      ->check(CLI::IsMember({"component", "block"}))
+      ->capture_default_str();
+  cmd->add_option("--information", args->information, "auto | sqrt | info: how the 21 matrix entries are read")
+      ->check(CLI::IsMember({"auto", "sqrt", "info"}))
+      ->capture_default_str();
+  cmd->add_option("--relinearize-every", args->relinearize_every, "incremental relinearization period")
+      ->check(CLI::Range(1, 1000000000))
+      ->capture_default_str();
+  CLI::Option* max_it = cmd->add_option("--max-iterations", args->max_iterations, "batch k_max")
+                            ->check(CLI::NonNegativeNumber)
+                            ->capture_default_str();
+  cmd->add_flag(
+      "--paper-preset",
+      args->paper_preset,
+      "batch: the paper's settings (Delta_0 = 1, eps = 0.01 with eps2 absolute, k_max = 500, lambda_0 = 1e-6, "
+      "no Jacobian scaling)");
+  cmd->add_option("--robustification", args->robustification, "batch: sqrt-cost | irls")
+      ->check(CLI::IsMember({"sqrt-cost", "irls"}))
+      ->capture_default_str();
+  cmd->add_option("--incremental-init", args->init, "new poses: predict (from the current estimate) | initial")
+      ->check(CLI::IsMember({"predict", "initial"}))
+      ->capture_default_str();
+  cmd->add_option("--threads", args->threads, "threads (results are deterministic per count)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
+  cmd->add_option("--report", args->report, "write a JSON report");
+  cmd->add_option("--output", args->output, "write the solved graph as g2o (VERTEX_SE3:QUAT + EDGE_SE3:QUAT)");
+  cmd->add_flag("--quiet", args->quiet, "only errors");
+  cmd->callback([args, exit_code, max_it] {
+    args->max_iterations_given = max_it->count() > 0;
+    *exit_code = RunPoseGraph(*args);
+  });
+}
+
+}  // namespace rise::app
