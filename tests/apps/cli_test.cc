@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "rise/io/bal.h"
+#include "testing/datasets.h"
 
 #ifndef RISE_CLI_PATH
 #error "RISE_CLI_PATH must name the built rise binary"
@@ -477,6 +478,254 @@ TEST_F(CliTest, BenchBalPrintsMarkdownTable) {
   EXPECT_TRUE(Contains(table[3], "| 1.00 |")) << table[3];
   const auto columns = [](const std::string& row) { return std::count(row.begin(), row.end(), '|'); };
   for (const std::string& row : table) EXPECT_EQ(columns(row), columns(table[0])) << row;
+}
+
+
+// ---------------------------------------------------------------- spheres
+
+// `rise spheres` on tiny instances (10 poses per turn, 10 turns), 2 unless
+// `extra` says --instances.
+std::vector<std::string> SmallSpheres(std::vector<std::string> extra) {
+  std::vector<std::string> args = {"spheres", "--steps", "10", "--slices", "10", "--threads", "1"};
+  if (std::find(extra.begin(), extra.end(), "--instances") == extra.end()) args.insert(args.end(), {"--instances", "2"});
+  args.insert(args.end(), extra.begin(), extra.end());
+  return args;
+}
+
+TEST_F(CliTest, SpheresWritesReportCsvAndMarkdownWithTheTables) {
+  const fs::path report = dir_ / "spheres.json";
+  const fs::path csv = dir_ / "spheres.csv";
+  const fs::path markdown = dir_ / "spheres.md";
+  const CliResult r =
+      Run(SmallSpheres({"--report", report.string(), "--csv", csv.string(), "--markdown", markdown.string()}));
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_TRUE(Contains(r.out, "Table I: batch methods")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "Table II: incremental methods")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "| Powell's Dog-Leg | mean |")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "586 of 1000 (58.6%)")) << "the paper's iSAM failures beside ours:\n" << r.out;
+  EXPECT_EQ(ReadFile(markdown), r.out);
+  // One progress line per instance on stderr (after the settings line).
+  const std::vector<std::string> err = Lines(r.err);
+  ASSERT_EQ(err.size(), 3u) << r.err;
+  EXPECT_TRUE(StartsWith(err[1], "[1/2] seed 1:")) << err[1];
+  EXPECT_TRUE(StartsWith(err[2], "[2/2] seed 2:")) << err[2];
+
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
+  EXPECT_EQ(j.at("instances"), 2);
+  EXPECT_EQ(j.at("seed"), 1);
+  EXPECT_EQ(j.at("settings").at("num_poses"), 100);
+  EXPECT_EQ(j.at("settings").at("num_edges"), 99 + 90);
+  EXPECT_EQ(j.at("settings").at("loss_scale"), 0.5);
+  const nlohmann::json& methods = j.at("methods");
+  EXPECT_EQ(methods.size(), 5u);
+  for (const char* key : {"dogleg", "gn", "lm", "rise", "isam"}) {
+    SCOPED_TRACE(key);
+    ASSERT_TRUE(methods.contains(key));
+    const nlohmann::json& m = methods.at(key);
+    for (const char* field : {"objective", "time_s", "iterations"}) {
+      for (const char* stat : {"mean", "median", "std"}) {
+        ASSERT_TRUE(m.at(field).contains(stat)) << field << "." << stat;
+      }
+    }
+    ASSERT_TRUE(m.at("interrupts").is_number_integer());
+    ASSERT_TRUE(m.at("failures").is_number_integer());
+    EXPECT_GE(m.at("failures").get<int>(), 0);
+    EXPECT_LE(m.at("failures").get<int>() + m.at("interrupts").get<int>(), 2);
+    ASSERT_EQ(m.at("per_instance").size(), 2u);
+    int failures = 0;
+    for (const nlohmann::json& row : m.at("per_instance")) {
+      EXPECT_TRUE(row.at("failed").is_boolean());
+      EXPECT_TRUE(row.at("interrupted").is_boolean());
+      failures += row.at("failed").get<bool>();
+    }
+    EXPECT_EQ(failures, m.at("failures").get<int>());
+    if (failures == 0) {
+      EXPECT_GT(m.at("objective").at("mean").get<double>(), 0.0);
+      EXPECT_GT(m.at("objective").at("median").get<double>(), 0.0);
+    }
+    // Incremental runs count one iteration per pose.
+    if (std::string(key) == "rise") {
+      EXPECT_EQ(m.at("per_instance")[0].at("iterations"), 100);
+    }
+  }
+  // The batch methods agree on this easy problem (the optimum is unique).
+  const double dogleg = methods.at("dogleg").at("objective").at("median");
+  EXPECT_NEAR(methods.at("lm").at("objective").at("median").get<double>(), dogleg, 1e-3 * dogleg);
+
+  // CSV: a header, then one row per (instance, method).
+  const std::vector<std::string> rows = Lines(ReadFile(csv));
+  ASSERT_EQ(rows.size(), 1u + 2u * 5u) << ReadFile(csv);
+  EXPECT_TRUE(StartsWith(rows[0], "instance,seed,method,objective,")) << rows[0];
+  EXPECT_TRUE(StartsWith(rows[1], "0,1,dogleg,")) << rows[1];
+  EXPECT_TRUE(StartsWith(rows[10], "1,2,isam,")) << rows[10];
+}
+
+TEST_F(CliTest, SpheresIsDeterministicPerSeed) {
+  const fs::path a = dir_ / "a.csv";
+  const fs::path b = dir_ / "b.csv";
+  ASSERT_EQ(Run(SmallSpheres({"--methods", "dogleg,rise", "--seed", "5", "--csv", a.string()})).exit_code, 0);
+  ASSERT_EQ(Run(SmallSpheres({"--methods", "dogleg,rise", "--seed", "5", "--csv", b.string()})).exit_code, 0);
+  // Equal but for the time_s column (the 7th).
+  const auto without_time = [](const std::string& text) {
+    std::vector<std::string> out;
+    for (const std::string& line : Lines(text)) {
+      std::vector<std::string> fields;
+      std::istringstream in(line);
+      for (std::string f; std::getline(in, f, ',');) fields.push_back(f);
+      if (fields.size() > 6) fields.erase(fields.begin() + 6);
+      std::string joined;
+      for (const std::string& f : fields) joined += f + ",";
+      out.push_back(joined);
+    }
+    return out;
+  };
+  const std::vector<std::string> rows = without_time(ReadFile(a));
+  EXPECT_EQ(rows.size(), 1u + 2u * 2u);
+  EXPECT_EQ(rows, without_time(ReadFile(b)));
+}
+
+TEST_F(CliTest, SpheresUsageErrorsExitTwoAndWriteNothing) {
+  const fs::path report = dir_ / "r.json";
+  const std::vector<std::vector<std::string>> cases = {
+      {"--methods", "dogleg,newton"}, {"--methods", "dogleg,dogleg"}, {"--steps", "0"},
+      {"--instances", "0"},           {"--loss-scale", "-1"},         {"--loss", "l2"},
+      {"--robustification", "both"},  {"--plot", (dir_ / "x.pdf").string()}, {"--threads", "0"},
+  };
+  for (const std::vector<std::string>& extra : cases) {
+    std::string shown;
+    for (const std::string& a : extra) shown += " " + a;
+    SCOPED_TRACE("rise spheres" + shown);
+    std::vector<std::string> args = SmallSpheres(extra);
+    args.insert(args.end(), {"--report", report.string()});
+    const CliResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << Describe(r);
+    EXPECT_NE(r.err, "");
+    EXPECT_FALSE(fs::exists(report));
+  }
+}
+
+// A report that cannot be written: exit 1, and the CSV that could have been
+// is not published either (all outputs or none).
+TEST_F(CliTest, SpheresWritesNothingWhenAnOutputFails) {
+  const fs::path csv = dir_ / "ok.csv";
+  const CliResult r = Run(SmallSpheres({"--instances", "1", "--methods", "dogleg", "--csv", csv.string(), "--report",
+                                        (dir_ / "no_such_dir" / "r.json").string()}));
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_TRUE(Contains(r.err, "rise spheres: error: ")) << r.err;
+  EXPECT_FALSE(fs::exists(csv));
+  EXPECT_EQ(ListDir(dir_).size(), 0u) << "no temporaries left behind";
+}
+
+// --plot needs python3 with matplotlib: either a plot is written, or the
+// command says what is missing, exits 1 and writes nothing.
+TEST_F(CliTest, SpheresPlotIsWrittenOrClearlyRefused) {
+  const fs::path plot = dir_ / "spheres.svg";
+  const fs::path csv = dir_ / "spheres.csv";
+  const CliResult r =
+      Run(SmallSpheres({"--instances", "1", "--methods", "dogleg,rise", "--plot", plot.string(), "--csv", csv.string()}));
+  if (r.exit_code == 0) {
+    EXPECT_TRUE(Contains(ReadFile(plot), "<svg")) << plot;
+    EXPECT_TRUE(fs::exists(csv));
+  } else {
+    EXPECT_EQ(r.exit_code, 1) << Describe(r);
+    EXPECT_TRUE(Contains(r.err, "matplotlib") || Contains(r.err, "plot_spheres.py")) << r.err;
+    EXPECT_FALSE(fs::exists(plot));
+    EXPECT_FALSE(fs::exists(csv));
+  }
+}
+
+// -------------------------------------------------------------- posegraph
+
+TEST_F(CliTest, PoseGraphSolvesAGeneratedFileBatchAndIncremental) {
+  const fs::path instances = dir_ / "instances";
+  const CliResult g = Run({"spheres", "--instances", "1", "--steps", "8", "--slices", "6", "--methods", "dogleg",
+                           "--write-instances", instances.string()});
+  ASSERT_EQ(g.exit_code, 0) << Describe(g);
+  const fs::path input = instances / "sphere_seed1.txt";
+  ASSERT_TRUE(fs::exists(input));
+  ASSERT_TRUE(fs::exists(instances / "sphere_seed1_groundtruth.txt"));
+  for (const char* solver : {"dogleg", "gn", "lm", "rise", "isam"}) {
+    SCOPED_TRACE(solver);
+    const fs::path out = dir_ / (std::string(solver) + ".g2o");
+    const fs::path report = dir_ / (std::string(solver) + ".json");
+    const CliResult r = Run({"posegraph", input.string(), "--solver", solver, "--threads", "1", "--output",
+                             out.string(), "--report", report.string()});
+    ASSERT_EQ(r.exit_code, 0) << Describe(r);
+    EXPECT_TRUE(Contains(r.out, "48 poses, 87 edges")) << r.out;
+    EXPECT_TRUE(Contains(r.out, std::string(solver) + ": ")) << r.out;
+    const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
+    EXPECT_EQ(j.at("num_poses"), 48);
+    EXPECT_EQ(j.at("solver"), solver);
+    EXPECT_LT(j.at("objective").get<double>(), j.at("initial_objective").get<double>());
+    EXPECT_DOUBLE_EQ(j.at("cost").get<double>(), 0.5 * j.at("objective").get<double>());
+    // The output is a g2o graph with the same edges: solving it again with
+    // dog-leg starts (and stays) at the optimum the batch methods found.
+    const std::string text = ReadFile(out);
+    EXPECT_TRUE(StartsWith(text, "VERTEX_SE3:QUAT 0 ")) << text.substr(0, 80);
+    EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 48 + 87);
+  }
+  const nlohmann::json dogleg = nlohmann::json::parse(ReadFile(dir_ / "dogleg.json"));
+  const fs::path again = dir_ / "again.json";
+  ASSERT_EQ(Run({"posegraph", (dir_ / "dogleg.g2o").string(), "--quiet", "--report", again.string()}).exit_code, 0);
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(again));
+  EXPECT_NEAR(j.at("initial_objective").get<double>(), dogleg.at("objective").get<double>(),
+              1e-6 * dogleg.at("objective").get<double>());
+}
+
+TEST_F(CliTest, PoseGraphRejectsATruncatedFileNamingTheLine) {
+  const fs::path instances = dir_ / "instances";
+  ASSERT_EQ(Run({"spheres", "--instances", "1", "--steps", "5", "--slices", "4", "--methods", "dogleg",
+                 "--write-instances", instances.string()})
+                .exit_code,
+            0);
+  std::string text = ReadFile(instances / "sphere_seed1.txt");
+  // Cut the file in the middle of its 30th line (an EDGE3 line).
+  size_t pos = 0;
+  for (int line = 1; line < 30; ++line) pos = text.find('\n', pos) + 1;
+  const fs::path truncated = dir_ / "truncated.txt";
+  WriteFile(truncated, text.substr(0, pos + 40));
+  const fs::path out = dir_ / "out.g2o";
+  const fs::path report = dir_ / "out.json";
+  for (const char* solver : {"dogleg", "rise"}) {
+    const CliResult r =
+        Run({"posegraph", truncated.string(), "--solver", solver, "--output", out.string(), "--report", report.string()});
+    EXPECT_EQ(r.exit_code, 1) << Describe(r);
+    EXPECT_EQ(Lines(r.err).size(), 1u) << r.err;
+    EXPECT_TRUE(StartsWith(r.err, "rise posegraph: error: " + truncated.string() + ":30: ")) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+    EXPECT_FALSE(fs::exists(report));
+  }
+}
+
+TEST_F(CliTest, PoseGraphUsageErrorsExitTwo) {
+  const fs::path missing = dir_ / "missing.txt";
+  const std::vector<std::vector<std::string>> cases = {
+      {"posegraph", missing.string(), "--solver", "newton"},
+      {"posegraph", missing.string(), "--loss", "pseudo-huber", "--loss-scale", "0"},
+      {"posegraph", missing.string(), "--information", "both"},
+      {"posegraph"},
+  };
+  for (const std::vector<std::string>& args : cases) {
+    const CliResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 2) << Describe(r);
+    EXPECT_NE(r.err, "");
+  }
+  const CliResult r = Run({"posegraph", missing.string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_TRUE(StartsWith(r.err, "rise posegraph: error: " + missing.string())) << r.err;
+}
+
+// sphere2500.txt without a kernel: the published optimum is 0.5 chi2 = 7404.08
+// (g2o / GTSAM error conventions); rise's first-order EDGE3 information reading
+// lands 0.65 (1e-4 relative) below it, at 7403.43.
+TEST_F(CliTest, PoseGraphSphere2500DogLegReachesTheKnownCost) {
+  RISE_REQUIRE_DATASET(path, "posegraph/sphere2500.txt");
+  const fs::path report = dir_ / "sphere2500.json";
+  const CliResult r = Run({"posegraph", path.string(), "--quiet", "--threads", "1", "--report", report.string()});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
+  EXPECT_EQ(j.at("termination"), "converged");
+  EXPECT_NEAR(j.at("cost").get<double>(), 7404.08, 1.0);
 }
 
 }  // namespace
