@@ -13,6 +13,7 @@ void SquareRootFactor::Grow(int count) {
   RISE_CHECK(count >= 0);
   const int n = size();
   rows_.resize(n + count);
+  column_sq_.resize(n + count, 0.0);
   d_.conservativeResize(n + count);
   d_.tail(count).setZero();
 }
@@ -21,13 +22,18 @@ void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<doubl
   RISE_CHECK(L.rows() == L.cols() && L.rows() == d.size());
   const int n = static_cast<int>(L.cols());
   rows_.assign(n, SparseRow());
+  column_sq_.assign(n, 0.0);
   // Column j of L is row j of R = L^T; CSC columns have increasing row indices.
   for (int j = 0; j < n; ++j) {
     SparseRow& row = rows_[j];
+    const size_t count = static_cast<size_t>(L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j]);
+    row.cols.reserve(count);
+    row.values.reserve(count);
     for (Eigen::SparseMatrix<double>::InnerIterator it(L, j); it; ++it) {
       RISE_CHECK(it.row() >= j);
       row.cols.push_back(static_cast<int>(it.row()));
       row.values.push_back(it.value());
+      column_sq_[it.row()] += it.value() * it.value();
     }
   }
   d_ = d;
@@ -45,6 +51,7 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
     if (w.values[k] != 0.0) {
       cur.cols.push_back(w.cols[k]);
       cur.values.push_back(w.values[k]);
+      column_sq_[w.cols[k]] += w.values[k] * w.values[k];
     }
   }
   double e = rhs;
@@ -151,16 +158,11 @@ Eigen::VectorXd SquareRootFactor::TransposeMultiply(const Eigen::VectorXd& v) co
 }
 
 double SquareRootFactor::DiagonalRatio() const {
-  if (rows_.empty()) return 1.0;
-  std::vector<double> column_sq(rows_.size(), 0.0);
-  for (const SparseRow& row : rows_) {
-    for (size_t k = 0; k < row.cols.size(); ++k) column_sq[row.cols[k]] += row.values[k] * row.values[k];
-  }
   double ratio = 1.0;
   for (int i = 0; i < size(); ++i) {
     const SparseRow& row = rows_[i];
-    if (row.cols.empty() || row.cols[0] != i || !(column_sq[i] > 0.0) || !std::isfinite(column_sq[i])) return 0.0;
-    ratio = std::min(ratio, std::abs(row.values[0]) / std::sqrt(column_sq[i]));
+    if (row.cols.empty() || row.cols[0] != i || !(column_sq_[i] > 0.0) || !std::isfinite(column_sq_[i])) return 0.0;
+    ratio = std::min(ratio, std::abs(row.values[0]) / std::sqrt(column_sq_[i]));
   }
   return ratio;
 }

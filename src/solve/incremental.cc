@@ -46,6 +46,8 @@ Status IncrementalOptions::Validate() const {
   } else if (!(damping_start > 0.0) || !(damping_max >= damping_start)) {
     os << "IncrementalOptions: need 0 < damping_start (" << damping_start << ") <= damping_max (" << damping_max
        << ")";
+  } else if (!(regularization >= 0.0 && regularization < 1.0)) {
+    os << "IncrementalOptions::regularization = " << regularization << ": must be in [0, 1)";
   } else if (num_threads < 1) {
     os << "IncrementalOptions::num_threads = " << num_threads << ": must be >= 1";
   } else {
@@ -277,6 +279,9 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
     Eigen::SparseMatrix<double> A(n, n);
     A.setFromTriplets(triplets.begin(), triplets.end());
     A.makeCompressed();
+    if (options_.regularization > 0.0) {
+      for (int i = 0; i < n; ++i) A.coeffRef(i, i) *= 1.0 + options_.regularization;
+    }
     u.linearize_time_s = t_lin.ElapsedSeconds();
 
     Timer t_factor;
@@ -346,6 +351,21 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
         rhs.push_back(-r[row]);
       }
     }
+    if (options_.regularization > 0.0 && added_cols > 0) {
+      std::vector<double> column_sq(added_cols, 0.0);
+      const int first_new_col = n - added_cols;
+      for (const SparseRow& w : rows) {
+        for (size_t k = 0; k < w.cols.size(); ++k) {
+          if (w.cols[k] >= first_new_col) column_sq[w.cols[k] - first_new_col] += w.values[k] * w.values[k];
+        }
+      }
+      for (int i = 0; i < added_cols; ++i) {
+        if (column_sq[i] > 0.0) {
+          rows.push_back(SparseRow{{first_new_col + i}, {std::sqrt(options_.regularization * column_sq[i])}});
+          rhs.push_back(0.0);
+        }
+      }
+    }
     u.linearize_time_s = t_lin.ElapsedSeconds();
     Timer t_factor;
     for (size_t i = 0; i < rows.size(); ++i) u.rows_touched += st.R.AddRow(rows[i], rhs[i]);
@@ -355,10 +375,20 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
 
   // 4. The step: h_gn from R h = d; alpha = |g|^2 / |R g|^2 (eq. 30); dog-leg.
   Timer t_solve;
-  Eigen::VectorXd h_gn = st.R.Solve();
+  // The two passes over R are independent: with two threads R g (RISE only)
+  // runs beside the back-substitution.
+  Eigen::VectorXd h_gn, Rg;
+  ParallelFor(rise ? 2 : 1, threads, [&](int begin, int end, int) {
+    for (int task = begin; task < end; ++task) {
+      if (task == 0) h_gn = st.R.Solve();
+      else Rg = st.R.Multiply(st.g);
+    }
+  });
   const double ratio = st.R.DiagonalRatio();
   const bool singular = !(ratio > options_.singular_tolerance) || !AllFinite(h_gn);
   Eigen::VectorXd h;
+  // h = a h_sd + b h_gn, so R h = -a alpha R g + b d needs no third pass.
+  double a = 0.0, b = 1.0, alpha = 0.0;
   if (!rise) {
     if (singular) {
       const int zero = st.R.FirstZeroDiagonal();
@@ -369,25 +399,34 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
     h = h_gn;
     u.step_kind = StepKind::kGaussNewton;
   } else {
-    const Eigen::VectorXd Rg = st.R.Multiply(st.g);
-    const double alpha = SteepestDescentScale(st.g.squaredNorm(), Rg.squaredNorm());
+    alpha = SteepestDescentScale(st.g.squaredNorm(), Rg.squaredNorm());
     const Eigen::VectorXd h_sd = -alpha * st.g;
+    const double sd_norm = h_sd.norm();
     if (singular) {
       // No Gauss-Newton step: fall back to the Cauchy point along -g.
-      const double norm = h_sd.norm();
-      h = norm > st.radius ? Eigen::VectorXd((st.radius / norm) * h_sd) : h_sd;
+      a = sd_norm > st.radius ? st.radius / sd_norm : 1.0;
+      b = 0.0;
+      h = a * h_sd;
       u.step_kind = StepKind::kSteepestDescent;
       u.message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
       summary_.warnings.push_back("update " + std::to_string(u.update) + ": " + u.message);
     } else {
       DogLegStep step = ComputeDogLegStep(h_gn, h_sd, st.radius);
-      h = std::move(step.h);
       u.step_kind = step.kind;
+      if (step.kind == StepKind::kSteepestDescent) {
+        a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
+        b = 0.0;
+      } else if (step.kind == StepKind::kBlend) {
+        a = 1.0 - step.beta;
+        b = step.beta;
+      }
+      h = std::move(step.h);
     }
   }
   u.step_norm = h.norm();
   // Exact model reduction L(0) - L(h) = |d|^2 - |d - R h|^2 = 2 d.Rh - |Rh|^2.
-  const Eigen::VectorXd Rh = st.R.Multiply(h);
+  Eigen::VectorXd Rh = b * st.R.d();
+  if (a != 0.0) Rh -= (a * alpha) * Rg;
   const double predicted = 2.0 * st.R.d().dot(Rh) - Rh.squaredNorm();
   std::vector<double> proposed = st.x_lin;
   for (int v = 0; v < n_vars; ++v) {

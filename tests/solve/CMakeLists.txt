@@ -5,3 +5,4 @@ rise_add_test(NAME solve/degeneracy_test SRCS degeneracy_test.cc DEPS rise::rise
 # Accuracy regression on the staged BAL problems (expected values in bal_expected.json).
 rise_add_test(NAME solve/bal_regression_test SRCS bal_regression_test.cc
               DEPS rise::rise nlohmann_json::nlohmann_json)
+rise_add_test(NAME solve/incremental_test SRCS incremental_test.cc DEPS rise::rise)

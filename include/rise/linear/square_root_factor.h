@@ -49,7 +49,6 @@ class SquareRootFactor {
   int FirstZeroDiagonal() const;  // -1 when every diagonal is nonzero.
 
   const Eigen::VectorXd& d() const { return d_; }
-  const SparseRow& row(int i) const { return rows_[i]; }
   // Squared norm of the part of the right-hand sides R cannot explain (|e|^2),
   // accumulated by AddRow since the last Assign.
   double residual_squared() const { return residual_squared_; }
@@ -59,6 +58,9 @@ class SquareRootFactor {
  private:
   std::vector<SparseRow> rows_;  // row i starts at column i when nonempty.
   Eigen::VectorXd d_;
+  // |R e_i|^2 per column, kept up to date without a pass over R: rotations
+  // preserve column norms, so each AddRow just adds its squares.
+  std::vector<double> column_sq_;
   double residual_squared_ = 0.0;
   SparseRow scratch_row_, scratch_w_, scratch_next_;  // reused by AddRow: no allocation per rotation.
 };

@@ -37,6 +37,12 @@ struct IncrementalOptions {
   // How kernels enter the linear model. kSqrtCost: the residual is sqrt(C)
   // with its exact Jacobian (|d|^2 is the objective itself, as in iSAM).
   Robustification robustification = Robustification::kSqrtCost;
+  // Levenberg-style regularization, the incremental analogue of the batch
+  // solvers' mu diag(J^T J): each column gets a prior row sqrt(mu J_i.J_i) e_i
+  // (J_i from the rows it entered with; from all rows at a relinearization).
+  // 0 = none (the paper; pose graphs with a fixed first pose). BA needs it:
+  // its 7-DoF gauge and two-view depths are otherwise singular.
+  double regularization = 0.0;
   // R counts as singular when min |R_ii| <= tolerance * max |R_ii|.
   double singular_tolerance = 1e-12;
   // On a failed factorization at a relinearization RISE retries with

@@ -1,0 +1,57 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_ONLINE_FEEDS_H_
+#define RISE_ONLINE_FEEDS_H_
+
+#include <functional>
+#include <vector>
+
+#include "rise/io/bal.h"
+#include "rise/io/pose_graph.h"
+#include "rise/solve/incremental.h"
+
+namespace rise {
+
+// One time step of an online run: what arrived and what the update did.
+struct FeedStep {
+  int step = 0;             // 1-based.
+  int item = -1;            // pose id, or BAL camera index (-1: the final relinearization).
+  int new_variables = 0;
+  int new_factors = 0;
+  UpdateSummary update;
+};
+using FeedCallback = std::function<void(const FeedStep&)>;
+
+struct OnlineRunOptions {
+  IncrementalOptions incremental;
+  RobustKernel kernel;
+  // After the last item, one more update that relinearizes everything.
+  bool final_relinearization = false;
+  FeedCallback progress;  // called after every step.
+};
+
+struct OnlineRun {
+  std::vector<FeedStep> steps;
+  Summary summary;       // the IncrementalSolver's, over all steps.
+  bool failed = false;   // iSAM's early termination (summary.message says why).
+  double objective = 0.0;  // S at the final estimate (sum of C, no 1/2).
+};
+
+// Feeds a pose graph one pose per update in id order, with the edges whose
+// larger endpoint is that pose; pose 0 is held constant (the gauge). A new
+// pose starts at the current estimate of its predecessor composed with the
+// odometry edge (k-1, k) (either direction); without one, at graph.poses[k].
+// `poses_out` (optional) receives the estimate, in the PoseGraph convention.
+OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& options,
+                               std::vector<std::array<double, 6>>* poses_out = nullptr);
+
+// Feeds BA camera by camera: first the pair of cameras sharing the most
+// points, then always the camera seeing most already-added points (ties: the
+// lower index). A point enters with all its observations so far once two
+// added cameras see it; later observations arrive with their camera. Cameras
+// that never see an added point are appended last. `estimate` (optional)
+// receives the cameras and points (points never added keep their input values).
+OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options, BalProblem* estimate = nullptr);
+
+}  // namespace rise
+
+#endif  // RISE_ONLINE_FEEDS_H_

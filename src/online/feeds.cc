@@ -1,0 +1,186 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/online/feeds.h"
+
+#include <algorithm>
+#include <map>
+#include <utility>
+
+#include "rise/core/check.h"
+#include "rise/core/se3.h"
+#include "rise/model/bal_reprojection_factor.h"
+#include "rise/model/se3_factors.h"
+
+namespace rise {
+namespace {
+
+FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions& options, OnlineRun* run,
+                    bool relinearize) {
+  FeedStep step;
+  step.step = static_cast<int>(run->steps.size()) + 1;
+  step.item = item;
+  step.new_variables = solver->problem().num_variables();
+  step.new_factors = solver->problem().num_factors();
+  step.update = relinearize ? solver->Relinearize() : solver->Update();
+  step.new_variables = step.update.new_variables;
+  step.new_factors = step.update.new_factors;
+  run->steps.push_back(step);
+  if (options.progress) options.progress(step);
+  return step;
+}
+
+void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run) {
+  if (options.final_relinearization && !solver->failed()) RecordStep(solver, -1, options, run, true);
+  run->summary = solver->summary();
+  run->failed = solver->failed();
+  run->objective = solver->objective();
+}
+
+}  // namespace
+
+OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& options,
+                               std::vector<std::array<double, 6>>* poses_out) {
+  OnlineRun run;
+  IncrementalSolver solver(options.incremental);
+  const int n = graph.num_poses();
+  std::vector<std::vector<int>> edges_ending_at(n);
+  for (int e = 0; e < graph.num_edges(); ++e) {
+    const PoseGraph::Edge& edge = graph.edges[e];
+    RISE_CHECK(edge.i >= 0 && edge.i < n && edge.j >= 0 && edge.j < n && edge.i != edge.j);
+    edges_ending_at[std::max(edge.i, edge.j)].push_back(e);
+  }
+  std::vector<int> ids(n, -1);
+  for (int k = 0; k < n; ++k) {
+    Vector6d init = Eigen::Map<const Vector6d>(graph.poses[k].data());
+    if (k > 0) {
+      const Vector6d previous = Eigen::Map<const Vector6d>(solver.problem().values(ids[k - 1]));
+      for (int e : edges_ending_at[k]) {
+        const PoseGraph::Edge& edge = graph.edges[e];
+        const Vector6d z = Eigen::Map<const Vector6d>(edge.measurement.data());
+        if (edge.i == k - 1 && edge.j == k) {
+          init = Se3Compose(previous, z);
+          break;
+        }
+        if (edge.i == k && edge.j == k - 1) {
+          init = Se3Compose(previous, Se3Inverse(z));
+          break;
+        }
+      }
+    }
+    ids[k] = solver.AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
+    if (k == 0) solver.SetConstant(ids[0], true);
+    for (int e : edges_ending_at[k]) {
+      const PoseGraph::Edge& edge = graph.edges[e];
+      solver.AddFactor(std::make_unique<Se3BetweenFactor>(ids[edge.i], ids[edge.j],
+                                                          Eigen::Map<const Vector6d>(edge.measurement.data()),
+                                                          edge.sqrt_information),
+                       options.kernel);
+    }
+    if (RecordStep(&solver, k, options, &run, false).update.failed) break;
+  }
+  Finish(&solver, options, &run);
+  if (poses_out != nullptr) {
+    *poses_out = graph.poses;
+    for (int k = 0; k < n; ++k) {
+      if (ids[k] < 0) continue;
+      std::copy(solver.problem().values(ids[k]), solver.problem().values(ids[k]) + 6, (*poses_out)[k].begin());
+    }
+  }
+  return run;
+}
+
+OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options, BalProblem* estimate) {
+  OnlineRun run;
+  IncrementalSolver solver(options.incremental);
+  const int num_cameras = bal.num_cameras(), num_points = bal.num_points();
+  std::vector<std::vector<int>> obs_of_camera(num_cameras), obs_of_point(num_points);
+  for (int o = 0; o < bal.num_observations(); ++o) {
+    const BalObservation& ob = bal.observations[o];
+    RISE_CHECK(ob.camera >= 0 && ob.camera < num_cameras && ob.point >= 0 && ob.point < num_points);
+    obs_of_camera[ob.camera].push_back(o);
+    obs_of_point[ob.point].push_back(o);
+  }
+  std::vector<int> camera_id(num_cameras, -1), point_id(num_points, -1);
+  std::vector<char> camera_added(num_cameras, 0), camera_done(num_cameras, 0);
+  std::vector<int> seen_by(num_points, 0);       // added cameras that observe the point.
+  std::vector<int> added_points_seen(num_cameras, 0), half_points_seen(num_cameras, 0);
+
+  auto add_factor = [&](int o) {
+    const BalObservation& ob = bal.observations[o];
+    solver.AddFactor(std::make_unique<BalReprojectionFactor>(camera_id[ob.camera], point_id[ob.point],
+                                                             Eigen::Vector2d(ob.x, ob.y), 1.0),
+                     options.kernel);
+  };
+  // Adds camera c (and every point that now has two added cameras).
+  auto add_camera = [&](int c) {
+    camera_added[c] = 1;
+    camera_done[c] = 1;
+    camera_id[c] = solver.AddVariable(Manifold::kBalCamera, VariableRole::kCamera, bal.camera(c), 9);
+    for (int o : obs_of_camera[c]) {
+      const int p = bal.observations[o].point;
+      ++seen_by[p];
+      if (point_id[p] >= 0) {
+        add_factor(o);
+      } else if (seen_by[p] >= 2) {
+        point_id[p] = solver.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, bal.point(p), 3);
+        for (int q : obs_of_point[p]) {
+          const int cam = bal.observations[q].camera;
+          if (camera_added[cam]) add_factor(q);
+          else ++added_points_seen[cam], --half_points_seen[cam];
+        }
+      } else {
+        for (int q : obs_of_point[p]) {
+          const int cam = bal.observations[q].camera;
+          if (!camera_added[cam]) ++half_points_seen[cam];
+        }
+      }
+    }
+  };
+
+  // The first pair: most points in common.
+  std::map<std::pair<int, int>, int> pair_count;
+  for (int p = 0; p < num_points; ++p) {
+    std::vector<int> cams;
+    for (int o : obs_of_point[p]) cams.push_back(bal.observations[o].camera);
+    std::sort(cams.begin(), cams.end());
+    cams.erase(std::unique(cams.begin(), cams.end()), cams.end());
+    for (size_t a = 0; a < cams.size(); ++a) {
+      for (size_t b = a + 1; b < cams.size(); ++b) ++pair_count[{cams[a], cams[b]}];
+    }
+  }
+  std::pair<int, int> first{-1, -1};
+  int best = 0;
+  for (const auto& [pair, count] : pair_count) {
+    if (count > best) best = count, first = pair;
+  }
+  if (first.first >= 0) {
+    add_camera(first.first);
+    add_camera(first.second);
+    if (!RecordStep(&solver, first.second, options, &run, false).update.failed) {
+      for (;;) {
+        int next = -1;
+        std::pair<int, int> score{0, 0};
+        for (int c = 0; c < num_cameras; ++c) {
+          if (camera_done[c]) continue;
+          const std::pair<int, int> s{added_points_seen[c], half_points_seen[c]};
+          if (s > score) score = s, next = c;
+        }
+        if (next < 0) break;  // the rest can never connect to what is added.
+        add_camera(next);
+        if (RecordStep(&solver, next, options, &run, false).update.failed) break;
+      }
+    }
+  }
+  Finish(&solver, options, &run);
+  if (estimate != nullptr) {
+    *estimate = bal;
+    for (int c = 0; c < num_cameras; ++c) {
+      if (camera_id[c] >= 0) std::copy_n(solver.problem().values(camera_id[c]), 9, estimate->camera(c));
+    }
+    for (int p = 0; p < num_points; ++p) {
+      if (point_id[p] >= 0) std::copy_n(solver.problem().values(point_id[p]), 3, estimate->point(p));
+    }
+  }
+  return run;
+}
+
+}  // namespace rise

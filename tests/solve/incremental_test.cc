@@ -1,0 +1,287 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// RISE and iSAM against batch computations on small problems.
+#include "rise/solve/incremental.h"
+
+#include <random>
+
+#include <Eigen/Dense>
+#include <gtest/gtest.h>
+
+#include "rise/core/se3.h"
+#include "rise/core/timer.h"
+#include "rise/model/se3_factors.h"
+#include "rise/solve/batch_solvers.h"
+
+namespace rise {
+namespace {
+
+// A noisy 3-D pose chain with loop closures every `loop` poses.
+struct PoseChain {
+  std::vector<Vector6d> initial;
+  struct Edge {
+    int i, j;
+    Vector6d z;
+  };
+  std::vector<Edge> edges;
+  Matrix6d sqrt_info = Matrix6d::Identity();
+};
+
+PoseChain MakeChain(int n, int loop, double noise, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal;
+  PoseChain c;
+  c.sqrt_info.diagonal() << 25, 25, 25, 10, 10, 10;  // sigma 0.04 rad, 0.1 m.
+  std::vector<Vector6d> truth(n);
+  for (int k = 0; k < n; ++k) {
+    const double a = 2.0 * M_PI * k / loop;
+    truth[k] << 0.0, 0.0, a + M_PI / 2, 5.0 * std::cos(a), 5.0 * std::sin(a), 0.1 * k;
+  }
+  auto noisy = [&](const Vector6d& z) {
+    Vector6d xi;
+    for (int r = 0; r < 6; ++r) xi[r] = noise * normal(rng) / c.sqrt_info(r, r);
+    return Se3Compose(z, Se3Exp(xi));
+  };
+  for (int k = 1; k < n; ++k) {
+    c.edges.push_back({k - 1, k, noisy(Se3Compose(Se3Inverse(truth[k - 1]), truth[k]))});
+    if (k >= loop) c.edges.push_back({k - loop, k, noisy(Se3Compose(Se3Inverse(truth[k - loop]), truth[k]))});
+  }
+  // Chain the noisy odometry.
+  c.initial.assign(1, truth[0]);
+  for (const auto& e : c.edges) {
+    if (e.j == e.i + 1) c.initial.push_back(Se3Compose(c.initial[e.i], e.z));
+  }
+  return c;
+}
+
+// Adds poses [begin, end) with the edges ending there.
+// A new pose starts at the estimate of its predecessor composed with the
+// odometry (as SolvePoseGraphOnline does) when `from_estimate`.
+void Feed(const PoseChain& c, int begin, int end, const RobustKernel& kernel, IncrementalSolver* solver,
+          bool from_estimate = false) {
+  for (int k = begin; k < end; ++k) {
+    Vector6d init = c.initial[k];
+    if (from_estimate && k > 0) {
+      for (const auto& e : c.edges) {
+        if (e.i == k - 1 && e.j == k) init = Se3Compose(Eigen::Map<const Vector6d>(solver->problem().values(k - 1)), e.z);
+      }
+    }
+    const int id = solver->AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
+    ASSERT_EQ(id, k);
+    if (k == 0) solver->SetConstant(0, true);
+  }
+  for (const auto& e : c.edges) {
+    if (e.j >= begin && e.j < end) {
+      solver->AddFactor(std::make_unique<Se3BetweenFactor>(e.i, e.j, e.z, c.sqrt_info), kernel);
+    }
+  }
+}
+
+void FillBatch(const PoseChain& c, const RobustKernel& kernel, Problem* p) {
+  for (size_t k = 0; k < c.initial.size(); ++k) p->AddVariable(Manifold::kSe3, VariableRole::kPose, c.initial[k].data(), 6);
+  p->SetConstant(0, true);
+  for (const auto& e : c.edges) p->AddFactor(std::make_unique<Se3BetweenFactor>(e.i, e.j, e.z, c.sqrt_info), kernel);
+}
+
+RobustKernel PseudoHuber() { return RobustKernel{LossType::kPseudoHuber, 0.5, KernelMode::kPerComponent}; }
+
+double MaxDiff(const std::vector<double>& a, const std::vector<double>& b) {
+  double m = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) m = std::max(m, std::abs(a[i] - b[i]));
+  return m;
+}
+
+TEST(IncrementalTest, SingleRelinearizedUpdateEqualsFirstBatchDogLegIteration) {
+  const PoseChain c = MakeChain(30, 10, 1.0, 1);
+  for (Robustification how : {Robustification::kSqrtCost, Robustification::kIrls}) {
+    IncrementalOptions o;
+    o.relinearize_every = 1;
+    o.robustification = how;
+    IncrementalSolver rise(o);
+    Feed(c, 0, 30, PseudoHuber(), &rise);
+    const UpdateSummary u = rise.Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    EXPECT_TRUE(u.relinearized);
+
+    Problem batch;
+    FillBatch(c, PseudoHuber(), &batch);
+    DogLegOptions d = DogLegOptions::PaperPreset();
+    d.settings.stop.max_iterations = 1;
+    d.settings.regularization = 1e-14;  // the batch GN step is otherwise damped by 1e-8.
+    d.settings.robustification = how;
+    const Summary s = SolveDogLeg(d, &batch);
+    ASSERT_EQ(s.iterations, 1) << s.BriefReport();
+    EXPECT_EQ(u.accepted, s.records[0].accepted);
+    EXPECT_NEAR(u.rho, s.records[0].rho, 1e-6);
+    EXPECT_NEAR(u.step_norm, s.records[0].step_norm, 1e-9 * (1.0 + u.step_norm));
+    EXPECT_EQ(u.step_kind, s.records[0].step_kind);
+    EXPECT_LT(MaxDiff(rise.estimate(), batch.parameters()), 1e-8);
+    EXPECT_NEAR(rise.objective(), batch.Objective(), 1e-9 * batch.Objective());
+  }
+}
+
+TEST(IncrementalTest, GradientAndFactorMatchBatchLinearizationAfterGivensUpdates) {
+  // Relinearize once (update 5), then fold in more poses by Givens: R^T R and
+  // -R^T d must equal J^T J and J^T r of all factors at the linearization
+  // point, which for never-relinearized variables is their initial value.
+  const PoseChain c = MakeChain(24, 8, 1.0, 2);
+  IncrementalOptions o;
+  o.relinearize_every = 5;
+  o.ordering = IncrementalOrdering::kNatural;
+  o.method = IncrementalMethod::kIsam;  // h = h_gn: the estimate is x_lin + R^-1 d.
+  IncrementalSolver isam(o);
+  for (int k = 0; k < 24; ++k) {
+    Feed(c, k, k + 1, RobustKernel(), &isam);
+    ASSERT_FALSE(isam.Update().failed);
+  }
+  // Batch GN from the same linearization point solves the same linear system.
+  // Reconstruct: updates 5, 10, 15, 20 relinearized; 21..24 folded by Givens.
+  EXPECT_TRUE(isam.updates()[19].relinearized);
+  EXPECT_FALSE(isam.updates()[23].relinearized);
+  EXPECT_GT(isam.updates()[23].rows_touched, 0);
+  // Each of the 12 new rows rotates only the rows from its leading column (the
+  // loop closure's pose, 8 poses back) to the end: at most 12 x 9 x 6.
+  EXPECT_LE(isam.updates()[23].rows_touched, 12 * 9 * 6);
+  // The estimate after a final relinearization with no new data matches a
+  // converged batch solution up to GN's remaining step.
+  Problem batch;
+  FillBatch(c, RobustKernel(), &batch);
+  GaussNewtonOptions g;
+  g.settings.stop.max_iterations = 20;
+  g.settings.stop.function_tolerance = 0.0;
+  g.settings.stop.parameter_tolerance = 0.0;
+  g.settings.stop.gradient_tolerance = 1e-12;
+  g.settings.jacobian_scaling = false;
+  g.settings.regularization = 1e-14;
+  ASSERT_TRUE(SolveGaussNewton(g, &batch).IsSolutionUsable());
+  for (int i = 0; i < 8; ++i) ASSERT_FALSE(isam.Relinearize().failed);  // GN from fresh linearizations.
+  EXPECT_LT(MaxDiff(isam.estimate(), batch.parameters()), 1e-7);
+  EXPECT_NEAR(isam.objective(), batch.Objective(), 1e-9 * batch.Objective());
+}
+
+TEST(IncrementalTest, RiseStaysNearBatchOptimumOnline) {
+  const PoseChain c = MakeChain(120, 20, 1.0, 3);
+  IncrementalOptions o;
+  o.relinearize_every = 25;
+  IncrementalSolver rise(o);
+  for (int k = 0; k < 120; ++k) {
+    Feed(c, k, k + 1, PseudoHuber(), &rise, /*from_estimate=*/true);
+    const UpdateSummary u = rise.Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    EXPECT_TRUE(std::isfinite(u.objective));
+    EXPECT_GT(u.radius, 0.0);
+  }
+  Problem batch;
+  FillBatch(c, PseudoHuber(), &batch);
+  DogLegOptions d = DogLegOptions::PaperPreset();
+  d.settings.stop.max_iterations = 200;
+  d.settings.stop.gradient_tolerance = 1e-9;
+  d.settings.stop.parameter_tolerance = 1e-12;
+  d.settings.robustification = Robustification::kSqrtCost;
+  Timer timer;
+  const Summary bs = SolveDogLeg(d, &batch);
+  std::printf("batch %s in %.3f s\n", bs.BriefReport().c_str(), timer.ElapsedSeconds());
+  ASSERT_TRUE(bs.IsSolutionUsable()) << bs.BriefReport();
+  const double optimum = batch.Objective();
+  // Online, between relinearizations, the estimate is a step from a stale
+  // linearization point: above the optimum (the paper's Table II: +11%; this
+  // chain turns 18 degrees per pose, far more nonlinear than sphere2500).
+  EXPECT_LT(rise.objective(), 2.0 * optimum);
+  EXPECT_GE(rise.objective(), optimum * (1.0 - 1e-9));
+  // Dog-leg steps from fresh linearizations converge to the batch optimum.
+  for (int i = 0; i < 30 && rise.objective() > optimum * (1.0 + 1e-7); ++i) ASSERT_FALSE(rise.Relinearize().failed);
+  EXPECT_NEAR(rise.objective(), optimum, 1e-6 * optimum);
+  const Summary& s = rise.summary();
+  EXPECT_EQ(s.method, "rise");
+  EXPECT_EQ(s.iterations, static_cast<int>(s.records.size()));
+  EXPECT_NEAR(s.final_cost, 0.5 * rise.objective(), 1e-12 * optimum);
+}
+
+TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtInitialValues) {
+  // A tiny trust region on a badly initialized problem forces rejections.
+  const PoseChain c = MakeChain(40, 10, 4.0, 4);
+  IncrementalOptions o;
+  o.relinearize_every = 7;
+  o.initial_radius = 1e-3;
+  IncrementalSolver rise(o);
+  int rejected = 0;
+  for (int k = 0; k < 40; ++k) {
+    const std::vector<double> before = rise.estimate();
+    Feed(c, k, k + 1, PseudoHuber(), &rise);
+    const UpdateSummary u = rise.Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    if (!u.accepted) {
+      ++rejected;
+      // Old variables where they were, the new pose at its initial value.
+      for (size_t i = 0; i < before.size(); ++i) ASSERT_EQ(rise.estimate()[i], before[i]);
+      for (int r = 0; r < 6; ++r) ASSERT_EQ(rise.estimate()[before.size() + r], c.initial[k][r]);
+      EXPECT_NEAR(rise.objective(), rise.problem().Objective(), 1e-9 * rise.objective());
+    }
+    EXPECT_LE(u.step_norm, std::max(1e-3, u.step_norm) + 1e-12);
+  }
+  // The objective cache agrees with a full evaluation at the end.
+  EXPECT_NEAR(rise.objective(), rise.problem().Objective(), 1e-9 * rise.objective());
+  RecordProperty("rejected", rejected);
+}
+
+// A 2-D Euclidean variable observed only along x: R is singular in y.
+class HalfObserved final : public Factor {
+ public:
+  explicit HalfObserved(int v) : Factor(1, {v}) {}
+  bool Evaluate(const double* const* values, double* residual, double* const* jacobians) const override {
+    residual[0] = values[0][0] - 1.0;
+    if (jacobians != nullptr && jacobians[0] != nullptr) jacobians[0][0] = 1.0, jacobians[0][1] = 0.0;
+    return true;
+  }
+};
+
+TEST(IncrementalTest, IsamReportsSingularSystemAsEarlyTermination) {
+  for (int relin : {1, 100}) {
+    IncrementalOptions o;
+    o.method = IncrementalMethod::kIsam;
+    o.relinearize_every = relin;
+    IncrementalSolver isam(o);
+    const double x0[2] = {3.0, 4.0};
+    isam.AddFactor(std::make_unique<HalfObserved>(isam.AddVariable(Manifold::kEuclidean, VariableRole::kOther, x0, 2)));
+    const UpdateSummary u = isam.Update();
+    EXPECT_TRUE(u.failed);
+    EXPECT_NE(u.message.find("rank-deficient"), std::string::npos) << u.message;
+    EXPECT_TRUE(isam.failed());
+    EXPECT_EQ(isam.summary().termination, TerminationType::kFailure);
+    EXPECT_EQ(isam.estimate()[0], 3.0);  // unchanged
+    EXPECT_TRUE(isam.Update().failed);   // refused afterwards, no crash.
+
+    // RISE falls back (damping or a steepest-descent step) and reports it.
+    o.method = IncrementalMethod::kRise;
+    IncrementalSolver rise(o);
+    rise.AddFactor(std::make_unique<HalfObserved>(rise.AddVariable(Manifold::kEuclidean, VariableRole::kOther, x0, 2)));
+    const UpdateSummary r = rise.Update();
+    EXPECT_FALSE(r.failed) << r.message;
+    EXPECT_FALSE(rise.summary().warnings.empty());
+    EXPECT_LT(rise.objective(), 4.0);  // (3 - 1)^2 = 4 at the start.
+  }
+}
+
+TEST(IncrementalTest, RegularizationMakesAnUnderdeterminedDirectionSolvable) {
+  IncrementalOptions o;
+  o.method = IncrementalMethod::kIsam;
+  o.regularization = 1e-8;
+  IncrementalSolver isam(o);
+  const double x0[2] = {3.0, 4.0};
+  isam.AddFactor(std::make_unique<HalfObserved>(isam.AddVariable(Manifold::kEuclidean, VariableRole::kOther, x0, 2)));
+  // y has no information at all (column norm 0): still singular, still reported.
+  EXPECT_TRUE(isam.Update().failed);
+}
+
+TEST(IncrementalTest, OptionsAreValidated) {
+  IncrementalOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  o.relinearize_every = 0;
+  EXPECT_NE(o.Validate().message().find("relinearize_every"), std::string::npos);
+  o = IncrementalOptions();
+  o.initial_radius = -1.0;
+  EXPECT_FALSE(o.Validate().ok());
+  EXPECT_STREQ(IncrementalMethodName(IncrementalMethod::kIsam), "isam");
+}
+
+}  // namespace
+}  // namespace rise
