@@ -8,6 +8,7 @@
 #include "rise/core/timer.h"
 #include "rise/io/bal.h"
 #include "rise/io/synthetic_bal.h"
+#include "rise/online/feeds.h"
 #include "rise/solve/batch_solvers.h"
 #include "rise/solve/ceres_reference.h"
 #include "solver_choice.h"
@@ -70,7 +71,95 @@ struct BalArgs {
   std::string output, ply, report;
   bool quiet = false;
   bool max_iterations_given = false;
+  // --solver rise | isam: camera by camera.
+  // Every camera: appended after the points, new cameras make R's camera rows
+  // fill in across every later point (measured: 40 s vs 6 s on
+  // ladybug-49-shrink relinearizing every 5 cameras vs every camera).
+  int relinearize_every = 1;
+  int final_relinearizations = 100;
 };
+
+// Prints the outcome, then stages every requested output and publishes them
+// together: a failure in any of them leaves every one of the user's files as it was.
+int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& bal, const Summary& summary,
+            double read_time, const nlohmann::json* online_steps) {
+  const char* kCmd = "bal";
+  if (!args.quiet) {
+    for (const std::string& w : summary.warnings) std::cout << "warning: " << w << "\n";
+    std::cout << summary.BriefReport() << std::endl;
+  }
+  if (!summary.IsSolutionUsable()) {
+    PrintError(kCmd, summary.method + " failed: " + summary.message + " (no output written)");
+    return 1;
+  }
+  FileTransaction outputs;
+  Status s;
+  if (s.ok() && !args.output.empty()) s = WriteBal(bal, args.output, &outputs);
+  if (s.ok() && !args.ply.empty()) s = WritePly(bal, args.ply, &outputs);
+  if (s.ok() && !args.report.empty()) {
+    nlohmann::json j = SummaryToJson(summary);
+    j["input"] = args.input;
+    j["solver"] = choice.solver;
+    j["loss"] = args.loss;
+    j["loss_scale"] = args.loss_scale;
+    j["linear_solver"] = LinearSolverTypeName(choice.linear_solver);
+    j["paper_preset"] = choice.paper_preset;
+    j["num_cameras"] = bal.num_cameras();
+    j["num_points"] = bal.num_points();
+    j["num_observations"] = bal.num_observations();
+    j["constant_cameras"] = args.constant_cameras;
+    j["read_time_s"] = read_time;
+    if (online_steps != nullptr) j["online_steps"] = *online_steps;
+    const std::string text = j.dump(2) + "\n";
+    s = outputs.Add(args.report, [&](std::ostream& os) {
+      os << text;
+      return Status::Ok();
+    });
+  }
+  if (s.ok()) s = outputs.Commit();
+  if (!s.ok()) {
+    PrintError(kCmd, s.message() + " (no output written)");
+    return 1;
+  }
+  return 0;
+}
+
+bool IsOnline(const std::string& solver) { return solver == "rise" || solver == "isam"; }
+
+// RISE or iSAM fed camera by camera (rise/online/feeds.h), one line per camera.
+Result<Summary> RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* bal, nlohmann::json* steps) {
+  OnlineRunOptions o;
+  o.incremental.method = args.choice.solver == "rise" ? IncrementalMethod::kRise : IncrementalMethod::kIsam;
+  o.incremental.relinearize_every = args.relinearize_every;
+  o.incremental.num_threads = args.choice.threads;
+  // BA's gauge and two-view depths: the batch solvers' relative regularization.
+  o.incremental.regularization = 1e-8;
+  // kSqrtCost: measured on ladybug-49-shrink, camera by camera, it ends 0.5%
+  // above the batch optimum where IRLS's model ends 3% above.
+  o.incremental.robustification = Robustification::kSqrtCost;
+  o.incremental.jacobian_scaling = true;
+  o.incremental.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
+  o.kernel = kernel;
+  o.final_relinearizations = args.final_relinearizations;
+  o.constant_cameras = args.constant_cameras;
+  *steps = nlohmann::json::array();
+  o.progress = [&](const FeedStep& s) {
+    const UpdateSummary& u = s.update;
+    if (!args.quiet) {
+      std::printf("%5d  %s %5d  +%d variables +%d factors  cost %.6e  %s rho %9.3g radius %9.3g  %s%.3f s\n", s.step,
+                  s.item < 0 ? "final " : "camera", s.item, u.new_variables, u.new_factors, 0.5 * u.objective,
+                  u.accepted ? "accepted" : "rejected", u.rho, u.radius, u.relinearized ? "relinearized " : "",
+                  u.time_s);
+      std::fflush(stdout);
+    }
+    steps->push_back({{"step", s.step}, {"camera", s.item}, {"new_variables", u.new_variables},
+                      {"new_factors", u.new_factors}, {"cost", 0.5 * u.objective}, {"accepted", u.accepted},
+                      {"rho", u.rho}, {"radius", u.radius}, {"relinearized", u.relinearized},
+                      {"rows_touched", u.rows_touched}, {"time_s", u.time_s}, {"failed", u.failed}});
+  };
+  const OnlineRun run = SolveBalOnline(*bal, o, bal);
+  return run.summary;  // on failure the estimate is not written (Publish checks).
+}
 
 int RunBal(const BalArgs& args) {
   const char* kCmd = "bal";
@@ -109,6 +198,18 @@ int RunBal(const BalArgs& args) {
     }
   }
   const double read_time = timer.ElapsedSeconds();
+  if (IsOnline(choice.solver)) {
+    if (!args.quiet) {
+      std::cout << "rise bal: " << args.input << ": " << bal->num_cameras() << " cameras, " << bal->num_points()
+                << " points, " << bal->num_observations() << " observations (read in " << read_time << " s)\n"
+                << "solver " << choice.solver << " (camera by camera, relinearizing every " << args.relinearize_every
+                << " cameras, then up to " << args.final_relinearizations << " final relinearizations), loss "
+                << args.loss << " (scale " << args.loss_scale << "), threads " << choice.threads << std::endl;
+    }
+    nlohmann::json steps;
+    Result<Summary> summary = RunOnline(args, kernel, &*bal, &steps);
+    return Publish(args, choice, *bal, *summary, read_time, &steps);
+  }
   Problem problem;
   const BalProblemIds ids = AddBalToProblem(*bal, kernel, &problem);
   for (int c : args.constant_cameras) problem.SetConstant(ids.cameras[c], true);
@@ -132,48 +233,9 @@ int RunBal(const BalArgs& args) {
     PrintError(kCmd, summary.status().message());
     return 2;
   }
-  if (!args.quiet) {
-    for (const std::string& w : summary->warnings) std::cout << "warning: " << w << "\n";
-    std::cout << summary->BriefReport() << std::endl;
-  }
-  if (!summary->IsSolutionUsable()) {
-    PrintError(kCmd, summary->method + " failed: " + summary->message + " (no output written)");
-    return 1;
-  }
   CopyEstimateToBal(problem, ids, &*bal);
-  // All outputs are staged first and published together: a failure in any of
-  // them leaves every one of the user's files as it was.
-  FileTransaction outputs;
-  Status s;
-  if (s.ok() && !args.output.empty()) s = WriteBal(*bal, args.output, &outputs);
-  if (s.ok() && !args.ply.empty()) s = WritePly(*bal, args.ply, &outputs);
-  if (s.ok() && !args.report.empty()) {
-    nlohmann::json j = SummaryToJson(*summary);
-    j["input"] = args.input;
-    j["solver"] = choice.solver;
-    j["loss"] = args.loss;
-    j["loss_scale"] = args.loss_scale;
-    j["linear_solver"] = LinearSolverTypeName(choice.linear_solver);
-    j["paper_preset"] = choice.paper_preset;
-    j["num_cameras"] = bal->num_cameras();
-    j["num_points"] = bal->num_points();
-    j["num_observations"] = bal->num_observations();
-    j["constant_cameras"] = args.constant_cameras;
-    j["read_time_s"] = read_time;
-    const std::string text = j.dump(2) + "\n";
-    s = outputs.Add(args.report, [&](std::ostream& os) {
-      os << text;
-      return Status::Ok();
-    });
-  }
-  if (s.ok()) s = outputs.Commit();
-  if (!s.ok()) {
-    PrintError(kCmd, s.message() + " (no output written)");
-    return 1;
-  }
-  return 0;
+  return Publish(args, choice, *bal, *summary, read_time, nullptr);
 }
-
 }  // namespace
 
 void RegisterBal(CLI::App* app, int* exit_code) {
@@ -181,8 +243,16 @@ void RegisterBal(CLI::App* app, int* exit_code) {
   args->choice.threads = DefaultThreads();
   CLI::App* cmd = app->add_subcommand("bal", "Refine a BAL problem (plain text or .bz2) in batch");
   cmd->add_option("INPUT", args->input, "BAL file (text or bzip2)")->required();
-  cmd->add_option("--solver", args->choice.solver, "dogleg | gn | lm | ceres-lm | ceres-dogleg")
-      ->check(CLI::IsMember({"dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg"}))
+  cmd->add_option("--solver", args->choice.solver,
+                  "dogleg | gn | lm | ceres-lm | ceres-dogleg (batch) | rise | isam (camera by camera)")
+      ->check(CLI::IsMember({"dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg", "rise", "isam"}))
+      ->capture_default_str();
+  cmd->add_option("--relinearize-every", args->relinearize_every, "rise/isam: relinearize every N cameras")
+      ->check(CLI::Range(1, 1 << 30))
+      ->capture_default_str();
+  cmd->add_option("--final-relinearizations", args->final_relinearizations,
+                  "rise/isam: at most this many relinearization steps after the last camera")
+      ->check(CLI::Range(0, 1 << 30))
       ->capture_default_str();
   cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")
       ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))

@@ -53,6 +53,10 @@ Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::Spar
   RISE_CHECK(upper.isCompressed() && upper.rows() == upper.cols());
   *failed_column = -1;
   const int n = static_cast<int>(upper.cols());
+  if (n == 0) {  // nothing to estimate (every variable constant): CHOLMOD rejects n = 0.
+    *L = Eigen::SparseMatrix<double>(0, 0);
+    return Status::Ok();
+  }
   cholmod_common common;
   cholmod_start(&common);
   common.nmethods = 1;

@@ -29,8 +29,22 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
 }
 
 void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run) {
-  if (options.final_relinearization && !solver->failed()) RecordStep(solver, -1, options, run, true);
+  bool converged = false;
+  for (int i = 0; i < options.final_relinearizations && !solver->failed(); ++i) {
+    const double before = solver->objective();
+    const FeedStep step = RecordStep(solver, -1, options, run, true);
+    if (step.update.failed) break;
+    if (step.update.accepted && before - solver->objective() < options.final_tolerance * before) {
+      converged = true;
+      break;
+    }
+  }
   run->summary = solver->summary();
+  if (converged) {
+    run->summary.termination = TerminationType::kConverged;
+    run->summary.message += "; final relinearizations converged (relative decrease < " +
+                            std::to_string(options.final_tolerance) + ")";
+  }
   run->failed = solver->failed();
   run->objective = solver->objective();
 }
@@ -115,6 +129,10 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
     camera_added[c] = 1;
     camera_done[c] = 1;
     camera_id[c] = solver.AddVariable(Manifold::kBalCamera, VariableRole::kCamera, bal.camera(c), 9);
+    if (std::find(options.constant_cameras.begin(), options.constant_cameras.end(), c) !=
+        options.constant_cameras.end()) {
+      solver.SetConstant(camera_id[c], true);
+    }
     for (int o : obs_of_camera[c]) {
       const int p = bal.observations[o].point;
       ++seen_by[p];

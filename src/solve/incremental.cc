@@ -82,7 +82,8 @@ IncrementalSolver::IncrementalSolver(const IncrementalOptions& options)
   RISE_CHECK(s.ok()) << s.message();
   state_->radius = options_.initial_radius;
   summary_.method = IncrementalMethodName(options_.method);
-  summary_.termination = TerminationType::kConverged;
+  // Online, nothing "converges": the estimate is usable after every update.
+  summary_.termination = TerminationType::kNoConvergence;
   summary_.message = "no updates yet";
   summary_.iterations = 0;
   summary_.accepted_steps = 0;
@@ -375,19 +376,28 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
 
   // 4. The step: h_gn from R h = d; alpha = |g|^2 / |R g|^2 (eq. 30); dog-leg.
   Timer t_solve;
-  // The two passes over R are independent: with two threads R g (RISE only)
+  // The trust-region metric: h = s .* h~ (s = 1 without Jacobian scaling).
+  Eigen::VectorXd scale = Eigen::VectorXd::Ones(n);
+  if (options_.jacobian_scaling) {
+    const std::vector<double>& column_sq = st.R.column_squared_norms();
+    for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+  }
+  // Steepest descent in the scaled variables: h~_sd = -alpha s.*g, i.e.
+  // h_sd = -alpha q with q = s.*s.*g, alpha = |s.*g|^2 / |R q|^2 (eq. 30).
+  const Eigen::VectorXd q = scale.cwiseProduct(scale).cwiseProduct(st.g);
+  // The two passes over R are independent: with two threads R q (RISE only)
   // runs beside the back-substitution.
-  Eigen::VectorXd h_gn, Rg;
+  Eigen::VectorXd h_gn, Rq;
   ParallelFor(rise ? 2 : 1, threads, [&](int begin, int end, int) {
     for (int task = begin; task < end; ++task) {
       if (task == 0) h_gn = st.R.Solve();
-      else Rg = st.R.Multiply(st.g);
+      else Rq = st.R.Multiply(q);
     }
   });
   const double ratio = st.R.DiagonalRatio();
   const bool singular = !(ratio > options_.singular_tolerance) || !AllFinite(h_gn);
   Eigen::VectorXd h;
-  // h = a h_sd + b h_gn, so R h = -a alpha R g + b d needs no third pass.
+  // h = a h_sd + b h_gn, so R h = -a alpha R q + b d needs no third pass.
   double a = 0.0, b = 1.0, alpha = 0.0;
   if (!rise) {
     if (singular) {
@@ -398,20 +408,22 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
     }
     h = h_gn;
     u.step_kind = StepKind::kGaussNewton;
+    u.step_norm = h.norm();
   } else {
-    alpha = SteepestDescentScale(st.g.squaredNorm(), Rg.squaredNorm());
-    const Eigen::VectorXd h_sd = -alpha * st.g;
-    const double sd_norm = h_sd.norm();
+    alpha = SteepestDescentScale(scale.cwiseProduct(st.g).squaredNorm(), Rq.squaredNorm());
+    const Eigen::VectorXd h_sd_scaled = -alpha * scale.cwiseProduct(st.g);
+    const double sd_norm = h_sd_scaled.norm();
+    Eigen::VectorXd h_scaled;
     if (singular) {
       // No Gauss-Newton step: fall back to the Cauchy point along -g.
       a = sd_norm > st.radius ? st.radius / sd_norm : 1.0;
       b = 0.0;
-      h = a * h_sd;
+      h_scaled = a * h_sd_scaled;
       u.step_kind = StepKind::kSteepestDescent;
       u.message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
       summary_.warnings.push_back("update " + std::to_string(u.update) + ": " + u.message);
     } else {
-      DogLegStep step = ComputeDogLegStep(h_gn, h_sd, st.radius);
+      DogLegStep step = ComputeDogLegStep(h_gn.cwiseQuotient(scale), h_sd_scaled, st.radius);
       u.step_kind = step.kind;
       if (step.kind == StepKind::kSteepestDescent) {
         a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
@@ -420,13 +432,14 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
         a = 1.0 - step.beta;
         b = step.beta;
       }
-      h = std::move(step.h);
+      h_scaled = std::move(step.h);
     }
+    u.step_norm = h_scaled.norm();
+    h = scale.cwiseProduct(h_scaled);
   }
-  u.step_norm = h.norm();
   // Exact model reduction L(0) - L(h) = |d|^2 - |d - R h|^2 = 2 d.Rh - |Rh|^2.
   Eigen::VectorXd Rh = b * st.R.d();
-  if (a != 0.0) Rh -= (a * alpha) * Rg;
+  if (a != 0.0) Rh -= (a * alpha) * Rq;
   const double predicted = 2.0 * st.R.d().dot(Rh) - Rh.squaredNorm();
   std::vector<double> proposed = st.x_lin;
   for (int v = 0; v < n_vars; ++v) {

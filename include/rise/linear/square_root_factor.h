@@ -47,6 +47,8 @@ class SquareRootFactor {
   // variable. 0 with an empty row or a non-finite entry; 1 when size() == 0.
   double DiagonalRatio() const;
   int FirstZeroDiagonal() const;  // -1 when every diagonal is nonzero.
+  // |R e_i|^2 = |J e_i|^2 per column (J: every row folded in, or factored).
+  const std::vector<double>& column_squared_norms() const { return column_sq_; }
 
   const Eigen::VectorXd& d() const { return d_; }
   // Squared norm of the part of the right-hand sides R cannot explain (|e|^2),

@@ -24,8 +24,12 @@ using FeedCallback = std::function<void(const FeedStep&)>;
 struct OnlineRunOptions {
   IncrementalOptions incremental;
   RobustKernel kernel;
-  // After the last item, one more update that relinearizes everything.
-  bool final_relinearization = false;
+  // After the last item, up to this many updates that relinearize
+  // everything (each one dog-leg or GN step from a fresh linearization),
+  // stopping early once one lowers S by less than final_tolerance (relative).
+  int final_relinearizations = 0;
+  double final_tolerance = 1e-6;
+  std::vector<int> constant_cameras;  // SolveBalOnline: BAL camera indices held constant.
   FeedCallback progress;  // called after every step.
 };
 

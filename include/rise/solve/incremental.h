@@ -43,6 +43,10 @@ struct IncrementalOptions {
   // 0 = none (the paper; pose graphs with a fixed first pose). BA needs it:
   // its 7-DoF gauge and two-view depths are otherwise singular.
   double regularization = 0.0;
+  // Trust region in variables scaled by 1 / (1 + |J e_i|) (Ceres's jacobi
+  // scaling, from R's column norms at each update). BA needs it: its blocks
+  // mix radians, pixels of focal length and k2; the paper (pose graphs) does not.
+  bool jacobian_scaling = false;
   // R counts as singular when min |R_ii| <= tolerance * max |R_ii|.
   double singular_tolerance = 1e-12;
   // On a failed factorization at a relinearization RISE retries with
@@ -116,8 +120,9 @@ class IncrementalSolver {
   const std::vector<double>& estimate() const { return problem_.parameters(); }
   double objective() const { return objective_; }  // S at the estimate.
   bool failed() const { return failed_; }
-  // The whole run: method, termination (kFailure after an early termination),
-  // totals; one IterationRecord per update (cost = S / 2, as everywhere).
+  // The whole run: method, termination (kNoConvergence: usable after every
+  // update; kFailure after an early termination), totals; one IterationRecord
+  // per update (cost = S / 2, as everywhere).
   const Summary& summary() const { return summary_; }
   const std::vector<UpdateSummary>& updates() const { return updates_; }
   const IncrementalOptions& options() const { return options_; }
