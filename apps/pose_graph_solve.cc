@@ -5,16 +5,14 @@
 #include <memory>
 #include <utility>
 
-#include "rise/core/se3.h"
 #include "rise/core/timer.h"
 #include "rise/model/problem.h"
 #include "rise/model/se3_factors.h"
+#include "rise/online/feeds.h"
 #include "rise/solve/batch_solvers.h"
 
 namespace rise::app {
 namespace {
-
-Vector6d ToVector(const double* p) { return Eigen::Map<const Vector6d>(p); }
 
 std::vector<std::array<double, 6>> PosesOf(const Problem& problem, const std::vector<int>& ids) {
   std::vector<std::array<double, 6>> poses(ids.size());
@@ -77,65 +75,56 @@ Result<PoseGraphRun> SolveBatch(const PoseGraph& graph, const PoseGraphSolveOpti
   return run;
 }
 
+// RISE or iSAM through SolvePoseGraphOnline: one pose per update, pose 0
+// constant, new poses predicted from the estimate with the odometry edge.
 Result<PoseGraphRun> SolveIncremental(const PoseGraph& graph, const PoseGraphSolveOptions& options) {
-  IncrementalOptions o;
+  OnlineRunOptions online;
+  IncrementalOptions& o = online.incremental;
   o.method = options.method == "rise" ? IncrementalMethod::kRise : IncrementalMethod::kIsam;
   o.initial_radius = options.initial_radius;
   o.relinearize_every = options.relinearize_every;
   o.robustification = options.incremental_robustification;
   o.num_threads = options.num_threads;
   if (Status s = o.Validate(); !s.ok()) return s;
-
-  const int n = graph.num_poses();
-  // Edges by their larger endpoint, in file order: update k adds pose k and
-  // every edge that closes on it.
-  std::vector<std::vector<int>> ending_at(n);
-  for (int e = 0; e < graph.num_edges(); ++e) {
-    const PoseGraph::Edge& edge = graph.edges[e];
-    ending_at[std::max(edge.i, edge.j)].push_back(e);
+  online.kernel = options.kernel;
+  online.final_relinearizations = options.final_relinearize ? 1 : 0;
+  online.final_tolerance = 0.0;
+  if (options.update_callback) {
+    online.progress = [&](const FeedStep& step) {
+      if (step.item >= 0) options.update_callback(step.update);
+    };
   }
 
-  IncrementalSolver solver(o);
   PoseGraphRun run;
   run.method = options.method;
-  std::vector<int> ids(n, -1);
   const Timer timer;
-  for (int k = 0; k < n; ++k) {
-    Vector6d init = Eigen::Map<const Vector6d>(graph.poses[k].data());
-    if (options.init == IncrementalInit::kPredict && k > 0 && !ending_at[k].empty()) {
-      const PoseGraph::Edge& edge = graph.edges[ending_at[k].front()];
-      const Vector6d measured = Eigen::Map<const Vector6d>(edge.measurement.data());
-      const int other = std::min(edge.i, edge.j);
-      const Vector6d at = ToVector(solver.problem().values(ids[other]));
-      init = Se3Compose(at, edge.i == other ? measured : Se3Inverse(measured));
+  const OnlineRun online_run = SolvePoseGraphOnline(graph, online, &run.estimate);
+  const double wall_s = timer.ElapsedSeconds();
+  // Split the steps: one per pose, then (optionally) the extra relinearization,
+  // which neither the reported objective nor time_s includes.
+  double extra_s = 0.0;
+  int updates = 0;
+  const UpdateSummary* last_item = nullptr;
+  const UpdateSummary* extra = nullptr;
+  for (const FeedStep& step : online_run.steps) {
+    if (step.item >= 0) {
+      last_item = &step.update;
+      ++updates;
+    } else {
+      extra = &step.update;
+      extra_s += step.update.time_s;
     }
-    ids[k] = solver.AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
-    if (k == 0) solver.SetConstant(ids[0], true);
-    for (int e : ending_at[k]) {
-      const PoseGraph::Edge& edge = graph.edges[e];
-      solver.AddFactor(
-          std::make_unique<Se3BetweenFactor>(
-              ids[edge.i], ids[edge.j], Eigen::Map<const Vector6d>(edge.measurement.data()), edge.sqrt_information),
-          options.kernel);
-    }
-    const UpdateSummary u = solver.Update();
-    if (options.update_callback) options.update_callback(u);
-    if (u.failed || solver.failed()) break;
   }
-  run.time_s = timer.ElapsedSeconds();
-  FillTermination(solver.summary(), &run);
-  run.iterations = static_cast<int>(solver.updates().size());
-  run.failed = solver.failed();
+  FillTermination(online_run.summary, &run);
+  run.iterations = updates;
   run.interrupted = false;
-  run.objective = solver.objective();
-  if (options.final_relinearize && !run.failed) {
-    const UpdateSummary u = solver.Relinearize();
-    if (!u.failed) run.objective_relinearized = solver.objective();
-  }
-  // Poses an early termination never reached keep their initial values.
-  run.estimate = graph.poses;
-  for (int k = 0; k < n; ++k) {
-    if (ids[k] >= 0) std::copy_n(solver.problem().values(ids[k]), 6, run.estimate[k].data());
+  run.failed = online_run.failed;
+  run.time_s = wall_s - extra_s;
+  if (extra == nullptr || run.failed) {
+    run.objective = online_run.objective;
+  } else {
+    run.objective = last_item->objective;
+    run.objective_relinearized = online_run.objective;
   }
   return run;
 }

@@ -16,13 +16,6 @@
 
 namespace rise::app {
 
-// How an incremental run initialises each new pose k.
-enum class IncrementalInit {
-  kPredict,  // T_other * T_meas from the current estimate, with the first edge ending at k (iSAM 1.6's
-             // Pose3d_Pose3d_Factor::initialize; for sphere instances: the odometry edge).
-  kInitial,  // graph.poses[k] (the integrated raw odometry), ignoring what the solver has learnt.
-};
-
 // One pose-graph solve as `rise spheres` and `rise posegraph` run it: pose 0
 // held constant (the 6-DoF gauge), every edge a Se3BetweenFactor with `kernel`.
 struct PoseGraphSolveOptions {
@@ -34,12 +27,13 @@ struct PoseGraphSolveOptions {
   bool paper_preset = true;
   int max_iterations = -1;  // -1: the preset's k_max.
   Robustification batch_robustification = Robustification::kIrls;
-  // Incremental (RISE / iSAM): one pose per Update, in id order, with the
-  // edges whose larger endpoint is that pose, in file order.
+  // Incremental (RISE / iSAM): SolvePoseGraphOnline (rise/online/feeds.h),
+  // one pose per Update in id order with the edges whose larger endpoint is
+  // that pose; a new pose starts at the current estimate of its predecessor
+  // composed with the odometry (iSAM 1.6's Pose3d_Pose3d_Factor::initialize).
   int relinearize_every = 100;
   double initial_radius = 1.0;  // Delta_0 for RISE.
   Robustification incremental_robustification = Robustification::kSqrtCost;
-  IncrementalInit init = IncrementalInit::kPredict;
   bool final_relinearize = false;  // also report S after one extra Relinearize() at the end.
   int num_threads = 1;
   int dense_threshold = 0;           // batch: LinearSolverOptions::dense_threshold (0: always CHOLMOD).

@@ -26,7 +26,6 @@ struct PoseGraphArgs {
   std::string kernel_mode = "component";
   std::string information = "auto";
   std::string robustification = "irls";
-  std::string init = "predict";
   int relinearize_every = 100;
   int max_iterations = 100;
   bool max_iterations_given = false;
@@ -77,7 +76,6 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   o.paper_preset = args.paper_preset;
   o.max_iterations = args.max_iterations_given ? args.max_iterations : (args.paper_preset ? -1 : args.max_iterations);
   o.relinearize_every = args.relinearize_every;
-  o.init = args.init == "initial" ? IncrementalInit::kInitial : IncrementalInit::kPredict;
   o.num_threads = args.threads;
   const InformationConvention convention = args.information == "sqrt"   ? InformationConvention::kSquareRoot
                                            : args.information == "info" ? InformationConvention::kInformation
@@ -98,7 +96,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
               << "solver " << args.solver << ", loss " << args.loss << " (scale " << args.loss_scale << ", per "
               << args.kernel_mode << "), threads " << args.threads << ", pose 0 held constant";
     if (incremental) {
-      std::cout << ", relinearize every " << args.relinearize_every << ", new poses " << args.init << "\n"
+      std::cout << ", relinearize every " << args.relinearize_every << ", new poses predicted from the odometry\n"
                 << "update  objective S      relin  kind   radius      rho         acc  time\n";
     } else {
       std::cout << ", " << (args.paper_preset ? "paper preset" : "BA-style defaults") << "\n"
@@ -167,7 +165,6 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     j["read_time_s"] = read_time;
     if (incremental) {
       j["relinearize_every"] = args.relinearize_every;
-      j["incremental_init"] = args.init;
       j["updates"] = run->iterations;
     } else {
       j["paper_preset"] = args.paper_preset;
@@ -220,9 +217,6 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
       "no Jacobian scaling)");
   cmd->add_option("--robustification", args->robustification, "batch: sqrt-cost | irls")
       ->check(CLI::IsMember({"sqrt-cost", "irls"}))
-      ->capture_default_str();
-  cmd->add_option("--incremental-init", args->init, "new poses: predict (from the current estimate) | initial")
-      ->check(CLI::IsMember({"predict", "initial"}))
       ->capture_default_str();
   cmd->add_option("--threads", args->threads, "threads (results are deterministic per count)")
       ->check(CLI::Range(1, 1024))

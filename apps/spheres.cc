@@ -78,7 +78,6 @@ struct SpheresArgs {
   int relinearize_every = 100;
   std::string robustification = "sqrt-cost";
   std::string incremental_robustification = "sqrt-cost";
-  std::string init = "predict";
   bool final_relinearize = true;
   std::string report, csv, markdown, plot, write_instances;
 };
@@ -277,7 +276,7 @@ nlohmann::json ReportJson(const SpheresArgs& args,
       {"batch_preset", "paper"},
       {"relinearize_every", solve.relinearize_every},
       {"initial_radius", solve.initial_radius},
-      {"incremental_init", args.init},
+      {"incremental_init", "predict"},
       {"final_relinearize", args.final_relinearize},
       {"threads", args.threads},
       {"methods", args.methods},
@@ -421,7 +420,6 @@ int RunSpheres(const SpheresArgs& args) {
   solve.paper_preset = true;
   solve.relinearize_every = args.relinearize_every;
   solve.initial_radius = 1.0;
-  solve.init = args.init == "initial" ? IncrementalInit::kInitial : IncrementalInit::kPredict;
   solve.final_relinearize = args.final_relinearize;
   solve.num_threads = args.threads;
   if (!args.plot.empty()) {
@@ -575,12 +573,6 @@ void RegisterSpheres(CLI::App* app, int* exit_code) {
                   args->incremental_robustification,
                   "how kernels enter RISE / iSAM: sqrt-cost | irls")
       ->check(CLI::IsMember({"sqrt-cost", "irls"}))
-      ->capture_default_str();
-  cmd->add_option("--incremental-init",
-                  args->init,
-                  "new pose k: predict (current estimate of k-1 composed with the odometry, as iSAM 1.6) | "
-                  "initial (the integrated raw odometry)")
-      ->check(CLI::IsMember({"predict", "initial"}))
       ->capture_default_str();
   cmd->add_flag("!--no-final-relinearize",
                 args->final_relinearize,
