@@ -4,3 +4,8 @@
 add_executable(rise_kernels_benchmark ba_kernels_benchmark.cc)
 target_link_libraries(rise_kernels_benchmark PRIVATE rise::rise benchmark::benchmark benchmark::benchmark_main)
 target_compile_options(rise_kernels_benchmark PRIVATE ${RISE_WARNINGS})
+
+# RISE vs iSAM online on one feed (scenario benchmark, not Google Benchmark).
+add_executable(rise_incremental_benchmark incremental_benchmark.cc)
+target_link_libraries(rise_incremental_benchmark PRIVATE rise::rise CLI11::CLI11)
+target_compile_options(rise_incremental_benchmark PRIVATE ${RISE_WARNINGS})
