@@ -515,7 +515,10 @@ int RunSpheres(const SpheresArgs& args) {
                     : run->interrupted ? " (k_max)"
                                        : "");
       line << buf;
-      run->estimate.clear();  // not needed; keeps 1000 instances' memory flat
+      // Neither is reported: dropping them keeps 1000 instances' memory flat
+      // (the per-update records alone would be ~0.5 GB).
+      run->estimate.clear();
+      run->summary = Summary();
       m.rows.push_back(Row{k, sphere.seed, std::move(*run)});
     }
     std::cerr << line.str() << std::endl;
