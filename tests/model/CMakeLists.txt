@@ -3,3 +3,4 @@ rise_add_test(NAME model/robust_kernel_test SRCS robust_kernel_test.cc DEPS rise
 rise_add_test(NAME model/problem_test SRCS problem_test.cc DEPS rise::rise)
 rise_add_test(NAME model/bal_reprojection_factor_test SRCS bal_reprojection_factor_test.cc DEPS rise::rise)
 rise_add_test(NAME model/se3_factors_test SRCS se3_factors_test.cc DEPS rise::rise)
+rise_add_test(NAME model/euler_pose_factors_test SRCS euler_pose_factors_test.cc DEPS rise::rise)
