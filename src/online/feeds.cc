@@ -8,6 +8,7 @@
 #include "rise/core/check.h"
 #include "rise/core/se3.h"
 #include "rise/model/bal_reprojection_factor.h"
+#include "rise/model/euler_pose_factors.h"
 #include "rise/model/se3_factors.h"
 
 namespace rise {
@@ -30,6 +31,7 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
 
 void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run) {
   bool converged = false;
+  if (options.final_regularization >= 0.0) solver->set_regularization(options.final_regularization);
   for (int i = 0; i < options.final_relinearizations && !solver->failed(); ++i) {
     const double before = solver->objective();
     const FeedStep step = RecordStep(solver, -1, options, run, true);
@@ -49,6 +51,20 @@ void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRu
   run->objective = solver->objective();
 }
 
+// P^T S P with P mapping (x, y, z, yaw, pitch, roll) to rise's (phi_x, phi_y,
+// phi_z, t): an error e in Euler order is P e in rise order, so S P e is the
+// same whitened residual to first order; P^T on the left keeps an upper
+// triangular S's block structure in the new order.
+Matrix6d EulerOrderSqrtInformation(const Matrix6d& s) {
+  // rise component k is Euler component kFromEuler[k].
+  constexpr int kFromEuler[6] = {5, 4, 3, 0, 1, 2};
+  Matrix6d out;
+  for (int a = 0; a < 6; ++a) {
+    for (int b = 0; b < 6; ++b) out(kFromEuler[a], kFromEuler[b]) = s(a, b);
+  }
+  return out;
+}
+
 }  // namespace
 
 OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& options,
@@ -62,11 +78,13 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
     RISE_CHECK(edge.i >= 0 && edge.i < n && edge.j >= 0 && edge.j < n && edge.i != edge.j);
     edges_ending_at[std::max(edge.i, edge.j)].push_back(e);
   }
+  const bool euler = options.pose_parametrization == PoseParametrization::kEuler;
   std::vector<int> ids(n, -1);
   for (int k = 0; k < n; ++k) {
     Vector6d init = Eigen::Map<const Vector6d>(graph.poses[k].data());
     if (k > 0) {
-      const Vector6d previous = Eigen::Map<const Vector6d>(solver.problem().values(ids[k - 1]));
+      Vector6d previous = Eigen::Map<const Vector6d>(solver.problem().values(ids[k - 1]));
+      if (euler) previous = Se3FromEulerPose(previous);
       for (int e : edges_ending_at[k]) {
         const PoseGraph::Edge& edge = graph.edges[e];
         const Vector6d z = Eigen::Map<const Vector6d>(edge.measurement.data());
@@ -80,14 +98,24 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
         }
       }
     }
-    ids[k] = solver.AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
+    if (euler) {
+      init = EulerPoseFromSe3(init);
+      ids[k] = solver.AddVariable(Manifold::kEuclidean, VariableRole::kPose, init.data(), 6);
+    } else {
+      ids[k] = solver.AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
+    }
     if (k == 0) solver.SetConstant(ids[0], true);
     for (int e : edges_ending_at[k]) {
       const PoseGraph::Edge& edge = graph.edges[e];
-      solver.AddFactor(std::make_unique<Se3BetweenFactor>(ids[edge.i], ids[edge.j],
-                                                          Eigen::Map<const Vector6d>(edge.measurement.data()),
-                                                          edge.sqrt_information),
-                       options.kernel);
+      const Vector6d z = Eigen::Map<const Vector6d>(edge.measurement.data());
+      if (euler) {
+        solver.AddFactor(std::make_unique<EulerPose3BetweenFactor>(ids[edge.i], ids[edge.j], EulerPoseFromSe3(z),
+                                                                   EulerOrderSqrtInformation(edge.sqrt_information)),
+                         options.kernel);
+      } else {
+        solver.AddFactor(std::make_unique<Se3BetweenFactor>(ids[edge.i], ids[edge.j], z, edge.sqrt_information),
+                         options.kernel);
+      }
     }
     if (RecordStep(&solver, k, options, &run, false).update.failed) break;
   }
@@ -96,7 +124,9 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
     *poses_out = graph.poses;
     for (int k = 0; k < n; ++k) {
       if (ids[k] < 0) continue;
-      std::copy(solver.problem().values(ids[k]), solver.problem().values(ids[k]) + 6, (*poses_out)[k].begin());
+      Vector6d pose = Eigen::Map<const Vector6d>(solver.problem().values(ids[k]));
+      if (euler) pose = Se3FromEulerPose(pose);
+      std::copy(pose.data(), pose.data() + 6, (*poses_out)[k].begin());
     }
   }
   return run;

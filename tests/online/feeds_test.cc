@@ -2,11 +2,17 @@
 // Online runs (one pose / one camera per update) against batch optima.
 #include "rise/online/feeds.h"
 
+#include <algorithm>
+#include <array>
 #include <cstdio>
 #include <cstdlib>
+#include <vector>
 
 #include <gtest/gtest.h>
 
+#include "rise/core/se3.h"
+#include "rise/io/sphere_generator.h"
+#include "rise/model/problem.h"
 #include "rise/io/synthetic_bal.h"
 #include "rise/solve/batch_solvers.h"
 #include "testing/datasets.h"
@@ -22,6 +28,39 @@ void PrintStep(const FeedStep& s) {
               s.step, s.item, u.relinearized, u.accepted, u.rho, u.radius, u.step_norm, StepKindName(u.step_kind),
               u.objective, u.time_s, u.linearize_time_s, u.factor_time_s, u.solve_time_s, u.evaluate_time_s,
               u.rows_touched, u.r_nonzeros);
+}
+
+// iSAM 1.6's Euler parametrization on a 10 x 10 sphere: RISE ends near where it
+// ends on SE(3) (the same objective, to first order the same whitening), and
+// poses_out comes back as (w, t) (the two estimates need not coincide: the
+// two models have different local minima of about the same S).
+TEST(OnlinePoseGraphTest, EulerParametrizationMatchesSe3OnASmallSphere) {
+  SphereOptions sphere;
+  sphere.steps = 10;
+  sphere.slices = 10;
+  sphere.seed = 3;
+  const SphereInstance instance = GenerateSphereInstance(sphere);
+  OnlineRunOptions o;
+  o.incremental.method = IncrementalMethod::kRise;
+  o.incremental.relinearize_every = 10;
+  o.final_relinearizations = 5;
+  std::vector<std::array<double, 6>> se3_poses, euler_poses;
+  const OnlineRun se3 = SolvePoseGraphOnline(instance.graph, o, &se3_poses);
+  o.pose_parametrization = PoseParametrization::kEuler;
+  const OnlineRun euler = SolvePoseGraphOnline(instance.graph, o, &euler_poses);
+  ASSERT_FALSE(se3.failed) << se3.summary.message;
+  ASSERT_FALSE(euler.failed) << euler.summary.message;
+  EXPECT_EQ(euler.steps.size(), se3.steps.size());
+  EXPECT_NEAR(euler.objective, se3.objective, 0.05 * se3.objective);
+  // poses_out is (w, t): the SE(3) objective there is the Euler run's own, up
+  // to the second-order difference of the two residual definitions.
+  PoseGraph at_euler = instance.graph;
+  at_euler.poses = euler_poses;
+  Problem problem;
+  AddPoseGraphToProblem(at_euler, o.kernel, &problem);
+  EXPECT_NEAR(problem.Objective(), euler.objective, 0.05 * euler.objective);
+  std::printf("10 x 10 sphere, RISE: S = %.2f (se3), %.2f (euler), SE(3) S at the euler estimate %.2f\n",
+              se3.objective, euler.objective, problem.Objective());
 }
 
 TEST(OnlinePoseGraphTest, Sphere2500EndsAtTheBatchOptimum) {

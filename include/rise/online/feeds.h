@@ -21,6 +21,13 @@ struct FeedStep {
 };
 using FeedCallback = std::function<void(const FeedStep&)>;
 
+// How SolvePoseGraphOnline parametrizes poses.
+enum class PoseParametrization {
+  kSe3,    // Manifold::kSe3 (w, t), Se3BetweenFactor: rise's own.
+  kEuler,  // iSAM 1.6's: Manifold::kEuclidean (x, y, z, yaw, pitch, roll),
+           // EulerPose3BetweenFactor (rise/model/euler_pose_factors.h). Gimbal lock included.
+};
+
 struct OnlineRunOptions {
   IncrementalOptions incremental;
   RobustKernel kernel;
@@ -29,6 +36,10 @@ struct OnlineRunOptions {
   // stopping early once one lowers S by less than final_tolerance (relative).
   int final_relinearizations = 0;
   double final_tolerance = 1e-6;
+  // Regularization for those final steps (< 0: keep incremental.regularization).
+  // Online BA wants it strong while few views pin each camera, weak at the end.
+  double final_regularization = -1.0;
+  PoseParametrization pose_parametrization = PoseParametrization::kSe3;  // SolvePoseGraphOnline only.
   std::vector<int> constant_cameras;  // SolveBalOnline: BAL camera indices held constant.
   FeedCallback progress;  // called after every step.
 };
@@ -45,6 +56,11 @@ struct OnlineRun {
 // pose starts at the current estimate of its predecessor composed with the
 // odometry edge (k-1, k) (either direction); without one, at graph.poses[k].
 // `poses_out` (optional) receives the estimate, in the PoseGraph convention.
+// With options.pose_parametrization == kEuler, poses, measurements and the
+// prediction are converted to (x, y, z, yaw, pitch, roll) and the edges' square-root
+// informations permuted from (rotation x, y, z, translation) to that order
+// (rotation about x ~ roll, y ~ pitch, z ~ yaw to first order); poses_out is
+// converted back to (w, t).
 OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& options,
                                std::vector<std::array<double, 6>>* poses_out = nullptr);
 
