@@ -87,6 +87,7 @@ Result<PoseGraphRun> SolveIncremental(const PoseGraph& graph, const PoseGraphSol
   o.num_threads = options.num_threads;
   if (Status s = o.Validate(); !s.ok()) return s;
   online.kernel = options.kernel;
+  online.pose_parametrization = options.pose_parametrization;
   online.final_relinearizations = options.final_relinearize ? 1 : 0;
   online.final_tolerance = 0.0;
   if (options.update_callback) {
@@ -148,6 +149,16 @@ Result<PoseGraphRun> SolvePoseGraph(const PoseGraph& graph, const PoseGraphSolve
     return run;
   }
   return SolveBatch(graph, options);
+}
+
+Result<PoseParametrization> ParsePoseParametrization(const std::string& name) {
+  if (name == "se3") return PoseParametrization::kSe3;
+  if (name == "euler") return PoseParametrization::kEuler;
+  return Status::InvalidArgument("unknown parametrization '" + name + "': expected se3 or euler");
+}
+
+const char* PoseParametrizationName(PoseParametrization p) {
+  return p == PoseParametrization::kSe3 ? "se3" : "euler";
 }
 
 Result<Robustification> ParseRobustification(const std::string& name) {

@@ -11,6 +11,7 @@
 #include "rise/core/status.h"
 #include "rise/io/pose_graph.h"
 #include "rise/model/robust_kernel.h"
+#include "rise/online/feeds.h"
 #include "rise/solve/incremental.h"
 #include "rise/solve/summary.h"
 
@@ -34,6 +35,9 @@ struct PoseGraphSolveOptions {
   int relinearize_every = 100;
   double initial_radius = 1.0;  // Delta_0 for RISE.
   Robustification incremental_robustification = Robustification::kSqrtCost;
+  // Incremental only (batch methods are always SE(3)): kEuler is iSAM 1.6's
+  // (x, y, z, yaw, pitch, roll) with additive updates (EulerPose3BetweenFactor).
+  PoseParametrization pose_parametrization = PoseParametrization::kSe3;
   bool final_relinearize = false;  // also report S after one extra Relinearize() at the end.
   int num_threads = 1;
   int dense_threshold = 0;           // batch: LinearSolverOptions::dense_threshold (0: always CHOLMOD).
@@ -64,6 +68,10 @@ bool IsIncrementalMethod(const std::string& method);
 // method or invalid options: InvalidArgument; numerical trouble is reported
 // in the run (failed), never as an error.
 Result<PoseGraphRun> SolvePoseGraph(const PoseGraph& graph, const PoseGraphSolveOptions& options);
+
+// "se3" / "euler" and back.
+Result<PoseParametrization> ParsePoseParametrization(const std::string& name);
+const char* PoseParametrizationName(PoseParametrization p);
 
 // "sqrt-cost" / "irls" and back.
 Result<Robustification> ParseRobustification(const std::string& name);

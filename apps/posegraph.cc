@@ -27,6 +27,7 @@ struct PoseGraphArgs {
   std::string information = "auto";
   std::string robustification = "irls";
   int relinearize_every = 100;
+  std::string parametrization = "se3";
   int max_iterations = 100;
   bool max_iterations_given = false;
   bool paper_preset = false;
@@ -77,6 +78,12 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   o.max_iterations = args.max_iterations_given ? args.max_iterations : (args.paper_preset ? -1 : args.max_iterations);
   o.relinearize_every = args.relinearize_every;
   o.num_threads = args.threads;
+  Result<PoseParametrization> parametrization = ParsePoseParametrization(args.parametrization);
+  if (!parametrization.ok()) {
+    PrintError(kCmd, "--parametrization: " + parametrization.status().message());
+    return 2;
+  }
+  o.pose_parametrization = *parametrization;
   const InformationConvention convention = args.information == "sqrt"   ? InformationConvention::kSquareRoot
                                            : args.information == "info" ? InformationConvention::kInformation
                                                                         : InformationConvention::kAuto;
@@ -165,6 +172,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     j["read_time_s"] = read_time;
     if (incremental) {
       j["relinearize_every"] = args.relinearize_every;
+      j["parametrization"] = args.parametrization;
       j["updates"] = run->iterations;
     } else {
       j["paper_preset"] = args.paper_preset;
@@ -206,6 +214,12 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--relinearize-every", args->relinearize_every, "incremental relinearization period")
       ->check(CLI::Range(1, 1000000000))
+      ->capture_default_str();
+  cmd->add_option("--parametrization",
+                  args->parametrization,
+                  "incremental (rise, isam) poses: se3 | euler (iSAM 1.6's x, y, z, yaw, pitch, roll, additive; "
+                  "gimbal lock at pitch +-90 deg); batch solvers always use se3")
+      ->check(CLI::IsMember({"se3", "euler"}))
       ->capture_default_str();
   CLI::Option* max_it = cmd->add_option("--max-iterations", args->max_iterations, "batch k_max")
                             ->check(CLI::NonNegativeNumber)

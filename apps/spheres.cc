@@ -78,6 +78,7 @@ struct SpheresArgs {
   int relinearize_every = 100;
   std::string robustification = "sqrt-cost";
   std::string incremental_robustification = "sqrt-cost";
+  std::string parametrization = "se3";
   bool final_relinearize = true;
   std::string report, csv, markdown, plot, write_instances;
 };
@@ -273,6 +274,7 @@ nlohmann::json ReportJson(const SpheresArgs& args,
       {"kernel_mode", "per-component"},
       {"robustification", RobustificationName(solve.batch_robustification)},
       {"incremental_robustification", RobustificationName(solve.incremental_robustification)},
+      {"incremental_parametrization", PoseParametrizationName(solve.pose_parametrization)},
       {"batch_preset", "paper"},
       {"relinearize_every", solve.relinearize_every},
       {"initial_radius", solve.initial_radius},
@@ -417,6 +419,12 @@ int RunSpheres(const SpheresArgs& args) {
   }
   solve.batch_robustification = *batch_how;
   solve.incremental_robustification = *incremental_how;
+  Result<PoseParametrization> parametrization = ParsePoseParametrization(args.parametrization);
+  if (!parametrization.ok()) {
+    PrintError(kCmd, "--parametrization: " + parametrization.status().message());
+    return 2;
+  }
+  solve.pose_parametrization = *parametrization;
   solve.paper_preset = true;
   solve.relinearize_every = args.relinearize_every;
   solve.initial_radius = 1.0;
@@ -475,7 +483,8 @@ int RunSpheres(const SpheresArgs& args) {
                 args.relinearize_every,
                 args.threads);
   std::cerr << "rise spheres: " << setup << "; batch robustification " << args.robustification << ", incremental "
-            << args.incremental_robustification << std::endl;
+            << args.incremental_robustification << ", incremental parametrization " << args.parametrization
+            << std::endl;
   int num_edges = 0;
   for (int k = 0; k < args.instances; ++k) {
     sphere.seed = args.seed + static_cast<std::uint64_t>(k);
@@ -576,6 +585,12 @@ void RegisterSpheres(CLI::App* app, int* exit_code) {
                   args->incremental_robustification,
                   "how kernels enter RISE / iSAM: sqrt-cost | irls")
       ->check(CLI::IsMember({"sqrt-cost", "irls"}))
+      ->capture_default_str();
+  cmd->add_option("--parametrization",
+                  args->parametrization,
+                  "RISE / iSAM poses: se3 | euler (iSAM 1.6's x, y, z, yaw, pitch, roll, additive; gimbal lock at "
+                  "pitch +-90 deg); the batch methods always use se3")
+      ->check(CLI::IsMember({"se3", "euler"}))
       ->capture_default_str();
   cmd->add_flag("!--no-final-relinearize",
                 args->final_relinearize,

@@ -262,7 +262,7 @@ TEST_P(CliSolverTest, RunsOnGeneratedFile) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllSolvers, CliSolverTest,
-                         ::testing::Values("dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg"),
+                         ::testing::Values("dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg", "rise", "isam"),
                          [](const ::testing::TestParamInfo<const char*>& p) {
                            std::string name = p.param;
                            std::replace(name.begin(), name.end(), '-', '_');
@@ -590,6 +590,7 @@ TEST_F(CliTest, SpheresUsageErrorsExitTwoAndWriteNothing) {
       {"--methods", "dogleg,newton"}, {"--methods", "dogleg,dogleg"}, {"--steps", "0"},
       {"--instances", "0"},           {"--loss-scale", "-1"},         {"--loss", "l2"},
       {"--robustification", "both"},  {"--plot", (dir_ / "x.pdf").string()}, {"--threads", "0"},
+      {"--parametrization", "quaternion"},
   };
   for (const std::vector<std::string>& extra : cases) {
     std::string shown;
@@ -602,6 +603,25 @@ TEST_F(CliTest, SpheresUsageErrorsExitTwoAndWriteNothing) {
     EXPECT_NE(r.err, "");
     EXPECT_FALSE(fs::exists(report));
   }
+}
+
+// --parametrization euler runs RISE and iSAM on iSAM 1.6's (x, y, z, yaw,
+// pitch, roll) poses and says so in the report.
+TEST_F(CliTest, SpheresRunsTheIncrementalMethodsOnEulerPoses) {
+  const fs::path report = dir_ / "spheres.json";
+  const CliResult r = Run(SmallSpheres(
+      {"--instances", "1", "--methods", "rise,isam", "--parametrization", "euler", "--report", report.string()}));
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_TRUE(Contains(r.err, "incremental parametrization euler")) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
+  EXPECT_EQ(j.at("settings").at("incremental_parametrization"), "euler");
+  // RISE improves on the initial estimate; iSAM (undamped Gauss-Newton) may
+  // diverge or stop early on a rank-deficient Jacobian: that is the point.
+  const nlohmann::json& rise = j.at("methods").at("rise").at("per_instance").at(0);
+  ASSERT_FALSE(rise.at("failed").get<bool>()) << rise;
+  EXPECT_LT(rise.at("objective").get<double>(), rise.at("initial_objective").get<double>()) << rise;
+  const nlohmann::json& isam = j.at("methods").at("isam").at("per_instance").at(0);
+  EXPECT_TRUE(isam.at("failed").get<bool>() || isam.at("objective").is_number()) << isam;
 }
 
 // A report that cannot be written: exit 1, and the CSV that could have been
