@@ -31,6 +31,11 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
 
 void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run) {
   bool converged = false;
+  if (run->steps.empty()) {  // nothing entered (e.g. no two cameras share a point): nothing to polish.
+    run->summary = solver->summary();
+    run->objective = solver->objective();
+    return;
+  }
   if (options.final_regularization >= 0.0) solver->set_regularization(options.final_regularization);
   for (int i = 0; i < options.final_relinearizations && !solver->failed(); ++i) {
     const double before = solver->objective();

@@ -108,6 +108,11 @@ void IncrementalSolver::SetConstant(int variable, bool constant) {
   problem_.SetConstant(variable, constant);
 }
 
+void IncrementalSolver::set_regularization(double regularization) {
+  RISE_CHECK(regularization >= 0.0 && regularization < 1.0) << "regularization " << regularization;
+  options_.regularization = regularization;
+}
+
 UpdateSummary IncrementalSolver::Update() { return Step(false); }
 UpdateSummary IncrementalSolver::Relinearize() { return Step(true); }
 

@@ -126,6 +126,9 @@ class IncrementalSolver {
   const Summary& summary() const { return summary_; }
   const std::vector<UpdateSummary>& updates() const { return updates_; }
   const IncrementalOptions& options() const { return options_; }
+  // Takes effect from the next relinearization (and for new columns at once),
+  // e.g. weaker regularization for final relinearizations than online.
+  void set_regularization(double regularization);
 
  private:
   struct State;
