@@ -72,10 +72,7 @@ struct BalArgs {
   bool quiet = false;
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
-  // Every camera: appended after the points, new cameras make R's camera rows
-  // fill in across every later point (measured: 40 s vs 6 s on
-  // ladybug-49-shrink relinearizing every 5 cameras vs every camera).
-  int relinearize_every = 1;
+  int relinearize_every = 1;  // as BalOnlineDefaults (rise/online/feeds.h).
   int final_relinearizations = 100;
 };
 
@@ -128,22 +125,10 @@ bool IsOnline(const std::string& solver) { return solver == "rise" || solver == 
 
 // RISE or iSAM fed camera by camera (rise/online/feeds.h), one line per camera.
 Result<Summary> RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* bal, nlohmann::json* steps) {
-  OnlineRunOptions o;
-  o.incremental.method = args.choice.solver == "rise" ? IncrementalMethod::kRise : IncrementalMethod::kIsam;
+  OnlineRunOptions o =
+      BalOnlineDefaults(args.choice.solver == "rise" ? IncrementalMethod::kRise : IncrementalMethod::kIsam);
   o.incremental.relinearize_every = args.relinearize_every;
   o.incremental.num_threads = args.choice.threads;
-  // BA's gauge and two-view depths. Online, while few views pin each camera,
-  // a prior of 1e-4 J_i.J_i per column keeps steps sane; the final
-  // relinearizations use the batch solvers' 1e-8. Measured (cost vs batch
-  // dog-leg): ladybug-49 +3.3% (1e-8 online: +47%), trafalgar-21 +0.01%
-  // (+23%), ladybug-49-shrink -0.000% (+0.49%).
-  o.incremental.regularization = 1e-4;
-  o.final_regularization = 1e-8;
-  // kSqrtCost: measured on ladybug-49-shrink, camera by camera, it ends 0.5%
-  // above the batch optimum where IRLS's model ends 3% above.
-  o.incremental.robustification = Robustification::kSqrtCost;
-  o.incremental.jacobian_scaling = true;
-  o.incremental.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
   o.kernel = kernel;
   o.final_relinearizations = args.final_relinearizations;
   o.constant_cameras = args.constant_cameras;

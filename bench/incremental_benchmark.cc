@@ -129,18 +129,14 @@ int BalBench(const std::string& path, int threads, int relinearize_every) {
   OnlineRun runs[2];
   const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
   for (int m = 0; m < 2; ++m) {
-    OnlineRunOptions o;
-    o.incremental.method = methods[m];
+    OnlineRunOptions o = BalOnlineDefaults(methods[m]);
     o.incremental.relinearize_every = relinearize_every;
     o.incremental.num_threads = threads;
-    o.incremental.regularization = 1e-8;
-    o.incremental.jacobian_scaling = true;
-    o.incremental.initial_radius = 1e4;
-    o.kernel = RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
+    o.final_relinearizations = 0;  // the online estimate after each camera, no polish.
     runs[m] = SolveBalOnline(*bal, o);
   }
   Problem batch;
-  AddBalToProblem(*bal, RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock}, &batch);
+  AddBalToProblem(*bal, BalOnlineDefaults(IncrementalMethod::kRise).kernel, &batch);
   DogLegOptions d;
   d.settings.num_threads = threads;
   Timer t;

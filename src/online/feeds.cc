@@ -236,4 +236,23 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
   return run;
 }
 
+OnlineRunOptions BalOnlineDefaults(IncrementalMethod method) {
+  OnlineRunOptions o;
+  o.incremental.method = method;
+  // Appended cameras fill R's camera rows across all later points between
+  // relinearizations (measured: 40 s vs 6 s on ladybug-49-shrink, every 5
+  // cameras vs every camera).
+  o.incremental.relinearize_every = 1;
+  o.incremental.robustification = Robustification::kSqrtCost;
+  o.incremental.jacobian_scaling = true;
+  o.incremental.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
+  // While few views pin each camera a prior of 1e-4 J_i.J_i per column keeps
+  // the steps sane; the final relinearizations use the batch solvers' 1e-8.
+  o.incremental.regularization = 1e-4;
+  o.final_regularization = 1e-8;
+  o.final_relinearizations = 100;
+  o.kernel = RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
+  return o;
+}
+
 }  // namespace rise

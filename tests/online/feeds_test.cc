@@ -99,13 +99,7 @@ TEST(OnlinePoseGraphTest, Sphere2500EndsAtTheBatchOptimum) {
 }
 
 OnlineRunOptions BaOptions(IncrementalMethod method) {
-  OnlineRunOptions o;
-  o.incremental.method = method;
-  o.incremental.relinearize_every = 1;
-  o.incremental.regularization = 1e-8;
-  o.incremental.jacobian_scaling = true;
-  o.incremental.initial_radius = 1e4;
-  o.kernel = RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
+  OnlineRunOptions o = BalOnlineDefaults(method);
   o.final_relinearizations = 20;
   if (Verbose()) o.progress = PrintStep;
   return o;

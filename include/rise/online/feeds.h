@@ -72,6 +72,13 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
 // receives the cameras and points (points never added keep their input values).
 OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options, BalProblem* estimate = nullptr);
 
+// What `rise bal --solver rise|isam` runs: relinearize every camera, kSqrtCost,
+// Jacobian-scaled trust region (Delta_0 = 1e4), regularization 1e-4 online
+// and 1e-8 for up to 100 final relinearizations, pseudo-Huber b = 1 px.
+// Measured (cost vs batch dog-leg): ladybug-49 +3.3% (1e-8 online: +47%),
+// trafalgar-21 +0.01% (+23%), ladybug-49-shrink -0.000% (+0.49%).
+OnlineRunOptions BalOnlineDefaults(IncrementalMethod method);
+
 }  // namespace rise
 
 #endif  // RISE_ONLINE_FEEDS_H_
