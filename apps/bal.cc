@@ -124,7 +124,7 @@ int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& b
 bool IsOnline(const std::string& solver) { return solver == "rise" || solver == "isam"; }
 
 // RISE or iSAM fed camera by camera (rise/online/feeds.h), one line per camera.
-Result<Summary> RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* bal, nlohmann::json* steps) {
+Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* bal, nlohmann::json* steps) {
   OnlineRunOptions o =
       BalOnlineDefaults(args.choice.solver == "rise" ? IncrementalMethod::kRise : IncrementalMethod::kIsam);
   o.incremental.relinearize_every = args.relinearize_every;
@@ -217,8 +217,8 @@ int RunBal(const BalArgs& args) {
                 << args.loss << " (scale " << args.loss_scale << "), threads " << choice.threads << std::endl;
     }
     nlohmann::json steps;
-    Result<Summary> summary = RunOnline(args, kernel, &*bal, &steps);
-    return Publish(args, choice, *bal, *summary, read_time, &steps);
+    const Summary summary = RunOnline(args, kernel, &*bal, &steps);
+    return Publish(args, choice, *bal, summary, read_time, &steps);
   }
   Problem problem;
   const BalProblemIds ids = AddBalToProblem(*bal, kernel, &problem);

@@ -19,8 +19,6 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
   FeedStep step;
   step.step = static_cast<int>(run->steps.size()) + 1;
   step.item = item;
-  step.new_variables = solver->problem().num_variables();
-  step.new_factors = solver->problem().num_factors();
   step.update = relinearize ? solver->Relinearize() : solver->Update();
   step.new_variables = step.update.new_variables;
   step.new_factors = step.update.new_factors;
