@@ -78,7 +78,9 @@ struct SpheresArgs {
   int relinearize_every = 100;
   std::string robustification = "sqrt-cost";
   std::string incremental_robustification = "sqrt-cost";
-  std::string parametrization = "se3";
+  // iSAM 1.6, which the paper ran, updates poses as Euler angles; that is
+  // what makes its iSAM stop early, so the reproduction defaults to it.
+  std::string parametrization = "euler";
   bool final_relinearize = true;
   std::string report, csv, markdown, plot, write_instances;
 };
