@@ -74,6 +74,7 @@ struct BalArgs {
   // --solver rise | isam: camera by camera.
   int relinearize_every = 1;  // as BalOnlineDefaults (rise/online/feeds.h).
   int final_relinearizations = 100;
+  bool retriangulate = true;
 };
 
 // Prints the outcome, then stages every requested output and publishes them
@@ -131,21 +132,23 @@ Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* b
   o.incremental.num_threads = args.choice.threads;
   o.kernel = kernel;
   o.final_relinearizations = args.final_relinearizations;
+  o.retriangulate = args.retriangulate;
   o.constant_cameras = args.constant_cameras;
   *steps = nlohmann::json::array();
   o.progress = [&](const FeedStep& s) {
     const UpdateSummary& u = s.update;
     if (!args.quiet) {
-      std::printf("%5d  %s %5d  +%d variables +%d factors  cost %.6e  %s rho %9.3g radius %9.3g  %s%.3f s\n", s.step,
-                  s.item < 0 ? "final " : "camera", s.item, u.new_variables, u.new_factors, 0.5 * u.objective,
-                  u.accepted ? "accepted" : "rejected", u.rho, u.radius, u.relinearized ? "relinearized " : "",
-                  u.time_s);
+      std::printf("%5d  %s %5d  +%d variables +%d factors  %d retriangulated  cost %.6e  %s rho %9.3g radius %9.3g  %s%.3f s\n",
+                  s.step, s.item < 0 ? "final " : "camera", s.item, u.new_variables, u.new_factors, s.retriangulated,
+                  0.5 * u.objective, u.accepted ? "accepted" : "rejected", u.rho, u.radius,
+                  u.relinearized ? "relinearized " : "", u.time_s + s.retriangulate_time_s);
       std::fflush(stdout);
     }
     steps->push_back({{"step", s.step}, {"camera", s.item}, {"new_variables", u.new_variables},
                       {"new_factors", u.new_factors}, {"cost", 0.5 * u.objective}, {"accepted", u.accepted},
                       {"rho", u.rho}, {"radius", u.radius}, {"relinearized", u.relinearized},
-                      {"rows_touched", u.rows_touched}, {"time_s", u.time_s}, {"failed", u.failed}});
+                      {"rows_touched", u.rows_touched}, {"retriangulated", s.retriangulated},
+                      {"retriangulate_time_s", s.retriangulate_time_s}, {"time_s", u.time_s}, {"failed", u.failed}});
   };
   // initial_cost over every observation at the input, as the batch solvers
   // report it (the online summary's own starts with the first pair only).
@@ -264,6 +267,9 @@ void RegisterBal(CLI::App* app, int* exit_code) {
                   "rise/isam: at most this many relinearization steps after the last camera")
       ->check(CLI::Range(0, 1 << 30))
       ->capture_default_str();
+  cmd->add_flag("!--no-retriangulate",
+                args->retriangulate,
+                "rise/isam: do not move points to a better triangulation before each step");
   cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")
       ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))
       ->capture_default_str();

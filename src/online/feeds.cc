@@ -2,11 +2,17 @@
 #include "rise/online/feeds.h"
 
 #include <algorithm>
+#include <cmath>
+#include <functional>
 #include <map>
 #include <utility>
 
+#include <Eigen/Dense>
+
 #include "rise/core/check.h"
 #include "rise/core/se3.h"
+#include "rise/core/so3.h"
+#include "rise/core/timer.h"
 #include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/euler_pose_factors.h"
 #include "rise/model/se3_factors.h"
@@ -14,9 +20,28 @@
 namespace rise {
 namespace {
 
+// Runs just before a step; returns the points it moved.
+using PrepareStep = std::function<int()>;
+
+struct Prepared {
+  int moved = 0;
+  double time_s = 0.0;
+};
+
+Prepared RunPrepare(const PrepareStep& prepare) {
+  Prepared out;
+  if (!prepare) return out;
+  Timer timer;
+  out.moved = prepare();
+  out.time_s = timer.ElapsedSeconds();
+  return out;
+}
+
 FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions& options, OnlineRun* run,
-                    bool relinearize) {
+                    bool relinearize, const Prepared& prepared = Prepared()) {
   FeedStep step;
+  step.retriangulated = prepared.moved;
+  step.retriangulate_time_s = prepared.time_s;
   step.step = static_cast<int>(run->steps.size()) + 1;
   step.item = item;
   step.update = relinearize ? solver->Relinearize() : solver->Update();
@@ -27,7 +52,8 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
   return step;
 }
 
-void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run) {
+void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run,
+            const PrepareStep& prepare = nullptr) {
   bool converged = false;
   if (run->steps.empty()) {  // nothing entered (e.g. no two cameras share a point): nothing to polish.
     run->summary = solver->summary();
@@ -37,9 +63,11 @@ void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRu
   if (options.final_regularization >= 0.0) solver->set_regularization(options.final_regularization);
   for (int i = 0; i < options.final_relinearizations && !solver->failed(); ++i) {
     const double before = solver->objective();
-    const FeedStep step = RecordStep(solver, -1, options, run, true);
+    const FeedStep step = RecordStep(solver, -1, options, run, true, RunPrepare(prepare));
     if (step.update.failed) break;
-    if (step.update.accepted && before - solver->objective() < options.final_tolerance * before) {
+    // An exact fit (S = 0) cannot decrease further, accepted step or not.
+    if ((step.update.accepted && before - solver->objective() <= options.final_tolerance * before) ||
+        solver->objective() == 0.0) {
       converged = true;
       break;
     }
@@ -66,6 +94,97 @@ Matrix6d EulerOrderSqrtInformation(const Matrix6d& s) {
     for (int b = 0; b < 6; ++b) out(kFromEuler[a], kFromEuler[b]) = s(a, b);
   }
   return out;
+}
+
+// Linear triangulation from BAL observations under `cameras`: each pixel is
+// undistorted to its ray p (fixed point of u / f = (1 + k1 r^2 + k2 r^4) p),
+// and P = R X + t with P.xy + p P.z = 0 gives two rows per view. False when
+// the rays do not determine X (parallel, or a camera with f <= 0).
+bool TriangulateBal(const std::vector<const double*>& cameras, const std::vector<Eigen::Vector2d>& pixels,
+                    Eigen::Vector3d* X) {
+  const int k = static_cast<int>(cameras.size());
+  Eigen::MatrixXd A(2 * k, 3);
+  Eigen::VectorXd b(2 * k);
+  for (int i = 0; i < k; ++i) {
+    const double* c = cameras[i];
+    const double f = c[6], k1 = c[7], k2 = c[8];
+    if (!(f > 0.0) || !std::isfinite(f)) return false;
+    const Eigen::Vector2d q = pixels[i] / f;
+    Eigen::Vector2d p = q;
+    for (int it = 0; it < 20; ++it) {
+      const double r2 = p.squaredNorm();
+      p = q / (1.0 + k1 * r2 + k2 * r2 * r2);
+    }
+    const Eigen::Matrix3d R = AngleAxisToRotationMatrix(Eigen::Vector3d(c[0], c[1], c[2]));
+    const Eigen::Vector3d t(c[3], c[4], c[5]);
+    for (int a = 0; a < 2; ++a) {
+      A.row(2 * i + a) = R.row(a) + p[a] * R.row(2);
+      b[2 * i + a] = -(t[a] + p[a] * t[2]);
+    }
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::Vector3d sv = svd.singularValues();
+  if (!(sv[2] > 1e-9 * sv[0])) return false;
+  *X = svd.solve(b);
+  return X->allFinite();
+}
+
+// Sum of C over the factors of `variable` at `params`.
+double VariableObjective(const Problem& problem, int variable, const double* params) {
+  double s = 0.0;
+  for (int f : problem.factors_of(variable)) s += problem.FactorObjective(f, params);
+  return s;
+}
+
+// Levenberg-Marquardt on one Euclidean variable alone (everything else held
+// at `params`, which is updated in place). Returns its final objective.
+double RefineAlone(const Problem& problem, int variable, double objective, std::vector<double>* params) {
+  const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
+  double* x = params->data() + off;
+  double lambda = 1e-4;
+  std::vector<double> r, J;
+  for (int it = 0; it < 20; ++it) {
+    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(dim, dim);
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(dim);
+    for (int f : problem.factors_of(variable)) {
+      const Factor& factor = problem.factor(f);
+      const int k = factor.residual_dim();
+      const int arity = static_cast<int>(factor.variables().size());
+      r.resize(k);
+      J.resize(static_cast<size_t>(k) * dim);
+      std::vector<double*> jac(arity, nullptr);
+      for (int j = 0; j < arity; ++j) {
+        if (factor.variables()[j] == variable) jac[j] = J.data();
+      }
+      if (!problem.Linearize(f, r.data(), jac.data(), params->data())) return objective;
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> Jm(J.data(), k, dim);
+      const Eigen::Map<const Eigen::VectorXd> rm(r.data(), k);
+      H += Jm.transpose() * Jm;
+      g += Jm.transpose() * rm;
+    }
+    bool improved = false;
+    while (!improved && lambda < 1e12) {
+      Eigen::MatrixXd D = H;
+      D.diagonal() *= 1.0 + lambda;
+      const Eigen::VectorXd delta = D.ldlt().solve(-g);
+      if (!delta.allFinite()) break;
+      const Eigen::VectorXd old = Eigen::Map<const Eigen::VectorXd>(x, dim);
+      Eigen::Map<Eigen::VectorXd>(x, dim) = old + delta;
+      const double trial = VariableObjective(problem, variable, params->data());
+      if (trial < objective) {
+        improved = true;
+        const bool tiny = objective - trial <= 1e-12 * objective;
+        objective = trial;
+        lambda = std::max(lambda / 10.0, 1e-12);
+        if (tiny) return objective;
+      } else {
+        Eigen::Map<Eigen::VectorXd>(x, dim) = old;
+        lambda *= 10.0;
+      }
+    }
+    if (!improved) break;
+  }
+  return objective;
 }
 
 }  // namespace
@@ -187,6 +306,41 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
     }
   };
 
+  // Re-triangulation (options.retriangulate): every estimated point whose
+  // refined triangulation beats its current objective is moved there.
+  const PrepareStep retriangulate = [&]() {
+    int moved = 0;
+    std::vector<double> params = solver.problem().parameters();
+    std::vector<const double*> cams;
+    std::vector<Eigen::Vector2d> pixels;
+    for (int p = 0; p < num_points; ++p) {
+      const int v = point_id[p];
+      if (v < 0) continue;  // prepare runs before new variables are staged.
+      cams.clear(), pixels.clear();
+      for (int o : obs_of_point[p]) {
+        const BalObservation& ob = bal.observations[o];
+        if (!camera_added[ob.camera]) continue;
+        cams.push_back(solver.problem().values(camera_id[ob.camera]));
+        pixels.emplace_back(ob.x, ob.y);
+      }
+      Eigen::Vector3d X;
+      if (cams.size() < 2 || !TriangulateBal(cams, pixels, &X)) continue;
+      const int off = solver.problem().parameter_offset(v);
+      const double current = VariableObjective(solver.problem(), v, params.data());
+      std::copy_n(X.data(), 3, params.data() + off);
+      double candidate = VariableObjective(solver.problem(), v, params.data());
+      if (candidate < current) candidate = RefineAlone(solver.problem(), v, candidate, &params);
+      if (candidate < current) {
+        solver.SetValues(v, params.data() + off);
+        ++moved;
+      } else {
+        std::copy_n(solver.problem().values(v), 3, params.data() + off);
+      }
+    }
+    return moved;
+  };
+  const PrepareStep prepare = options.retriangulate ? retriangulate : PrepareStep();
+
   // The first pair: most points in common.
   std::map<std::pair<int, int>, int> pair_count;
   for (int p = 0; p < num_points; ++p) {
@@ -216,12 +370,32 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
           if (s > score) score = s, next = c;
         }
         if (next < 0) break;  // the rest can never connect to what is added.
+        // Before the new camera is staged: its points' rays would otherwise
+        // come from its initial value, not an estimate.
+        const Prepared prepared = RunPrepare(prepare);
         add_camera(next);
-        if (RecordStep(&solver, next, options, &run, false).update.failed) break;
+        if (RecordStep(&solver, next, options, &run, false, prepared).update.failed) break;
       }
     }
   }
-  Finish(&solver, options, &run);
+  // What never entered (points seen by one added camera, cameras that see no
+  // added point) joins the first final relinearization, so that the result
+  // covers every observation, as a batch solve does.
+  if (options.final_relinearizations > 0 && !solver.failed()) {
+    const Prepared prepared = RunPrepare(prepare);
+    bool staged = false;
+    for (int c = 0; c < num_cameras; ++c) {
+      if (!camera_added[c]) add_camera(c), staged = true;
+    }
+    for (int p = 0; p < num_points; ++p) {
+      if (point_id[p] >= 0 || obs_of_point[p].empty()) continue;
+      point_id[p] = solver.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, bal.point(p), 3);
+      for (int q : obs_of_point[p]) add_factor(q);
+      staged = true;
+    }
+    if (staged) RecordStep(&solver, -1, options, &run, true, prepared);
+  }
+  Finish(&solver, options, &run, prepare);
   if (estimate != nullptr) {
     *estimate = bal;
     for (int c = 0; c < num_cameras; ++c) {
@@ -249,6 +423,7 @@ OnlineRunOptions BalOnlineDefaults(IncrementalMethod method) {
   o.incremental.regularization = 1e-4;
   o.final_regularization = 1e-8;
   o.final_relinearizations = 100;
+  o.retriangulate = true;
   o.kernel = RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
   return o;
 }

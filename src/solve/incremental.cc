@@ -74,6 +74,7 @@ struct IncrementalSolver::State {
   std::vector<double> factor_objective;
   std::vector<char> factor_valid;
   std::string failure;
+  bool moved_by_caller = false;  // SetValues since the last step: relinearize.
 };
 
 IncrementalSolver::IncrementalSolver(const IncrementalOptions& options)
@@ -111,6 +112,21 @@ void IncrementalSolver::SetConstant(int variable, bool constant) {
 void IncrementalSolver::set_regularization(double regularization) {
   RISE_CHECK(regularization >= 0.0 && regularization < 1.0) << "regularization " << regularization;
   options_.regularization = regularization;
+}
+
+void IncrementalSolver::SetValues(int variable, const double* values) {
+  State& st = *state_;
+  RISE_CHECK(variable >= 0 && variable < st.known_variables)
+      << "IncrementalSolver::SetValues: variable " << variable << " is not being estimated yet (use mutable_problem())";
+  RISE_CHECK(!problem_.IsConstant(variable)) << "IncrementalSolver::SetValues: variable " << variable << " is constant";
+  std::copy_n(values, problem_.dim(variable), problem_.mutable_values(variable));
+  for (int f : problem_.factors_of(variable)) {
+    if (f >= st.known_factors) continue;  // staged: evaluated by the next step.
+    objective_ -= st.factor_objective[f];
+    st.factor_objective[f] = problem_.FactorObjective(f);
+    objective_ += st.factor_objective[f];
+  }
+  st.moved_by_caller = true;
 }
 
 UpdateSummary IncrementalSolver::Update() { return Step(false); }
@@ -195,7 +211,8 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
     return problem_.Linearize(f, r->data(), ptrs.data(), params, how);
   };
 
-  u.relinearized = force_relinearize || (st.updates % options_.relinearize_every == 0);
+  u.relinearized = force_relinearize || st.moved_by_caller || (st.updates % options_.relinearize_every == 0);
+  st.moved_by_caller = false;
   if (u.relinearized) {
     // 3. Relinearization: every factor at the current estimate, new ordering,
     // R from scratch (Cholesky of J^T J: R = L^T, as the original iSAM does).

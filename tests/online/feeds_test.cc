@@ -135,6 +135,33 @@ TEST(OnlineBalTest, CameraByCameraEndsWithinOnePercentOfBatch) {
   EXPECT_NEAR(check.Cost(), 0.5 * run.objective, 1e-9 * batch);
 }
 
+// Points that start (or are flung) far behind their cameras sit where the
+// robust cost is flat: no step brings them back, but re-triangulation does.
+TEST(OnlineBalTest, RetriangulationBringsBackPointsFarBehindTheirCameras) {
+  SyntheticBalOptions so;
+  so.num_cameras = 8;
+  so.num_points = 200;
+  so.seed = 3;
+  const SyntheticBal scene = MakeSyntheticBal(so);
+  const double batch = BatchDogLegCost(scene.problem, BaOptions(IncrementalMethod::kRise).kernel);
+  BalProblem corrupted = scene.problem;
+  for (int p = 0; p < 20; ++p) {
+    for (int k = 0; k < 3; ++k) corrupted.point(p)[k] *= -1e5;
+  }
+  OnlineRunOptions o = BaOptions(IncrementalMethod::kRise);
+  o.retriangulate = false;
+  const OnlineRun without = SolveBalOnline(corrupted, o, nullptr);
+  ASSERT_FALSE(without.failed) << without.summary.message;
+  EXPECT_GT(0.5 * without.objective, 1.05 * batch);  // the problem this solves.
+  o.retriangulate = true;
+  const OnlineRun with = SolveBalOnline(corrupted, o, nullptr);
+  ASSERT_FALSE(with.failed) << with.summary.message;
+  EXPECT_NEAR(0.5 * with.objective, batch, 0.01 * batch);
+  int moved = 0;
+  for (const FeedStep& s : with.steps) moved += s.retriangulated;
+  EXPECT_GE(moved, 20);
+}
+
 TEST(OnlineBalTest, ConstantCamerasStayPut) {
   SyntheticBalOptions so;
   so.num_cameras = 6;

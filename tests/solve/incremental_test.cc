@@ -223,6 +223,34 @@ TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtIni
   RecordProperty("rejected", rejected);
 }
 
+TEST(IncrementalTest, SetValuesMovesTheEstimateAndForcesARelinearization) {
+  const PoseChain c = MakeChain(30, 10, 1.0, 7);
+  IncrementalOptions o;
+  o.relinearize_every = 1000;  // only SetValues relinearizes.
+  IncrementalSolver rise(o);
+  Feed(c, 0, 20, PseudoHuber(), &rise);
+  ASSERT_FALSE(rise.Update().relinearized);
+  Feed(c, 20, 21, PseudoHuber(), &rise);
+  ASSERT_FALSE(rise.Update().relinearized);
+  // Move pose 10 far off: the objective follows at once.
+  Vector6d moved = Eigen::Map<const Vector6d>(rise.problem().values(10));
+  moved.tail<3>() += Eigen::Vector3d(3.0, -2.0, 1.0);
+  const double before = rise.objective();
+  rise.SetValues(10, moved.data());
+  for (int r = 0; r < 6; ++r) EXPECT_EQ(rise.problem().values(10)[r], moved[r]);
+  EXPECT_GT(rise.objective(), before);
+  EXPECT_NEAR(rise.objective(), rise.problem().Objective(), 1e-9 * rise.objective());
+  // The next update linearizes at the moved estimate, then carries on
+  // incrementally.
+  Feed(c, 21, 22, PseudoHuber(), &rise);
+  const UpdateSummary u = rise.Update();
+  ASSERT_FALSE(u.failed) << u.message;
+  EXPECT_TRUE(u.relinearized);
+  EXPECT_NEAR(rise.objective(), rise.problem().Objective(), 1e-9 * rise.objective());
+  Feed(c, 22, 23, PseudoHuber(), &rise);
+  EXPECT_FALSE(rise.Update().relinearized);
+}
+
 // A 2-D Euclidean variable observed only along x: R is singular in y.
 class HalfObserved final : public Factor {
  public:

@@ -17,6 +17,8 @@ struct FeedStep {
   int item = -1;            // pose id, or BAL camera index (-1: the final relinearization).
   int new_variables = 0;
   int new_factors = 0;
+  int retriangulated = 0;  // points moved to a better triangulation just before this step,
+  double retriangulate_time_s = 0.0;  // in this long (not part of update.time_s).
   UpdateSummary update;
 };
 using FeedCallback = std::function<void(const FeedStep&)>;
@@ -41,6 +43,12 @@ struct OnlineRunOptions {
   double final_regularization = -1.0;
   PoseParametrization pose_parametrization = PoseParametrization::kSe3;  // SolvePoseGraphOnline only.
   std::vector<int> constant_cameras;  // SolveBalOnline: BAL camera indices held constant.
+  // SolveBalOnline: before every step, each point is re-triangulated from its
+  // cameras' current estimate (linear, then refined alone) and moved there
+  // when that lowers its objective. A two-view point that a step flung far
+  // away (or behind its cameras) sits where the robust cost is flat, and no
+  // later step brings it back. A move forces that step to relinearize.
+  bool retriangulate = false;
   FeedCallback progress;  // called after every step.
 };
 
@@ -67,8 +75,10 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
 // Feeds BA camera by camera: first the pair of cameras sharing the most
 // points, then always the camera seeing most already-added points (ties: the
 // lower index). A point enters with all its observations so far once two
-// added cameras see it; later observations arrive with their camera. Cameras
-// that never see an added point are appended last. `estimate` (optional)
+// added cameras see it; later observations arrive with their camera. What
+// never enters that way (cameras that see no added point, points seen by one
+// added camera) joins the first final relinearization, so the result covers
+// every observation as a batch solve does. `estimate` (optional)
 // receives the cameras and points (points never added keep their input values).
 OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options, BalProblem* estimate = nullptr);
 

@@ -126,6 +126,10 @@ class IncrementalSolver {
   const Summary& summary() const { return summary_; }
   const std::vector<UpdateSummary>& updates() const { return updates_; }
   const IncrementalOptions& options() const { return options_; }
+  // Moves an estimated variable (e.g. a re-triangulated point) to `values`;
+  // the objective follows at once, and the next step relinearizes so that R,
+  // d and g describe the moved estimate.
+  void SetValues(int variable, const double* values);
   // Takes effect from the next relinearization (and for new columns at once),
   // e.g. weaker regularization for final relinearizations than online.
   void set_regularization(double regularization);
