@@ -31,8 +31,14 @@ rise_add_library(online
   SRCS online/feeds.cc
   DEPS rise::io rise::solve)
 
+# The OpenCV front end of rise sfm: calibration files, synthetic image sequences.
+rise_add_library(sfm
+  SRCS sfm/calibration.cc
+  DEPS rise::model
+  PRIVATE_DEPS opencv_core)
+
 add_library(rise INTERFACE)
 add_library(rise::rise ALIAS rise)
-target_link_libraries(rise INTERFACE rise_core rise_model rise_linear rise_solve rise_io rise_online)
+target_link_libraries(rise INTERFACE rise_core rise_model rise_linear rise_solve rise_io rise_online rise_sfm)
 set_target_properties(rise PROPERTIES EXPORT_NAME rise)
 install(TARGETS rise EXPORT riseTargets)
