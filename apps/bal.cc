@@ -108,11 +108,7 @@ int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& b
     j["constant_cameras"] = args.constant_cameras;
     j["read_time_s"] = read_time;
     if (online_steps != nullptr) j["online_steps"] = *online_steps;
-    const std::string text = j.dump(2) + "\n";
-    s = outputs.Add(args.report, [&](std::ostream& os) {
-      os << text;
-      return Status::Ok();
-    });
+    s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
   if (s.ok()) s = outputs.Commit();
   if (!s.ok()) {

@@ -178,11 +178,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
       j["paper_preset"] = args.paper_preset;
       j["robustification"] = args.robustification;
     }
-    const std::string text = j.dump(2) + "\n";
-    s = outputs.Add(args.report, [&](std::ostream& os) {
-      os << text;
-      return Status::Ok();
-    });
+    s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
   if (s.ok()) s = outputs.Commit();
   if (!s.ok()) {

@@ -331,13 +331,6 @@ nlohmann::json ReportJson(const SpheresArgs& args,
   return j;
 }
 
-Status AddText(FileTransaction* outputs, const std::string& path, const std::string& text) {
-  return outputs->Add(path, [&](std::ostream& os) {
-    os << text;
-    return Status::Ok();
-  });
-}
-
 // Renders the CSV with scripts/plot_spheres.py into a scratch file, then
 // stages its bytes at `plot` (so the plot is published with the rest).
 Status StagePlot(const std::string& python,
@@ -366,13 +359,7 @@ Status StagePlot(const std::string& python,
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   fs::remove(image_path, ec);
   if (bytes.empty()) return Status::IoError("--plot " + plot + ": " + script + " wrote nothing");
-  return outputs->Add(
-      plot,
-      [&](std::ostream& os) {
-        os.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-        return Status::Ok();
-      },
-      /*binary=*/true);
+  return outputs->AddText(plot, bytes, /*binary=*/true);
 }
 
 int RunSpheres(const SpheresArgs& args) {
@@ -542,10 +529,10 @@ int RunSpheres(const SpheresArgs& args) {
   const std::string csv_text = CsvText(results, args.instances);
   Status s;
   if (s.ok() && !args.report.empty()) {
-    s = AddText(&outputs, args.report, ReportJson(args, sphere, solve, results, num_edges).dump(2) + "\n");
+    s = outputs.AddText(args.report, ReportJson(args, sphere, solve, results, num_edges).dump(2) + "\n");
   }
-  if (s.ok() && !args.csv.empty()) s = AddText(&outputs, args.csv, csv_text);
-  if (s.ok() && !args.markdown.empty()) s = AddText(&outputs, args.markdown, tables);
+  if (s.ok() && !args.csv.empty()) s = outputs.AddText(args.csv, csv_text);
+  if (s.ok() && !args.markdown.empty()) s = outputs.AddText(args.markdown, tables);
   if (s.ok() && !args.plot.empty()) s = StagePlot(plot_python, plot_script, csv_text, args.plot, &outputs);
   if (s.ok()) s = outputs.Commit();
   if (!s.ok()) {

@@ -38,6 +38,16 @@ void SyncFile(const fs::path& tmp) {
 
 }  // namespace
 
+Status FileTransaction::AddText(const fs::path& path, const std::string& text, bool binary) {
+  return Add(
+      path,
+      [&](std::ostream& os) {
+        os.write(text.data(), static_cast<std::streamsize>(text.size()));
+        return Status::Ok();
+      },
+      binary);
+}
+
 Status FileTransaction::Add(const fs::path& path, const std::function<Status(std::ostream&)>& write, bool binary) {
   // pid separates processes, the counter separates threads and calls within
   // one process; the temporary sits beside `path` so that rename() stays on

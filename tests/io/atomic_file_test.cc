@@ -64,6 +64,20 @@ TEST_F(AtomicFileTest, BinaryModeKeepsBytes) {
   EXPECT_EQ(Slurp(p), bytes);
 }
 
+TEST_F(AtomicFileTest, TransactionAddTextPublishesOnCommitOnly) {
+  const fs::path report = dir_ / "report.json", image = dir_ / "plot.png";
+  const std::string bytes("\x89PNG\0\r\n", 7);
+  FileTransaction outputs;
+  ASSERT_TRUE(outputs.AddText(report, "{}\n").ok());
+  ASSERT_TRUE(outputs.AddText(image, bytes, /*binary=*/true).ok());
+  EXPECT_FALSE(fs::exists(report));
+  EXPECT_FALSE(fs::exists(image));
+  ASSERT_TRUE(outputs.Commit().ok());
+  EXPECT_EQ(Slurp(report), "{}\n");
+  EXPECT_EQ(Slurp(image), bytes);
+  EXPECT_EQ(Entries().size(), 2u);
+}
+
 TEST_F(AtomicFileTest, ReplacesExistingFile) {
   const fs::path p = dir_ / "out.txt";
   std::ofstream(p) << "old content";

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <functional>
 #include <ostream>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -33,6 +34,9 @@ class FileTransaction {
   Status Add(const std::filesystem::path& path,
              const std::function<Status(std::ostream&)>& write,
              bool binary = false);
+  // Stages `text` as the whole of `path` (reports, tables, CSV; any bytes,
+  // e.g. an image, with binary).
+  Status AddText(const std::filesystem::path& path, const std::string& text, bool binary = false);
   // Renames in Add order. A rename can only fail for reasons outside rise
   // (e.g. the directory vanished); the remaining temporaries are then removed.
   Status Commit();
