@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <sstream>
 
 #include <Eigen/SparseCore>
@@ -259,7 +258,14 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
     ParallelFor(m, threads, [&](int begin, int end, int) {
       for (int f = begin; f < end; ++f) {
         ok[f] = linearize(f, st.x_lin.data(), &residuals[f], &jacobians[f]) ? 1 : 0;
-        st.factor_objective[f] = problem_.FactorObjective(f, st.x_lin.data());
+        // kSqrtCost's residual has |r~|^2 = C: no second evaluation needed.
+        if (how == Robustification::kSqrtCost && ok[f]) {
+          double c = 0.0;
+          for (double x : residuals[f]) c += x * x;
+          st.factor_objective[f] = c;
+        } else {
+          st.factor_objective[f] = problem_.FactorObjective(f, st.x_lin.data());
+        }
         st.factor_valid[f] = 1;
       }
     });
