@@ -33,9 +33,9 @@ rise_add_library(online
 
 # The OpenCV front end of rise sfm: calibration files, synthetic image sequences.
 rise_add_library(sfm
-  SRCS sfm/calibration.cc
-  DEPS rise::model
-  PRIVATE_DEPS opencv_core)
+  SRCS sfm/calibration.cc sfm/synthetic_sequence.cc
+  DEPS rise::model rise::io
+  PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs)
 
 add_library(rise INTERFACE)
 add_library(rise::rise ALIAS rise)
