@@ -31,9 +31,9 @@ rise_add_library(online
   SRCS online/feeds.cc
   DEPS rise::io rise::solve)
 
-# The OpenCV front end of rise sfm: calibration files, synthetic image sequences.
+# The OpenCV front end of rise sfm: calibration files, synthetic image sequences, feature tracks.
 rise_add_library(sfm
-  SRCS sfm/calibration.cc sfm/synthetic_sequence.cc
+  SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc
   DEPS rise::model rise::io
   PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs)
 

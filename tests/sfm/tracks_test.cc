@@ -1,0 +1,121 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// TrackBuilder: chains of matches become one track; components with two
+// features of one image are dropped whole; min_length; the result does not
+// depend on match order or repeats; random ground-truth tracks are recovered
+// exactly from their pairwise matches.
+#include "rise/sfm/tracks.h"
+
+#include <algorithm>
+#include <random>
+#include <utility>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+namespace rise {
+namespace {
+
+std::vector<FeatureRef> Features(const Track& t) { return t.features; }
+
+bool SameTracks(const TrackSet& a, const TrackSet& b) {
+  if (a.tracks.size() != b.tracks.size()) return false;
+  for (size_t i = 0; i < a.tracks.size(); ++i) {
+    if (a.tracks[i].features != b.tracks[i].features) return false;
+  }
+  return true;
+}
+
+TEST(TrackBuilderTest, ChainsMatchesAcrossImages) {
+  TrackBuilder builder;
+  builder.AddMatches(0, 1, {{5, 7}, {1, 2}});
+  builder.AddMatches(2, 1, {{3, 7}});
+  const TrackSet set = builder.Build();
+  ASSERT_EQ(set.tracks.size(), 2u);
+  EXPECT_EQ(Features(set.tracks[0]), (std::vector<FeatureRef>{{0, 1}, {1, 2}}));
+  EXPECT_EQ(Features(set.tracks[1]), (std::vector<FeatureRef>{{0, 5}, {1, 7}, {2, 3}}));
+  EXPECT_EQ(set.num_inconsistent_dropped, 0);
+  EXPECT_EQ(set.num_short_dropped, 0);
+  EXPECT_EQ(builder.num_features(), 5);
+}
+
+TEST(TrackBuilderTest, ComponentsWithTwoFeaturesInOneImageAreDropped) {
+  TrackBuilder builder;
+  builder.AddMatches(0, 1, {{5, 7}, {9, 9}});
+  builder.AddMatches(1, 2, {{7, 3}, {9, 4}});
+  builder.AddMatches(0, 2, {{6, 3}});  // joins (0, 6) to the track holding (0, 5).
+  const TrackSet set = builder.Build();
+  ASSERT_EQ(set.tracks.size(), 1u);
+  EXPECT_EQ(Features(set.tracks[0]), (std::vector<FeatureRef>{{0, 9}, {1, 9}, {2, 4}}));
+  EXPECT_EQ(set.num_inconsistent_dropped, 1);
+
+  // One feature matched to two features of the same image: inconsistent too.
+  TrackBuilder fork;
+  fork.AddMatches(0, 1, {{1, 1}, {1, 2}});
+  EXPECT_TRUE(fork.Build().tracks.empty());
+  EXPECT_EQ(fork.Build().num_inconsistent_dropped, 1);
+}
+
+TEST(TrackBuilderTest, MinLengthAndRebuildingAfterMoreMatches) {
+  TrackBuilder builder;
+  builder.AddMatches(0, 1, {{0, 0}, {1, 1}});
+  TrackOptions options;
+  options.min_length = 3;
+  TrackSet set = builder.Build(options);
+  EXPECT_TRUE(set.tracks.empty());
+  EXPECT_EQ(set.num_short_dropped, 2);
+  builder.AddMatches(1, 2, {{1, 8}});
+  set = builder.Build(options);
+  ASSERT_EQ(set.tracks.size(), 1u);
+  EXPECT_EQ(Features(set.tracks[0]), (std::vector<FeatureRef>{{0, 1}, {1, 1}, {2, 8}}));
+  EXPECT_EQ(set.num_short_dropped, 1);
+}
+
+// Ground truth: 2000 points, each seen in a random run of 2-8 of 30 images with
+// distinct feature ids per image; matches between every pair of its
+// observations (as exhaustive matching would give), shuffled and repeated.
+TEST(TrackBuilderTest, RecoversRandomTracksInAnyOrder) {
+  std::mt19937 rng(17);
+  const int kImages = 30;
+  std::vector<int> next_feature(kImages, 0);
+  std::vector<std::vector<FeatureRef>> truth;
+  struct Match {
+    int a, b, fa, fb;
+  };
+  std::vector<Match> matches;
+  for (int p = 0; p < 2000; ++p) {
+    const int length = 2 + static_cast<int>(rng() % 7);
+    const int first = static_cast<int>(rng() % (kImages - length + 1));
+    std::vector<FeatureRef> track;
+    for (int i = first; i < first + length; ++i) track.push_back({i, next_feature[i]++});
+    for (size_t i = 0; i < track.size(); ++i) {
+      for (size_t j = i + 1; j < track.size(); ++j) {
+        matches.push_back({track[i].image, track[j].image, track[i].feature, track[j].feature});
+      }
+    }
+    truth.push_back(track);
+  }
+  const auto build = [&](std::vector<Match> ms) {
+    std::shuffle(ms.begin(), ms.end(), rng);
+    TrackBuilder builder;
+    for (const Match& m : ms) {
+      if (rng() % 2) {
+        builder.AddMatches(m.a, m.b, {{m.fa, m.fb}});
+      } else {
+        builder.AddMatches(m.b, m.a, {{m.fb, m.fa}});
+      }
+    }
+    return builder.Build();
+  };
+  const TrackSet a = build(matches);
+  std::vector<Match> repeated = matches;
+  repeated.insert(repeated.end(), matches.begin(), matches.begin() + matches.size() / 3);
+  const TrackSet b = build(repeated);
+  EXPECT_TRUE(SameTracks(a, b));
+  EXPECT_EQ(a.num_inconsistent_dropped, 0);
+  std::sort(truth.begin(), truth.end(), [](const auto& x, const auto& y) { return x.front() < y.front(); });
+  ASSERT_EQ(a.tracks.size(), truth.size());
+  for (size_t i = 0; i < truth.size(); ++i) EXPECT_EQ(a.tracks[i].features, truth[i]) << "track " << i;
+}
+
+}  // namespace
+}  // namespace rise
