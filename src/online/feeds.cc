@@ -16,6 +16,7 @@
 #include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/euler_pose_factors.h"
 #include "rise/model/se3_factors.h"
+#include "rise/solve/refine_alone.h"
 
 namespace rise {
 namespace {
@@ -127,64 +128,6 @@ bool TriangulateBal(const std::vector<const double*>& cameras, const std::vector
   if (!(sv[2] > 1e-9 * sv[0])) return false;
   *X = svd.solve(b);
   return X->allFinite();
-}
-
-// Sum of C over the factors of `variable` at `params`.
-double VariableObjective(const Problem& problem, int variable, const double* params) {
-  double s = 0.0;
-  for (int f : problem.factors_of(variable)) s += problem.FactorObjective(f, params);
-  return s;
-}
-
-// Levenberg-Marquardt on one Euclidean variable alone (everything else held
-// at `params`, which is updated in place). Returns its final objective.
-double RefineAlone(const Problem& problem, int variable, double objective, std::vector<double>* params) {
-  const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
-  double* x = params->data() + off;
-  double lambda = 1e-4;
-  std::vector<double> r, J;
-  for (int it = 0; it < 20; ++it) {
-    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(dim, dim);
-    Eigen::VectorXd g = Eigen::VectorXd::Zero(dim);
-    for (int f : problem.factors_of(variable)) {
-      const Factor& factor = problem.factor(f);
-      const int k = factor.residual_dim();
-      const int arity = static_cast<int>(factor.variables().size());
-      r.resize(k);
-      J.resize(static_cast<size_t>(k) * dim);
-      std::vector<double*> jac(arity, nullptr);
-      for (int j = 0; j < arity; ++j) {
-        if (factor.variables()[j] == variable) jac[j] = J.data();
-      }
-      if (!problem.Linearize(f, r.data(), jac.data(), params->data())) return objective;
-      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> Jm(J.data(), k, dim);
-      const Eigen::Map<const Eigen::VectorXd> rm(r.data(), k);
-      H += Jm.transpose() * Jm;
-      g += Jm.transpose() * rm;
-    }
-    bool improved = false;
-    while (!improved && lambda < 1e12) {
-      Eigen::MatrixXd D = H;
-      D.diagonal() *= 1.0 + lambda;
-      const Eigen::VectorXd delta = D.ldlt().solve(-g);
-      if (!delta.allFinite()) break;
-      const Eigen::VectorXd old = Eigen::Map<const Eigen::VectorXd>(x, dim);
-      Eigen::Map<Eigen::VectorXd>(x, dim) = old + delta;
-      const double trial = VariableObjective(problem, variable, params->data());
-      if (trial < objective) {
-        improved = true;
-        const bool tiny = objective - trial <= 1e-12 * objective;
-        objective = trial;
-        lambda = std::max(lambda / 10.0, 1e-12);
-        if (tiny) return objective;
-      } else {
-        Eigen::Map<Eigen::VectorXd>(x, dim) = old;
-        lambda *= 10.0;
-      }
-    }
-    if (!improved) break;
-  }
-  return objective;
 }
 
 }  // namespace
@@ -329,7 +272,7 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
       const double current = VariableObjective(solver.problem(), v, params.data());
       std::copy_n(X.data(), 3, params.data() + off);
       double candidate = VariableObjective(solver.problem(), v, params.data());
-      if (candidate < current) candidate = RefineAlone(solver.problem(), v, candidate, &params);
+      if (candidate < current) candidate = RefineVariableAlone(solver.problem(), v, candidate, &params);
       if (candidate < current) {
         solver.SetValues(v, params.data() + off);
         ++moved;
