@@ -27,7 +27,7 @@ include(FindRiseSuiteSparse)          # SuiteSparse::CHOLMOD, SPQR, COLAMD, ...
 find_package(BZip2 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d videoio)
 
 # Before any target: rise_add_library's INSTALL_INTERFACE and install() read these.
 include(GNUInstallDirs)

@@ -31,11 +31,13 @@ rise_add_library(online
   SRCS online/feeds.cc
   DEPS rise::io rise::solve)
 
-# The OpenCV front end of rise sfm: calibration files, synthetic image sequences, feature tracks.
+# rise sfm: calibration files, synthetic image sequences, features and
+# tracks (OpenCV), and the incremental reconstruction fed to RISE.
 rise_add_library(sfm
-  SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc
-  DEPS rise::model rise::io
-  PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs)
+  SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc sfm/incremental_sfm.cc
+       sfm/export.cc
+  DEPS rise::model rise::io rise::solve opencv_core
+  PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d)
 
 add_library(rise INTERFACE)
 add_library(rise::rise ALIAS rise)

@@ -346,19 +346,23 @@ Status ValidateColmapModel(const ColmapModel& model) {
   return Status::Ok();
 }
 
-Status WriteColmapText(const ColmapModel& model, const std::filesystem::path& directory) {
+Status StageColmapText(const ColmapModel& model, const std::filesystem::path& directory, FileTransaction* transaction) {
   if (Status s = ValidateColmapModel(model); !s.ok()) return Status::InvalidArgument("COLMAP model: " + s.message());
   std::error_code ec;
   if (!std::filesystem::is_directory(directory, ec)) {
     return Status::IoError(directory.string() + ": not a directory");
   }
-  FileTransaction transaction;
   const auto cameras = [&](std::ostream& out) { return WriteCameras(model, out); };
   const auto images = [&](std::ostream& out) { return WriteImages(model, out); };
   const auto points = [&](std::ostream& out) { return WritePoints(model, out); };
-  if (Status s = transaction.Add(directory / "cameras.txt", cameras); !s.ok()) return s;
-  if (Status s = transaction.Add(directory / "images.txt", images); !s.ok()) return s;
-  if (Status s = transaction.Add(directory / "points3D.txt", points); !s.ok()) return s;
+  if (Status s = transaction->Add(directory / "cameras.txt", cameras); !s.ok()) return s;
+  if (Status s = transaction->Add(directory / "images.txt", images); !s.ok()) return s;
+  return transaction->Add(directory / "points3D.txt", points);
+}
+
+Status WriteColmapText(const ColmapModel& model, const std::filesystem::path& directory) {
+  FileTransaction transaction;
+  if (Status s = StageColmapText(model, directory, &transaction); !s.ok()) return s;
   return transaction.Commit();
 }
 

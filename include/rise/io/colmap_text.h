@@ -10,6 +10,7 @@
 #include <Eigen/Core>
 
 #include "rise/core/status.h"
+#include "rise/io/atomic_file.h"
 #include "rise/model/pinhole_reprojection_factor.h"
 
 namespace rise {
@@ -79,6 +80,8 @@ Status ValidateColmapModel(const ColmapModel& model);
 // exist) with COLMAP's header comments and number format (17 significant
 // digits); all three are published together or none is touched (atomic).
 Status WriteColmapText(const ColmapModel& model, const std::filesystem::path& directory);
+// Stages the same three files in `transaction` (published by its Commit).
+Status StageColmapText(const ColmapModel& model, const std::filesystem::path& directory, FileTransaction* transaction);
 
 // Reads the three files from `directory` (COLMAP's output or WriteColmapText's)
 // and validates the model; errors name the file and line.

@@ -1,0 +1,137 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_SFM_INCREMENTAL_SFM_H_
+#define RISE_SFM_INCREMENTAL_SFM_H_
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "rise/core/se3.h"
+#include "rise/core/status.h"
+#include "rise/model/robust_kernel.h"
+#include "rise/sfm/calibration.h"
+#include "rise/sfm/features.h"
+#include "rise/sfm/tracks.h"
+#include "rise/solve/incremental.h"
+#include "rise/solve/summary.h"
+
+namespace rise {
+
+// Which intrinsics RISE estimates, shared by all views of one camera; the
+// rest stay at the calibration (or guess). kFocal keeps fy / fx.
+enum class IntrinsicsRefinement { kNone, kFocal, kFocalRadial /* f and k1, COLMAP's SIMPLE_RADIAL */ };
+const char* IntrinsicsRefinementName(IntrinsicsRefinement r);
+// "none" | "focal" | "radial"; InvalidArgument naming the value otherwise.
+Result<IntrinsicsRefinement> ParseIntrinsicsRefinement(const std::string& name);
+
+struct SfmOptions {
+  FeatureOptions features;
+  MatchOptions matching;
+  VerifyOptions verify;
+  int window = 8;  // each new view is matched against this many previous views.
+  IntrinsicsRefinement refine_intrinsics = IntrinsicsRefinement::kNone;
+  // Reprojection factors' kernel, scale in pixels (pseudo-Huber by default).
+  RobustKernel kernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
+  // The first pair: enough verified matches and a median triangulation angle
+  // of its inliers above this (a short baseline fixes depth badly).
+  int init_min_inliers = 50;
+  double init_min_angle_deg = 2.0;
+  int pnp_min_inliers = 20;          // a view registers with at least this many PnP inliers.
+  double min_angle_deg = 1.0;        // a new point needs rays this far apart.
+  double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
+  IncrementalOptions incremental;    // RISE (see SfmOptions::Defaults()).
+  int final_relinearizations = 50;   // after the last view, stopping once S decreases by < 1e-6 relative.
+  bool final_batch = false;          // then a batch dog-leg polish over the filtered observations.
+  bool retriangulate = true;         // before every update, as SolveBalOnline does (rise/online/feeds.h).
+  // The RISE settings measured on BA (BalOnlineDefaults): relinearize every
+  // view, Jacobian-scaled trust region from 1e4, regularization 1e-4 online
+  // and 1e-8 for the final relinearizations.
+  static SfmOptions Defaults();
+  Status Validate() const;
+};
+
+// What happened to one view; the run's progress line.
+struct SfmViewReport {
+  int view = 0;              // 0-based, in input order.
+  std::string name;
+  bool skipped = false;      // unreadable, blank or too small: never used.
+  std::string message;       // why skipped, or how registered.
+  int features = 0;
+  int matches = 0;           // verified inliers against the previous views.
+  bool registered = false;   // registered now (as one of the first pair, or by PnP).
+  std::vector<int> late;     // earlier views registered in this step (they failed before).
+  int registered_views = 0;  // so far.
+  int points = 0;            // 3-D points so far.
+  int observations = 0;      // reprojection factors so far.
+  double rms_px = 0.0;       // RMS reprojection error over every observation at the estimate.
+  double time_features_s = 0.0, time_matching_s = 0.0, time_registration_s = 0.0, time_update_s = 0.0;
+  UpdateSummary update;      // the RISE update run for this view (update.update == 0: none).
+};
+
+// The estimate, with observations above max_error_px filtered out.
+struct SfmReconstruction {
+  struct Camera {
+    PinholeIntrinsics intrinsics = PinholeIntrinsics::Zero();
+    int width = 0, height = 0;
+  };
+  struct Image {
+    std::string name;
+    int camera = 0;
+    bool registered = false;
+    Vector6d cam_from_world = Vector6d::Zero();  // (w, t), X_cam = R X + t.
+    std::vector<Eigen::Vector2d> keypoints;      // OpenCV pixels of the given image.
+  };
+  struct Observation {
+    int image = 0, keypoint = 0;
+    double error_px = 0.0;
+  };
+  struct Point {
+    Eigen::Vector3d X = Eigen::Vector3d::Zero();
+    std::array<std::uint8_t, 3> rgb{{0, 0, 0}};
+    std::vector<Observation> observations;
+  };
+  std::vector<Camera> cameras;
+  std::vector<Image> images;
+  std::vector<Point> points;
+};
+
+// Incremental SfM: each view is detected, matched against the previous
+// `window` views, registered (first pair by essential matrix, then PnP
+// RANSAC against the tracks' points), new tracks are triangulated, and RISE
+// runs one update, so the estimate is current after every view. Views that
+// fail to register are retried after every later registration.
+class IncrementalSfm {
+ public:
+  explicit IncrementalSfm(const SfmOptions& options);
+  ~IncrementalSfm();
+  IncrementalSfm(const IncrementalSfm&) = delete;
+  IncrementalSfm& operator=(const IncrementalSfm&) = delete;
+
+  // A known calibration for every view of the given size (set before the
+  // first view); otherwise each image size gets GuessIntrinsics.
+  void SetCalibration(const CameraCalibration& calibration);
+  // The next view. A view that cannot be used is reported, never fatal.
+  SfmViewReport AddView(const std::string& name, const cv::Mat& image);
+  // A view whose file could not be read (reported and kept in the numbering).
+  SfmViewReport SkipView(const std::string& name, const std::string& reason);
+  // Final relinearizations (and the batch polish): call once after the last view.
+  Summary Finish();
+
+  SfmReconstruction Reconstruction() const;
+  int num_registered() const;
+  bool initialized() const;
+  const IncrementalSolver& solver() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace rise
+
+#endif  // RISE_SFM_INCREMENTAL_SFM_H_

@@ -1,0 +1,220 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/sfm/features.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace rise {
+namespace {
+
+constexpr int kMinImageSide = 16;
+
+cv::Mat CameraMatrix(const PinholeIntrinsics& k) {
+  return (cv::Mat_<double>(3, 3) << k[0], 0.0, k[2], 0.0, k[1], k[3], 0.0, 0.0, 1.0);
+}
+
+cv::Mat Distortion(const PinholeIntrinsics& k) {
+  return (cv::Mat_<double>(1, 5) << k[4], k[5], k[6], k[7], k[8]);
+}
+
+std::vector<cv::Point2d> ToCv(const std::vector<Eigen::Vector2d>& v) {
+  std::vector<cv::Point2d> out;
+  out.reserve(v.size());
+  for (const Eigen::Vector2d& p : v) out.emplace_back(p.x(), p.y());
+  return out;
+}
+
+// 8-bit grey and BGR copies of any image cv::imread can return (grey,
+// BGR, BGRA; 8 or 16 bits).
+void Normalize(const cv::Mat& image, cv::Mat* grey, cv::Mat* bgr) {
+  cv::Mat eight;
+  if (image.depth() == CV_8U) {
+    eight = image;
+  } else {
+    double lo = 0.0, hi = 0.0;
+    cv::minMaxLoc(image.reshape(1), &lo, &hi);
+    const double scale = hi > lo ? 255.0 / (hi - lo) : 0.0;
+    image.convertTo(eight, CV_8U, scale, -lo * scale);
+  }
+  if (eight.channels() == 1) {
+    *grey = eight;
+    cv::cvtColor(eight, *bgr, cv::COLOR_GRAY2BGR);
+  } else if (eight.channels() == 4) {
+    cv::cvtColor(eight, *bgr, cv::COLOR_BGRA2BGR);
+    cv::cvtColor(*bgr, *grey, cv::COLOR_BGR2GRAY);
+  } else {
+    *bgr = eight;
+    cv::cvtColor(eight, *grey, cv::COLOR_BGR2GRAY);
+  }
+}
+
+}  // namespace
+
+const char* FeatureTypeName(FeatureType type) {
+  switch (type) {
+    case FeatureType::kSift: return "sift";
+    case FeatureType::kOrb: return "orb";
+    case FeatureType::kAkaze: return "akaze";
+  }
+  return "?";
+}
+
+Result<FeatureType> ParseFeatureType(const std::string& name) {
+  for (FeatureType t : {FeatureType::kSift, FeatureType::kOrb, FeatureType::kAkaze}) {
+    if (name == FeatureTypeName(t)) return t;
+  }
+  return Status::InvalidArgument("features '" + name + "': expected sift, orb or akaze");
+}
+
+Status FeatureOptions::Validate() const {
+  if (max_features < 1) return Status::InvalidArgument("max_features " + std::to_string(max_features) + ": must be >= 1");
+  if (max_dim != 0 && max_dim < kMinImageSide) {
+    return Status::InvalidArgument("max_dim " + std::to_string(max_dim) + ": must be 0 (full size) or >= " +
+                                   std::to_string(kMinImageSide));
+  }
+  return Status::Ok();
+}
+
+Result<cv::Mat> ReadImage(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    return Status::IoError(path.string() + ": not a readable file");
+  }
+  cv::Mat image;
+  try {
+    image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    return Status::IoError(path.string() + ": cannot decode the image: " + e.what());
+  }
+  if (image.empty()) return Status::IoError(path.string() + ": not an image OpenCV can decode (or truncated)");
+  return image;
+}
+
+Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& options) {
+  if (Status s = options.Validate(); !s.ok()) return s;
+  if (image.empty()) return Status::InvalidArgument("empty image");
+  if (image.cols < kMinImageSide || image.rows < kMinImageSide) {
+    return Status::InvalidArgument("image of " + std::to_string(image.cols) + " x " + std::to_string(image.rows) +
+                                   " pixels: too small for features (at least " + std::to_string(kMinImageSide) +
+                                   " x " + std::to_string(kMinImageSide) + ")");
+  }
+  cv::Mat grey, bgr;
+  Normalize(image, &grey, &bgr);
+  ViewFeatures out;
+  out.type = options.type;
+  out.width = image.cols;
+  out.height = image.rows;
+  int w = image.cols, h = image.rows;
+  DownscaledSize(image.cols, image.rows, options.max_dim, &w, &h);
+  if (w != image.cols || h != image.rows) {
+    cv::resize(grey, grey, cv::Size(w, h), 0.0, 0.0, cv::INTER_AREA);
+    cv::resize(bgr, bgr, cv::Size(w, h), 0.0, 0.0, cv::INTER_AREA);
+  }
+  // cv::resize maps pixel centres as u' = s (u + 0.5) - 0.5, per axis.
+  const double sx = static_cast<double>(w) / image.cols, sy = static_cast<double>(h) / image.rows;
+  out.detection_scale = std::max(sx, sy);
+
+  std::vector<cv::KeyPoint> keypoints;
+  cv::Ptr<cv::Feature2D> detector;
+  switch (options.type) {
+    case FeatureType::kSift: detector = cv::SIFT::create(options.max_features); break;
+    case FeatureType::kOrb: detector = cv::ORB::create(options.max_features); break;
+    case FeatureType::kAkaze: detector = cv::AKAZE::create(); break;
+  }
+  detector->detect(grey, keypoints);
+  // SIFT's nfeatures can keep a few more than asked (ties); AKAZE has no cap.
+  if (static_cast<int>(keypoints.size()) > options.max_features) {
+    cv::KeyPointsFilter::retainBest(keypoints, options.max_features);
+    keypoints.resize(std::min<size_t>(keypoints.size(), options.max_features));
+  }
+  detector->compute(grey, keypoints, out.descriptors);
+  out.keypoints.reserve(keypoints.size());
+  out.colors.reserve(keypoints.size());
+  for (const cv::KeyPoint& k : keypoints) {
+    out.keypoints.emplace_back((k.pt.x + 0.5) / sx - 0.5, (k.pt.y + 0.5) / sy - 0.5);
+    const int x = std::clamp(static_cast<int>(std::lround(k.pt.x)), 0, w - 1);
+    const int y = std::clamp(static_cast<int>(std::lround(k.pt.y)), 0, h - 1);
+    const cv::Vec3b c = bgr.at<cv::Vec3b>(y, x);
+    out.colors.push_back({c[2], c[1], c[0]});
+  }
+  return out;
+}
+
+FeatureMatches MatchFeatures(const ViewFeatures& a, const ViewFeatures& b, const MatchOptions& options) {
+  FeatureMatches out;
+  if (a.descriptors.empty() || b.descriptors.empty() || a.descriptors.type() != b.descriptors.type()) return out;
+  const int norm = a.descriptors.depth() == CV_8U ? cv::NORM_HAMMING : cv::NORM_L2;
+  cv::BFMatcher matcher(norm);
+  std::vector<std::vector<cv::DMatch>> ab, ba;
+  matcher.knnMatch(a.descriptors, b.descriptors, ab, 2);
+  if (options.mutual) matcher.knnMatch(b.descriptors, a.descriptors, ba, 1);
+  for (const std::vector<cv::DMatch>& m : ab) {
+    if (m.empty()) continue;
+    if (m.size() > 1 && !(m[0].distance < options.ratio * m[1].distance)) continue;
+    const int i = m[0].queryIdx, j = m[0].trainIdx;
+    if (options.mutual && (ba[j].empty() || ba[j][0].trainIdx != i)) continue;
+    out.emplace_back(i, j);
+  }
+  return out;
+}
+
+std::vector<Eigen::Vector2d> UndistortToRays(const std::vector<Eigen::Vector2d>& pixels,
+                                             const PinholeIntrinsics& intrinsics) {
+  std::vector<Eigen::Vector2d> out;
+  if (pixels.empty()) return out;
+  std::vector<cv::Point2d> rays;
+  cv::undistortPoints(ToCv(pixels), rays, CameraMatrix(intrinsics), Distortion(intrinsics), cv::noArray(),
+                      cv::noArray(), cv::TermCriteria(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 50, 1e-12));
+  out.reserve(rays.size());
+  for (const cv::Point2d& r : rays) out.emplace_back(r.x, r.y);
+  return out;
+}
+
+TwoViewGeometry VerifyMatches(const ViewFeatures& a, const ViewFeatures& b, const FeatureMatches& matches,
+                              const CameraCalibration* calib_a, const CameraCalibration* calib_b,
+                              const VerifyOptions& options) {
+  TwoViewGeometry g;
+  if (static_cast<int>(matches.size()) < std::max(options.min_inliers, 8)) return g;
+  std::vector<Eigen::Vector2d> pa, pb;
+  pa.reserve(matches.size());
+  pb.reserve(matches.size());
+  for (const auto& [i, j] : matches) pa.push_back(a.keypoints[i]), pb.push_back(b.keypoints[j]);
+  cv::Mat mask;
+  const bool calibrated = calib_a != nullptr && calib_b != nullptr;
+  if (calibrated) {
+    const std::vector<cv::Point2d> ra = ToCv(UndistortToRays(pa, calib_a->intrinsics));
+    const std::vector<cv::Point2d> rb = ToCv(UndistortToRays(pb, calib_b->intrinsics));
+    const double f = 0.25 * (calib_a->intrinsics[0] + calib_a->intrinsics[1] + calib_b->intrinsics[0] +
+                             calib_b->intrinsics[1]);
+    const cv::Mat I = cv::Mat::eye(3, 3, CV_64F);
+    cv::Mat E = cv::findEssentialMat(ra, rb, I, cv::RANSAC, options.confidence, options.max_error_px / f, mask);
+    if (E.rows < 3 || E.cols != 3) return g;
+    E = E.rowRange(0, 3).clone();
+    cv::Mat R, t, pose_mask = mask.clone();
+    g.pose_inliers = cv::recoverPose(E, ra, rb, I, R, t, pose_mask);
+    g.model = TwoViewGeometry::Model::kEssential;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) g.R(r, c) = R.at<double>(r, c);
+      g.t[r] = t.at<double>(r);
+    }
+  } else {
+    const cv::Mat F = cv::findFundamentalMat(ToCv(pa), ToCv(pb), cv::FM_RANSAC, options.max_error_px,
+                                             options.confidence, mask);
+    if (F.rows != 3 || F.cols != 3) return g;
+    g.model = TwoViewGeometry::Model::kFundamental;
+  }
+  for (size_t k = 0; k < matches.size(); ++k) {
+    if (mask.at<std::uint8_t>(static_cast<int>(k)) != 0) g.inliers.push_back(matches[k]);
+  }
+  if (static_cast<int>(g.inliers.size()) < options.min_inliers) {
+    g = TwoViewGeometry();
+  }
+  return g;
+}
+
+}  // namespace rise

@@ -1,0 +1,751 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/sfm/incremental_sfm.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <unordered_map>
+#include <utility>
+
+#include <Eigen/Dense>
+#include <opencv2/calib3d.hpp>
+
+#include "rise/core/check.h"
+#include "rise/core/so3.h"
+#include "rise/core/timer.h"
+#include "rise/model/pinhole_reprojection_factor.h"
+#include "rise/solve/batch_solvers.h"
+#include "rise/solve/refine_alone.h"
+
+namespace rise {
+namespace {
+
+constexpr double kDegToRad = M_PI / 180.0;
+
+int64_t Key(int image, int feature) { return (static_cast<int64_t>(image) << 32) | static_cast<uint32_t>(feature); }
+
+Eigen::Matrix3d RotationOf(const double* pose) { return AngleAxisToRotationMatrix(Eigen::Vector3d(pose[0], pose[1], pose[2])); }
+
+Eigen::Vector3d CentreOf(const double* pose) {
+  return -RotationOf(pose).transpose() * Eigen::Vector3d(pose[3], pose[4], pose[5]);
+}
+
+// Linear triangulation from undistorted rays (x, y) under cam_from_world
+// poses: P = R X + t with P.xy = (x, y) P.z gives two rows per view.
+bool TriangulateRays(const std::vector<const double*>& poses, const std::vector<Eigen::Vector2d>& rays,
+                     Eigen::Vector3d* X) {
+  const int k = static_cast<int>(poses.size());
+  if (k < 2) return false;
+  Eigen::MatrixXd A(2 * k, 3);
+  Eigen::VectorXd b(2 * k);
+  for (int i = 0; i < k; ++i) {
+    const Eigen::Matrix3d R = RotationOf(poses[i]);
+    const Eigen::Vector3d t(poses[i][3], poses[i][4], poses[i][5]);
+    for (int a = 0; a < 2; ++a) {
+      A.row(2 * i + a) = R.row(a) - rays[i][a] * R.row(2);
+      b[2 * i + a] = rays[i][a] * t[2] - t[a];
+    }
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::Vector3d sv = svd.singularValues();
+  if (!(sv[2] > 1e-12 * sv[0])) return false;
+  *X = svd.solve(b);
+  return X->allFinite();
+}
+
+// Largest angle, at X, between the rays to the given camera centres.
+double MaxAngle(const std::vector<Eigen::Vector3d>& centres, const Eigen::Vector3d& X) {
+  double best = 0.0;
+  for (size_t i = 0; i < centres.size(); ++i) {
+    for (size_t j = i + 1; j < centres.size(); ++j) {
+      const Eigen::Vector3d a = centres[i] - X, b = centres[j] - X;
+      const double c = a.dot(b) / std::max(a.norm() * b.norm(), 1e-300);
+      best = std::max(best, std::acos(std::clamp(c, -1.0, 1.0)));
+    }
+  }
+  return best;
+}
+
+// PinholeReprojectionFactor with only f (fx = f, fy = f * fy0 / fx0) or f
+// and k1 estimated: variables (pose, refined intrinsics, point), the other
+// intrinsics fixed in the factor. Exact constancy, where priors would need
+// extreme weights.
+class ReducedIntrinsicsReprojectionFactor final : public Factor {
+ public:
+  ReducedIntrinsicsReprojectionFactor(int pose, int refined, int point, const PinholeIntrinsics& base, bool radial,
+                                      const Eigen::Vector2d& observed)
+      : Factor(2, {pose, refined, point}), base_(base), radial_(radial), observed_(observed) {}
+
+  bool Evaluate(const double* const* values, double* residual, double* const* jacobians) const override {
+    PinholeIntrinsics K = base_;
+    Expand(values[1], base_, radial_, &K);
+    double J_intr[18];
+    double* dintr = jacobians != nullptr && jacobians[1] != nullptr ? J_intr : nullptr;
+    double u[2];
+    if (!ProjectPinholeRadTan(values[0], K.data(), values[2], u, jacobians != nullptr ? jacobians[0] : nullptr, dintr,
+                              jacobians != nullptr ? jacobians[2] : nullptr)) {
+      return false;
+    }
+    residual[0] = u[0] - observed_.x();
+    residual[1] = u[1] - observed_.y();
+    if (dintr != nullptr) {
+      const double ratio = base_[1] / base_[0];
+      const int d = radial_ ? 2 : 1;
+      for (int r = 0; r < 2; ++r) {
+        jacobians[1][r * d] = J_intr[r * 9 + 0] + ratio * J_intr[r * 9 + 1];
+        if (radial_) jacobians[1][r * d + 1] = J_intr[r * 9 + 4];
+      }
+    }
+    return true;
+  }
+
+  static void Expand(const double* refined, const PinholeIntrinsics& base, bool radial, PinholeIntrinsics* K) {
+    *K = base;
+    (*K)[0] = refined[0];
+    (*K)[1] = refined[0] * base[1] / base[0];
+    if (radial) (*K)[4] = refined[1];
+  }
+
+ private:
+  PinholeIntrinsics base_;
+  bool radial_;
+  Eigen::Vector2d observed_;
+};
+
+}  // namespace
+
+const char* IntrinsicsRefinementName(IntrinsicsRefinement r) {
+  switch (r) {
+    case IntrinsicsRefinement::kNone: return "none";
+    case IntrinsicsRefinement::kFocal: return "focal";
+    case IntrinsicsRefinement::kFocalRadial: return "radial";
+  }
+  return "?";
+}
+
+Result<IntrinsicsRefinement> ParseIntrinsicsRefinement(const std::string& name) {
+  for (IntrinsicsRefinement r :
+       {IntrinsicsRefinement::kNone, IntrinsicsRefinement::kFocal, IntrinsicsRefinement::kFocalRadial}) {
+    if (name == IntrinsicsRefinementName(r)) return r;
+  }
+  return Status::InvalidArgument("intrinsics refinement '" + name + "': expected none, focal or radial");
+}
+
+SfmOptions SfmOptions::Defaults() {
+  SfmOptions o;
+  o.incremental.method = IncrementalMethod::kRise;
+  o.incremental.relinearize_every = 1;
+  o.incremental.robustification = Robustification::kSqrtCost;
+  o.incremental.jacobian_scaling = true;
+  o.incremental.initial_radius = 1e4;
+  o.incremental.regularization = 1e-4;
+  return o;
+}
+
+Status SfmOptions::Validate() const {
+  if (Status s = features.Validate(); !s.ok()) return s;
+  if (Status s = kernel.Validate(); !s.ok()) return s;
+  if (Status s = incremental.Validate(); !s.ok()) return s;
+  if (window < 1) return Status::InvalidArgument("window " + std::to_string(window) + ": must be >= 1");
+  if (!(matching.ratio > 0.0 && matching.ratio <= 1.0)) {
+    return Status::InvalidArgument("ratio " + std::to_string(matching.ratio) + ": must be in (0, 1]");
+  }
+  if (!(max_error_px > 0.0)) return Status::InvalidArgument("max_error_px: must be > 0");
+  if (init_min_inliers < 8) return Status::InvalidArgument("init_min_inliers: must be >= 8");
+  if (pnp_min_inliers < 6) return Status::InvalidArgument("pnp_min_inliers: must be >= 6");
+  if (final_relinearizations < 0) return Status::InvalidArgument("final_relinearizations: must be >= 0");
+  return Status::Ok();
+}
+
+struct IncrementalSfm::State {
+  explicit State(const SfmOptions& options) : o(options), solver(options.incremental) {}
+
+  struct View {
+    std::string name;
+    bool usable = false;
+    ViewFeatures features;
+    std::vector<Eigen::Vector2d> rays;  // undistorted, per keypoint, under rays_for (see RaysOf).
+    PinholeIntrinsics rays_for = PinholeIntrinsics::Zero();
+    int camera = -1;
+    bool registered = false;
+    int pose_var = -1;
+    std::vector<int> point_of;  // per keypoint: its 3-D point, or -1.
+  };
+  struct Camera {
+    CameraCalibration calibration;
+    int var = -1;
+  };
+  struct Point {
+    int var = -1;
+    std::vector<FeatureRef> observations;
+    std::array<std::uint8_t, 3> rgb{{0, 0, 0}};
+  };
+  struct Pair {
+    int a = 0, b = 0;
+    TwoViewGeometry geometry;
+  };
+  struct FactorInfo {
+    int image = 0, keypoint = 0, point = 0;
+  };
+
+  SfmOptions o;
+  IncrementalSolver solver;
+  bool have_calibration = false;
+  CameraCalibration calibration;
+  std::vector<View> views;
+  std::vector<Camera> cameras;
+  std::vector<Point> points;
+  std::vector<FactorInfo> factors;  // per solver factor.
+  std::vector<Pair> pairs;
+  TrackBuilder builder;
+  TrackSet tracks;
+  std::unordered_map<int64_t, int> track_of;  // (image, feature) -> index in tracks.tracks.
+  bool initialized = false;
+  bool failed = false;
+  bool polished = false;
+  SfmReconstruction polished_result;
+
+  const double* PoseOf(int view) const { return solver.problem().values(views[view].pose_var); }
+  // The camera's current intrinsics (the estimate where refined).
+  PinholeIntrinsics CameraIntrinsics(int camera) const {
+    const Camera& c = cameras[camera];
+    if (c.var < 0 || o.refine_intrinsics == IntrinsicsRefinement::kNone) return c.calibration.intrinsics;
+    PinholeIntrinsics K;
+    ReducedIntrinsicsReprojectionFactor::Expand(solver.problem().values(c.var), c.calibration.intrinsics,
+                                                o.refine_intrinsics == IntrinsicsRefinement::kFocalRadial, &K);
+    return K;
+  }
+  PinholeIntrinsics IntrinsicsOf(int view) const { return CameraIntrinsics(views[view].camera); }
+
+  // Rays follow the intrinsics as RISE refines them.
+  const std::vector<Eigen::Vector2d>& RaysOf(int view) {
+    View& v = views[view];
+    const PinholeIntrinsics K = IntrinsicsOf(view);
+    if (v.rays.size() != v.features.keypoints.size() || K != v.rays_for) {
+      v.rays = UndistortToRays(v.features.keypoints, K);
+      v.rays_for = K;
+    }
+    return v.rays;
+  }
+
+  int CameraFor(int width, int height, std::string* error) {
+    if (have_calibration) {
+      if (cameras.empty()) {
+        Camera c;
+        c.calibration = calibration;
+        cameras.push_back(c);
+      }
+      const CameraCalibration& k = cameras[0].calibration;
+      if (k.image_width > 0 && (k.image_width != width || k.image_height != height)) {
+        Result<CameraCalibration> scaled = ScaleCalibration(calibration, width, height);
+        if (!scaled.ok() || std::abs(static_cast<double>(width) / height -
+                                     static_cast<double>(k.image_width) / k.image_height) > 0.01) {
+          *error = "image of " + std::to_string(width) + " x " + std::to_string(height) +
+                   " pixels does not match the calibration's " + std::to_string(k.image_width) + " x " +
+                   std::to_string(k.image_height);
+          return -1;
+        }
+        for (size_t i = 0; i < cameras.size(); ++i) {
+          if (cameras[i].calibration.image_width == width && cameras[i].calibration.image_height == height) {
+            return static_cast<int>(i);
+          }
+        }
+        Camera c;
+        c.calibration = *scaled;
+        cameras.push_back(c);
+        return static_cast<int>(cameras.size()) - 1;
+      }
+      return 0;
+    }
+    for (size_t i = 0; i < cameras.size(); ++i) {
+      if (cameras[i].calibration.image_width == width && cameras[i].calibration.image_height == height) {
+        return static_cast<int>(i);
+      }
+    }
+    Camera c;
+    c.calibration = GuessIntrinsics(width, height);
+    cameras.push_back(c);
+    return static_cast<int>(cameras.size()) - 1;
+  }
+
+  void RebuildTracks() {
+    tracks = builder.Build();
+    track_of.clear();
+    for (size_t t = 0; t < tracks.tracks.size(); ++t) {
+      for (const FeatureRef& f : tracks.tracks[t].features) track_of[Key(f.image, f.feature)] = static_cast<int>(t);
+    }
+  }
+
+  void AddObservation(int point, int view, int keypoint) {
+    View& v = views[view];
+    Camera& cam = cameras[v.camera];
+    std::unique_ptr<Factor> factor;
+    if (o.refine_intrinsics == IntrinsicsRefinement::kNone) {
+      factor = std::make_unique<PinholeReprojectionFactor>(v.pose_var, cam.var, points[point].var,
+                                                           v.features.keypoints[keypoint], 1.0);
+    } else {
+      factor = std::make_unique<ReducedIntrinsicsReprojectionFactor>(
+          v.pose_var, cam.var, points[point].var, cam.calibration.intrinsics,
+          o.refine_intrinsics == IntrinsicsRefinement::kFocalRadial, v.features.keypoints[keypoint]);
+    }
+    const int f = solver.AddFactor(std::move(factor), o.kernel);
+    RISE_CHECK(f == static_cast<int>(factors.size()));
+    factors.push_back({view, keypoint, point});
+    v.point_of[keypoint] = point;
+    points[point].observations.push_back({view, keypoint});
+  }
+
+  // Pixel error of a world point in a registered view; < 0 when behind it.
+  double ErrorIn(int view, const Eigen::Vector3d& X, int keypoint) const {
+    double px[2];
+    if (!ProjectPinholeRadTan(PoseOf(view), IntrinsicsOf(view).data(), X.data(), px, nullptr, nullptr, nullptr)) {
+      return -1.0;
+    }
+    return (Eigen::Vector2d(px[0], px[1]) - views[view].features.keypoints[keypoint]).norm();
+  }
+
+  void Register(int view, const Vector6d& pose) {
+    View& v = views[view];
+    Camera& cam = cameras[v.camera];
+    if (cam.var < 0) {
+      const PinholeIntrinsics& K = cam.calibration.intrinsics;
+      switch (o.refine_intrinsics) {
+        case IntrinsicsRefinement::kNone:
+          cam.var = solver.AddVariable(Manifold::kEuclidean, VariableRole::kCamera, K.data(), kPinholeIntrinsicsDim);
+          solver.SetConstant(cam.var, true);
+          break;
+        case IntrinsicsRefinement::kFocal:
+          cam.var = solver.AddVariable(Manifold::kEuclidean, VariableRole::kCamera, K.data(), 1);
+          break;
+        case IntrinsicsRefinement::kFocalRadial: {
+          const double fk[2] = {K[0], K[4]};
+          cam.var = solver.AddVariable(Manifold::kEuclidean, VariableRole::kCamera, fk, 2);
+          break;
+        }
+      }
+    }
+    v.pose_var = solver.AddVariable(Manifold::kSe3, VariableRole::kPose, pose.data(), 6);
+    if (!initialized) solver.SetConstant(v.pose_var, true);  // the gauge: the first view.
+    v.registered = true;
+  }
+
+  // New points from tracks with two or more registered views, and new
+  // observations of existing points in registered views.
+  void ExtendTracks() {
+    for (const Track& track : tracks.tracks) {
+      int point = -1;
+      bool conflict = false;
+      for (const FeatureRef& f : track.features) {
+        const int p = views[f.image].point_of[f.feature];
+        if (p >= 0 && point >= 0 && p != point) conflict = true;
+        if (p >= 0) point = p;
+      }
+      if (conflict) continue;
+      if (point >= 0) {
+        const Eigen::Vector3d X = Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[point].var));
+        for (const FeatureRef& f : track.features) {
+          if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0) continue;
+          bool seen = false;
+          for (const FeatureRef& obs : points[point].observations) seen = seen || obs.image == f.image;
+          if (seen) continue;
+          const double e = ErrorIn(f.image, X, f.feature);
+          if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, f.image, f.feature);
+        }
+        continue;
+      }
+      std::vector<FeatureRef> obs;
+      std::vector<const double*> poses;
+      std::vector<Eigen::Vector2d> rays;
+      for (const FeatureRef& f : track.features) {
+        if (!views[f.image].registered) continue;
+        obs.push_back(f);
+        poses.push_back(PoseOf(f.image));
+        rays.push_back(RaysOf(f.image)[f.feature]);
+      }
+      if (obs.size() < 2) continue;
+      Eigen::Vector3d X;
+      if (!TriangulateRays(poses, rays, &X)) continue;
+      std::vector<FeatureRef> good;
+      std::vector<Eigen::Vector3d> centres;
+      for (const FeatureRef& f : obs) {
+        const double e = ErrorIn(f.image, X, f.feature);
+        if (e >= 0.0 && e <= o.max_error_px) good.push_back(f), centres.push_back(CentreOf(PoseOf(f.image)));
+      }
+      if (good.size() < 2 || MaxAngle(centres, X) < o.min_angle_deg * kDegToRad) continue;
+      Point p;
+      p.var = solver.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, X.data(), 3);
+      p.rgb = views[good[0].image].features.colors[good[0].feature];
+      points.push_back(p);
+      for (const FeatureRef& f : good) AddObservation(static_cast<int>(points.size()) - 1, f.image, f.feature);
+    }
+  }
+
+  // The first pair: the verified pair with most inliers whose two-view
+  // triangulation has enough parallax and enough points in front.
+  bool TryInitialize() {
+    std::vector<const Pair*> order;
+    for (const Pair& p : pairs) {
+      if (p.geometry.model == TwoViewGeometry::Model::kEssential &&
+          static_cast<int>(p.geometry.inliers.size()) >= o.init_min_inliers) {
+        order.push_back(&p);
+      }
+    }
+    std::stable_sort(order.begin(), order.end(), [](const Pair* x, const Pair* y) {
+      return x->geometry.inliers.size() > y->geometry.inliers.size();
+    });
+    for (const Pair* pair : order) {
+      Vector6d pa = Vector6d::Zero(), pb;
+      pb.head<3>() = RotationMatrixToAngleAxis(pair->geometry.R);
+      pb.tail<3>() = pair->geometry.t;
+      std::vector<double> angles;
+      const Eigen::Vector3d cb = CentreOf(pb.data());
+      for (const auto& [i, j] : pair->geometry.inliers) {
+        Eigen::Vector3d X;
+        if (!TriangulateRays({pa.data(), pb.data()}, {RaysOf(pair->a)[i], RaysOf(pair->b)[j]}, &X)) continue;
+        const Eigen::Vector3d Xb = RotationOf(pb.data()) * X + pb.tail<3>();
+        if (X.z() <= 0.0 || Xb.z() <= 0.0) continue;
+        angles.push_back(MaxAngle({Eigen::Vector3d::Zero(), cb}, X));
+      }
+      if (static_cast<int>(angles.size()) < o.init_min_inliers / 2) continue;
+      std::nth_element(angles.begin(), angles.begin() + angles.size() / 2, angles.end());
+      if (angles[angles.size() / 2] < o.init_min_angle_deg * kDegToRad) continue;
+      Register(pair->a, pa);
+      initialized = true;
+      Register(pair->b, pb);
+      ExtendTracks();
+      return true;
+    }
+    return false;
+  }
+
+  // PnP RANSAC against the points that this view's tracks already have.
+  bool TryRegister(int view) {
+    View& v = views[view];
+    std::vector<cv::Point3d> object;
+    std::vector<cv::Point2d> image;
+    std::vector<std::pair<int, int>> corr;  // (keypoint, point)
+    for (size_t k = 0; k < v.features.keypoints.size(); ++k) {
+      const auto it = track_of.find(Key(view, static_cast<int>(k)));
+      if (it == track_of.end()) continue;
+      int point = -1;
+      for (const FeatureRef& f : tracks.tracks[it->second].features) {
+        if (views[f.image].point_of[f.feature] >= 0) point = views[f.image].point_of[f.feature];
+      }
+      if (point < 0) continue;
+      const double* X = solver.problem().values(points[point].var);
+      object.emplace_back(X[0], X[1], X[2]);
+      image.emplace_back(v.features.keypoints[k].x(), v.features.keypoints[k].y());
+      corr.emplace_back(static_cast<int>(k), point);
+    }
+    if (static_cast<int>(corr.size()) < o.pnp_min_inliers) return false;
+    const PinholeIntrinsics K = IntrinsicsOf(view);
+    const cv::Mat Km = (cv::Mat_<double>(3, 3) << K[0], 0, K[2], 0, K[1], K[3], 0, 0, 1);
+    const cv::Mat D = (cv::Mat_<double>(1, 5) << K[4], K[5], K[6], K[7], K[8]);
+    cv::Mat rvec, tvec;
+    std::vector<int> inliers;
+    bool ok = false;
+    try {
+      ok = cv::solvePnPRansac(object, image, Km, D, rvec, tvec, false, 1000, static_cast<float>(o.max_error_px),
+                              0.9999, inliers, cv::SOLVEPNP_EPNP);
+    } catch (const cv::Exception&) {
+      ok = false;
+    }
+    if (!ok || static_cast<int>(inliers.size()) < o.pnp_min_inliers) return false;
+    Vector6d pose;
+    for (int r = 0; r < 3; ++r) pose[r] = rvec.at<double>(r), pose[3 + r] = tvec.at<double>(r);
+    if (!pose.allFinite()) return false;
+    Register(view, pose);
+    for (int i : inliers) {
+      const auto [k, point] = corr[i];
+      bool seen = false;
+      for (const FeatureRef& obs : points[point].observations) seen = seen || obs.image == view;
+      if (seen) continue;
+      const Eigen::Vector3d X = Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[point].var));
+      const double e = ErrorIn(view, X, k);
+      if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, view, k);
+    }
+    ExtendTracks();
+    return true;
+  }
+
+  // Moves every estimated point to a better triangulation (see
+  // OnlineRunOptions::retriangulate); only before new variables are staged.
+  int Retriangulate() {
+    int moved = 0;
+    std::vector<double> params = solver.problem().parameters();
+    for (const Point& p : points) {
+      std::vector<const double*> poses;
+      std::vector<Eigen::Vector2d> rays;
+      for (const FeatureRef& f : p.observations) poses.push_back(PoseOf(f.image)), rays.push_back(RaysOf(f.image)[f.feature]);
+      Eigen::Vector3d X;
+      if (!TriangulateRays(poses, rays, &X)) continue;
+      const int off = solver.problem().parameter_offset(p.var);
+      const double current = VariableObjective(solver.problem(), p.var, params.data());
+      std::copy_n(X.data(), 3, params.data() + off);
+      double candidate = VariableObjective(solver.problem(), p.var, params.data());
+      if (candidate < current) candidate = RefineVariableAlone(solver.problem(), p.var, candidate, &params);
+      if (candidate < current) {
+        solver.SetValues(p.var, params.data() + off);
+        ++moved;
+      } else {
+        std::copy_n(solver.problem().values(p.var), 3, params.data() + off);
+      }
+    }
+    return moved;
+  }
+
+  double RmsError() const {
+    double ss = 0.0;
+    int n = 0;
+    for (const FactorInfo& f : factors) {
+      const double e = ErrorIn(f.image, Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[f.point].var)),
+                               f.keypoint);
+      if (e >= 0.0) ss += e * e, ++n;
+    }
+    return n > 0 ? std::sqrt(ss / n) : 0.0;
+  }
+
+  void Fill(SfmViewReport* r) const {
+    r->registered_views = 0;
+    for (const View& v : views) r->registered_views += v.registered ? 1 : 0;
+    r->points = static_cast<int>(points.size());
+    r->observations = static_cast<int>(factors.size());
+    r->rms_px = RmsError();
+  }
+};
+
+IncrementalSfm::IncrementalSfm(const SfmOptions& options) : state_(std::make_unique<State>(options)) {
+  const Status s = options.Validate();
+  RISE_CHECK(s.ok()) << s.message();
+}
+
+IncrementalSfm::~IncrementalSfm() = default;
+
+void IncrementalSfm::SetCalibration(const CameraCalibration& calibration) {
+  RISE_CHECK(state_->views.empty()) << "IncrementalSfm::SetCalibration after the first view";
+  state_->have_calibration = true;
+  state_->calibration = calibration;
+}
+
+SfmViewReport IncrementalSfm::SkipView(const std::string& name, const std::string& reason) {
+  State& st = *state_;
+  SfmViewReport r;
+  r.view = static_cast<int>(st.views.size());
+  r.name = name;
+  r.skipped = true;
+  r.message = reason;
+  State::View v;
+  v.name = name;
+  st.views.push_back(std::move(v));
+  st.Fill(&r);
+  return r;
+}
+
+SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& image) {
+  State& st = *state_;
+  Timer t_features;
+  Result<ViewFeatures> features = DetectFeatures(image, st.o.features);
+  if (!features.ok()) return SkipView(name, features.status().message());
+  std::string error;
+  const int camera = st.CameraFor(image.cols, image.rows, &error);
+  if (camera < 0) return SkipView(name, error);
+  if (features->keypoints.size() < 8) return SkipView(name, "too few features (" + std::to_string(features->keypoints.size()) + ")");
+
+  const int view = static_cast<int>(st.views.size());
+  {
+    State::View v;
+    v.name = name;
+    v.usable = true;
+    v.features = std::move(*features);
+    v.camera = camera;
+    v.point_of.assign(v.features.keypoints.size(), -1);
+    st.views.push_back(std::move(v));
+  }
+  SfmViewReport r;
+  r.view = view;
+  r.name = name;
+  r.features = static_cast<int>(st.views[view].features.keypoints.size());
+  r.time_features_s = t_features.ElapsedSeconds();
+
+  Timer t_matching;
+  int matched = 0;
+  for (int prev = view - 1; prev >= 0 && matched < st.o.window; --prev) {
+    if (!st.views[prev].usable) continue;
+    ++matched;
+    const FeatureMatches m = MatchFeatures(st.views[prev].features, st.views[view].features, st.o.matching);
+    CameraCalibration ka = st.cameras[st.views[prev].camera].calibration, kb = st.cameras[camera].calibration;
+    ka.intrinsics = st.IntrinsicsOf(prev);
+    kb.intrinsics = st.CameraIntrinsics(camera);
+    TwoViewGeometry g = VerifyMatches(st.views[prev].features, st.views[view].features, m, &ka, &kb, st.o.verify);
+    if (g.model == TwoViewGeometry::Model::kNone) continue;
+    r.matches += static_cast<int>(g.inliers.size());
+    st.builder.AddMatches(prev, view, g.inliers);
+    st.pairs.push_back({prev, view, std::move(g)});
+  }
+  st.RebuildTracks();
+  r.time_matching_s = t_matching.ElapsedSeconds();
+
+  if (st.solver.failed()) {
+    r.message = "not registered: the solver stopped (" + st.solver.summary().message + ")";
+    st.Fill(&r);
+    return r;
+  }
+  Timer t_reg;
+  if (st.initialized && st.o.retriangulate) st.Retriangulate();
+  bool staged = false;
+  if (!st.initialized) {
+    if (st.TryInitialize()) {
+      staged = true;
+      r.registered = st.views[view].registered;
+      r.message = "initial pair";
+      for (int v = 0; v < view; ++v) {
+        if (st.views[v].registered) r.message += " with view " + std::to_string(v);
+      }
+    } else {
+      r.message = "waiting for an initial pair (enough inliers and parallax)";
+    }
+  } else if (st.TryRegister(view)) {
+    staged = true;
+    r.registered = true;
+    r.message = "registered by PnP";
+  } else {
+    r.message = "not registered (too few PnP inliers); retried after later views";
+  }
+  if (staged) {
+    // Earlier views that failed may register against the new points.
+    for (bool again = true; again;) {
+      again = false;
+      for (int v = 0; v <= view; ++v) {
+        if (st.views[v].usable && !st.views[v].registered && st.TryRegister(v)) {
+          if (v == view) {
+            r.registered = true;
+          } else {
+            r.late.push_back(v);
+          }
+          again = true;
+        }
+      }
+    }
+  }
+  r.time_registration_s = t_reg.ElapsedSeconds();
+  if (staged) {
+    r.update = st.solver.Update();
+    r.time_update_s = r.update.time_s;
+    if (r.update.failed) r.message += "; RISE update failed: " + r.update.message;
+  }
+  st.Fill(&r);
+  return r;
+}
+
+Summary IncrementalSfm::Finish() {
+  State& st = *state_;
+  if (!st.initialized || st.solver.failed()) return st.solver.summary();
+  st.solver.set_regularization(1e-8);
+  bool converged = false;
+  for (int i = 0; i < st.o.final_relinearizations; ++i) {
+    if (st.o.retriangulate) st.Retriangulate();
+    const double before = st.solver.objective();
+    const UpdateSummary u = st.solver.Relinearize();
+    if (u.failed) break;
+    if ((u.accepted && before - st.solver.objective() <= 1e-6 * before) || st.solver.objective() == 0.0) {
+      converged = true;
+      break;
+    }
+  }
+  Summary summary = st.solver.summary();
+  if (converged) summary.termination = TerminationType::kConverged;
+  if (st.o.final_batch) {
+    SfmReconstruction rec = Reconstruction();
+    Problem problem;
+    std::vector<int> cam_var(rec.cameras.size()), pose_var(rec.images.size(), -1);
+    for (size_t c = 0; c < rec.cameras.size(); ++c) {
+      cam_var[c] = problem.AddVariable(Manifold::kEuclidean, VariableRole::kCamera, rec.cameras[c].intrinsics.data(),
+                                       kPinholeIntrinsicsDim);
+      problem.SetConstant(cam_var[c], true);
+    }
+    bool gauge = false;
+    for (size_t i = 0; i < rec.images.size(); ++i) {
+      if (!rec.images[i].registered) continue;
+      pose_var[i] = problem.AddVariable(Manifold::kSe3, VariableRole::kPose, rec.images[i].cam_from_world.data(), 6);
+      if (!gauge) problem.SetConstant(pose_var[i], true), gauge = true;
+    }
+    std::vector<int> point_var(rec.points.size());
+    for (size_t p = 0; p < rec.points.size(); ++p) {
+      point_var[p] = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, rec.points[p].X.data(), 3);
+      for (const SfmReconstruction::Observation& ob : rec.points[p].observations) {
+        problem.AddFactor(std::make_unique<PinholeReprojectionFactor>(pose_var[ob.image], cam_var[rec.images[ob.image].camera],
+                                                                      point_var[p], rec.images[ob.image].keypoints[ob.keypoint]),
+                          st.o.kernel);
+      }
+    }
+    DogLegOptions dl;
+    const Summary batch = SolveDogLeg(dl, &problem);
+    if (batch.IsSolutionUsable()) {
+      for (size_t i = 0; i < rec.images.size(); ++i) {
+        if (pose_var[i] >= 0) std::copy_n(problem.values(pose_var[i]), 6, rec.images[i].cam_from_world.data());
+      }
+      for (size_t p = 0; p < rec.points.size(); ++p) std::copy_n(problem.values(point_var[p]), 3, rec.points[p].X.data());
+      for (SfmReconstruction::Point& p : rec.points) {
+        for (SfmReconstruction::Observation& ob : p.observations) {
+          double px[2];
+          const SfmReconstruction::Image& im = rec.images[ob.image];
+          ob.error_px = ProjectPinholeRadTan(im.cam_from_world.data(), rec.cameras[im.camera].intrinsics.data(), p.X.data(),
+                                             px, nullptr, nullptr, nullptr)
+                            ? (Eigen::Vector2d(px[0], px[1]) - im.keypoints[ob.keypoint]).norm()
+                            : -1.0;
+        }
+      }
+      st.polished_result = std::move(rec);
+      st.polished = true;
+      summary.message += "; batch dog-leg polish: " + batch.BriefReport();
+    } else {
+      summary.warnings.push_back("batch dog-leg polish failed (" + batch.message + "); the RISE estimate is kept");
+    }
+  }
+  return summary;
+}
+
+SfmReconstruction IncrementalSfm::Reconstruction() const {
+  const State& st = *state_;
+  if (st.polished) return st.polished_result;
+  SfmReconstruction rec;
+  for (const State::Camera& c : st.cameras) {
+    SfmReconstruction::Camera out;
+    out.intrinsics = st.CameraIntrinsics(static_cast<int>(&c - st.cameras.data()));
+    out.width = c.calibration.image_width;
+    out.height = c.calibration.image_height;
+    rec.cameras.push_back(out);
+  }
+  for (const State::View& v : st.views) {
+    SfmReconstruction::Image im;
+    im.name = v.name;
+    im.camera = std::max(v.camera, 0);
+    im.registered = v.registered;
+    if (v.registered) im.cam_from_world = Eigen::Map<const Vector6d>(st.solver.problem().values(v.pose_var));
+    im.keypoints = v.features.keypoints;
+    rec.images.push_back(std::move(im));
+  }
+  for (const State::Point& p : st.points) {
+    SfmReconstruction::Point out;
+    out.X = Eigen::Map<const Eigen::Vector3d>(st.solver.problem().values(p.var));
+    out.rgb = p.rgb;
+    for (const FeatureRef& f : p.observations) {
+      const double e = st.ErrorIn(f.image, out.X, f.feature);
+      if (e >= 0.0 && e <= st.o.max_error_px) out.observations.push_back({f.image, f.feature, e});
+    }
+    if (out.observations.size() >= 2) rec.points.push_back(std::move(out));
+  }
+  return rec;
+}
+
+int IncrementalSfm::num_registered() const {
+  int n = 0;
+  for (const State::View& v : state_->views) n += v.registered ? 1 : 0;
+  return n;
+}
+
+bool IncrementalSfm::initialized() const { return state_->initialized; }
+
+const IncrementalSolver& IncrementalSfm::solver() const { return state_->solver; }
+
+}  // namespace rise

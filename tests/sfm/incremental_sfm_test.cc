@@ -1,0 +1,205 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// IncrementalSfm on a rendered sequence with known poses: every view
+// registers, online, and after a similarity alignment the cameras agree with
+// the ground truth; bad views are reported, never fatal; the exports are
+// consistent with the reconstruction.
+#include "rise/sfm/incremental_sfm.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+
+#include "rise/core/so3.h"
+#include "rise/sfm/export.h"
+#include "rise/sfm/synthetic_sequence.h"
+
+namespace rise {
+namespace {
+
+Eigen::Matrix3d Rotation(const Vector6d& pose) { return AngleAxisToRotationMatrix(pose.head<3>()); }
+Eigen::Vector3d Centre(const Vector6d& pose) { return -Rotation(pose).transpose() * pose.tail<3>(); }
+
+class IncrementalSfmTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    SyntheticSequenceOptions o;
+    o.num_views = 8;
+    o.arc_deg = 42.0;  // 6 degrees between consecutive views.
+    Result<SyntheticSequence> s = RenderSyntheticSequence(o);
+    ASSERT_TRUE(s.ok()) << s.status().message();
+    sequence_ = new SyntheticSequence(std::move(s).value());
+  }
+  static void TearDownTestSuite() {
+    delete sequence_;
+    sequence_ = nullptr;
+  }
+  static cv::Mat View(int i) {
+    ImageBgr8& image = sequence_->images[i];
+    return cv::Mat(image.height, image.width, CV_8UC3, image.data.data());
+  }
+  static CameraCalibration Calibration() {
+    CameraCalibration c;
+    c.intrinsics = sequence_->intrinsics;
+    c.image_width = sequence_->width;
+    c.image_height = sequence_->height;
+    return c;
+  }
+
+  // Max rotation error (degrees) and camera-centre error (m) of the
+  // registered views after the similarity that best maps the estimated
+  // centres onto the true ones.
+  static void Compare(const SfmReconstruction& rec, double* rotation_deg, double* centre_m) {
+    std::vector<int> ids;
+    for (size_t i = 0; i < rec.images.size(); ++i) {
+      if (rec.images[i].registered) ids.push_back(static_cast<int>(i));
+    }
+    Eigen::Matrix3Xd est(3, ids.size()), truth(3, ids.size());
+    for (size_t k = 0; k < ids.size(); ++k) {
+      est.col(k) = Centre(rec.images[ids[k]].cam_from_world);
+      truth.col(k) = Centre(sequence_->cam_from_world[ids[k]]);
+    }
+    const Eigen::Matrix4d T = Eigen::umeyama(est, truth, true);
+    const double s = T.topLeftCorner<3, 3>().col(0).norm();
+    const Eigen::Matrix3d Rs = T.topLeftCorner<3, 3>() / s;
+    *rotation_deg = 0.0;
+    *centre_m = 0.0;
+    for (size_t k = 0; k < ids.size(); ++k) {
+      const Eigen::Vector3d c = (T * est.col(k).homogeneous()).head<3>();
+      *centre_m = std::max(*centre_m, (c - truth.col(k)).norm());
+      // cam_from_world rotation in the aligned world: R_est Rs^T.
+      const Eigen::Matrix3d dR = Rotation(sequence_->cam_from_world[ids[k]]).transpose() *
+                                 Rotation(rec.images[ids[k]].cam_from_world) * Rs.transpose();
+      *rotation_deg = std::max(*rotation_deg, RotationMatrixToAngleAxis(dR).norm() * 180.0 / M_PI);
+    }
+  }
+
+  static SyntheticSequence* sequence_;
+};
+
+SyntheticSequence* IncrementalSfmTest::sequence_ = nullptr;
+
+// Fewer features and a shorter window than the defaults keep the tests fast.
+SfmOptions TestOptions() {
+  SfmOptions o = SfmOptions::Defaults();
+  o.features.max_features = 2000;
+  o.window = 3;
+  return o;
+}
+
+TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
+  IncrementalSfm sfm(TestOptions());
+  sfm.SetCalibration(Calibration());
+  const int n = static_cast<int>(sequence_->images.size());
+  int updates = 0;
+  for (int i = 0; i < n; ++i) {
+    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+    if (std::getenv("RISE_TEST_VERBOSE") != nullptr) {
+      std::printf("view %d: %d features, %d matches, %d points, rms %.3f px; features %.2f s, matching %.2f s, "
+                  "registration %.2f s, update %.2f s\n",
+                  i, r.features, r.matches, r.points, r.rms_px, r.time_features_s, r.time_matching_s,
+                  r.time_registration_s, r.time_update_s);
+    }
+    ASSERT_FALSE(r.skipped) << r.message;
+    EXPECT_GT(r.features, 300) << r.name;
+    if (i >= 1) {
+      // Online: the estimate is updated with every view from the first pair on.
+      EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
+      EXPECT_GT(r.update.update, 0) << r.name;
+      EXPECT_FALSE(r.update.failed) << r.update.message;
+      EXPECT_LT(r.rms_px, 1.0) << r.name;
+      ++updates;
+    }
+  }
+  EXPECT_EQ(sfm.num_registered(), n);
+  EXPECT_EQ(updates, n - 1);
+  const Summary summary = sfm.Finish();
+  EXPECT_TRUE(summary.IsSolutionUsable()) << summary.message;
+  const SfmReconstruction rec = sfm.Reconstruction();
+  EXPECT_GT(rec.points.size(), 500u);
+  double rotation_deg = 0.0, centre_m = 0.0;
+  Compare(rec, &rotation_deg, &centre_m);
+  RecordProperty("rotation_error_deg", std::to_string(rotation_deg));
+  RecordProperty("centre_error_m", std::to_string(centre_m));
+  // The bounds: < 0.5 degrees, < 1% of the scene (cameras 4 m from the box).
+  EXPECT_LT(rotation_deg, 0.5);
+  EXPECT_LT(centre_m, 0.01 * 4.0);
+  // Points reproject as the report says.
+  std::vector<double> errors;
+  for (const SfmReconstruction::Point& p : rec.points) {
+    EXPECT_GE(p.observations.size(), 2u);
+    for (const SfmReconstruction::Observation& ob : p.observations) errors.push_back(ob.error_px);
+  }
+  std::sort(errors.begin(), errors.end());
+  EXPECT_LT(errors[errors.size() / 2], 0.5);
+}
+
+TEST_F(IncrementalSfmTest, GuessedIntrinsicsAreRefined) {
+  SfmOptions o = TestOptions();
+  o.refine_intrinsics = IntrinsicsRefinement::kFocal;
+  IncrementalSfm sfm(o);  // no calibration: f guessed as 1.2 * 640 = 768 px; the truth is 500.
+  for (int i = 0; i < static_cast<int>(sequence_->images.size()); ++i) sfm.AddView(sequence_->names[i], View(i));
+  sfm.Finish();
+  const SfmReconstruction rec = sfm.Reconstruction();
+  EXPECT_EQ(sfm.num_registered(), static_cast<int>(sequence_->images.size()));
+  ASSERT_EQ(rec.cameras.size(), 1u);
+  EXPECT_NEAR(rec.cameras[0].intrinsics[0], sequence_->intrinsics[0], 0.02 * sequence_->intrinsics[0]);
+}
+
+TEST_F(IncrementalSfmTest, BadViewsAreReportedAndSkipped) {
+  IncrementalSfm sfm(TestOptions());
+  sfm.SetCalibration(Calibration());
+  EXPECT_FALSE(sfm.AddView(sequence_->names[0], View(0)).skipped);
+  const cv::Mat blank(sequence_->height, sequence_->width, CV_8UC3, cv::Scalar(128, 128, 128));
+  const SfmViewReport b = sfm.AddView("blank.png", blank);
+  EXPECT_TRUE(b.skipped);
+  EXPECT_NE(b.message.find("features"), std::string::npos) << b.message;
+  const SfmViewReport t = sfm.AddView("tiny.png", cv::Mat(8, 8, CV_8UC3, cv::Scalar(0, 0, 0)));
+  EXPECT_TRUE(t.skipped);
+  EXPECT_NE(t.message.find("too small"), std::string::npos) << t.message;
+  const SfmViewReport e = sfm.AddView("empty.png", cv::Mat());
+  EXPECT_TRUE(e.skipped);
+  const SfmViewReport u = sfm.SkipView("corrupt.jpg", "corrupt.jpg: not an image OpenCV can decode");
+  EXPECT_TRUE(u.skipped);
+  EXPECT_EQ(u.view, 4);
+  // A view of another size than the calibration's (and another aspect) is skipped too.
+  const SfmViewReport w = sfm.AddView("wide.png", cv::Mat(100, 400, CV_8UC3, cv::Scalar(10, 20, 30)));
+  EXPECT_TRUE(w.skipped);
+  // The sequence still reconstructs around them.
+  for (int i = 1; i < 4; ++i) EXPECT_TRUE(sfm.AddView(sequence_->names[i], View(i)).registered) << i;
+  sfm.Finish();
+  EXPECT_EQ(sfm.num_registered(), 4);
+  EXPECT_EQ(sfm.Reconstruction().images.size(), 9u);
+}
+
+TEST_F(IncrementalSfmTest, ExportsAgreeWithTheReconstruction) {
+  IncrementalSfm sfm(TestOptions());
+  sfm.SetCalibration(Calibration());
+  for (int i = 0; i < 4; ++i) sfm.AddView(sequence_->names[i], View(i));
+  sfm.Finish();
+  const SfmReconstruction rec = sfm.Reconstruction();
+  const ColmapModel colmap = ToColmapModel(rec);
+  EXPECT_TRUE(ValidateColmapModel(colmap).ok()) << ValidateColmapModel(colmap).message();
+  EXPECT_EQ(colmap.images.size(), 4u);
+  EXPECT_EQ(colmap.points.size(), rec.points.size());
+  // BAL: the same geometry on an ideal camera, so its cost at the exported
+  // values is the reconstruction's (squared pixel errors; no distortion here).
+  const BalProblem bal = ToBalProblem(rec);
+  EXPECT_EQ(bal.num_cameras(), 4);
+  Problem problem;
+  AddBalToProblem(bal, RobustKernel(), &problem);
+  double ss = 0.0;
+  for (const SfmReconstruction::Point& p : rec.points) {
+    for (const SfmReconstruction::Observation& ob : p.observations) ss += ob.error_px * ob.error_px;
+  }
+  EXPECT_NEAR(problem.Cost(), 0.5 * ss, 1e-6 * ss + 1e-9);
+}
+
+}  // namespace
+}  // namespace rise
