@@ -19,6 +19,7 @@ void RegisterBench(CLI::App* app, int* exit_code);
 void RegisterGenerateBal(CLI::App* app, int* exit_code);
 void RegisterSpheres(CLI::App* app, int* exit_code);
 void RegisterPoseGraph(CLI::App* app, int* exit_code);
+void RegisterSfm(CLI::App* app, int* exit_code);
 
 // JSON for a Summary (stable field names, documented in README.md).
 nlohmann::json SummaryToJson(const Summary& summary);

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// The rise command: subcommands bal, bench, generate-bal, spheres, posegraph.
+// The rise command: subcommands bal, bench, generate-bal, spheres, posegraph, sfm.
 #include <cstdio>
 
 #include "commands.h"
@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   rise::app::RegisterGenerateBal(&app, &exit_code);
   rise::app::RegisterSpheres(&app, &exit_code);
   rise::app::RegisterPoseGraph(&app, &exit_code);
+  rise::app::RegisterSfm(&app, &exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -20,6 +20,8 @@
 #include <nlohmann/json.hpp>
 
 #include "rise/io/bal.h"
+#include "rise/io/colmap_text.h"
+#include "rise/sfm/synthetic_sequence.h"
 #include "testing/datasets.h"
 
 #ifndef RISE_CLI_PATH
@@ -746,6 +748,109 @@ TEST_F(CliTest, PoseGraphSphere2500DogLegReachesTheKnownCost) {
   const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
   EXPECT_EQ(j.at("termination"), "converged");
   EXPECT_NEAR(j.at("cost").get<double>(), 7404.08, 1.0);
+}
+
+// ---------------------------------------------------------------- sfm
+
+// A rendered 6-view sequence written as PNGs with its calibration.
+fs::path WriteSequence(const fs::path& dir) {
+  SyntheticSequenceOptions o;
+  o.num_views = 6;
+  o.arc_deg = 30.0;
+  Result<SyntheticSequence> s = RenderSyntheticSequence(o);
+  EXPECT_TRUE(s.ok()) << s.status().message();
+  const fs::path seq = dir / "sequence";
+  fs::create_directories(seq);
+  const Status w = WriteSyntheticSequence(*s, seq);
+  EXPECT_TRUE(w.ok()) << w.message();
+  return seq;
+}
+
+TEST_F(CliTest, SfmReconstructsAFolderAndWritesEveryOutput) {
+  const fs::path seq = WriteSequence(dir_);
+  // A file that is not an image is reported and skipped, not fatal.
+  WriteFile(seq / "view_003b.png", "not a png");
+  const fs::path out = dir_ / "model", report = dir_ / "sfm.json";
+  const CliResult r = Run({"sfm", seq.string(), "--calib", (seq / "calibration.yaml").string(), "--max-features",
+                           "1500", "--window", "3", "--output", out.string(), "--report", report.string()});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  // One progress line per view on stderr, the skipped one with its reason.
+  int view_lines = 0;
+  for (const std::string& line : Lines(r.err)) view_lines += StartsWith(line, "view ") ? 1 : 0;
+  EXPECT_EQ(view_lines, 7) << r.err;
+  EXPECT_TRUE(Contains(r.err, "view_003b.png")) << r.err;
+  EXPECT_TRUE(Contains(r.err, "skipped")) << r.err;
+  EXPECT_EQ(ListDir(out), (std::set<std::string>{"cameras.txt", "images.txt", "points3D.txt", "model.bal",
+                                                 "points.ply", "tracks.png", "report.json"}));
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
+  EXPECT_EQ(j.at("views"), 7);
+  EXPECT_EQ(j.at("registered"), 6);
+  EXPECT_EQ(j.at("unregistered"), nlohmann::json::array({"view_003b.png"}));
+  EXPECT_GT(j.at("points").get<int>(), 300);
+  EXPECT_GT(j.at("observations").get<int>(), 2 * j.at("points").get<int>() - 1);
+  EXPECT_LT(j.at("reprojection_error_px").at("median").get<double>(), 1.0);
+  EXPECT_LT(j.at("reprojection_error_px").at("mean").get<double>(), 1.0);
+  EXPECT_GE(j.at("mean_track_length").get<double>(), 2.0);
+  for (const char* stage : {"features", "matching", "registration", "update", "final", "total"}) {
+    EXPECT_TRUE(j.at("time_s").contains(stage)) << stage;
+  }
+  EXPECT_EQ(j.at("per_view").size(), 7u);
+  EXPECT_EQ(ReadFile(out / "report.json"), ReadFile(report));
+  // The COLMAP model reads back; its image names are the file names.
+  Result<ColmapModel> colmap = ReadColmapText(out);
+  ASSERT_TRUE(colmap.ok()) << colmap.status().message();
+  EXPECT_EQ(colmap->images.size(), 6u);
+  EXPECT_EQ(colmap->images.front().name, "view_000.png");
+  EXPECT_EQ(colmap->points.size(), j.at("points").get<size_t>());
+  // rise bal refines the BAL export.
+  const CliResult b = Run({"bal", (out / "model.bal").string(), "--quiet"});
+  EXPECT_EQ(b.exit_code, 0) << Describe(b);
+}
+
+TEST_F(CliTest, SfmBadInputIsAClearErrorAndWritesNothing) {
+  const fs::path out = dir_ / "out";
+  const CliResult missing = Run({"sfm", (dir_ / "nope").string(), "--output", out.string()});
+  EXPECT_EQ(missing.exit_code, 1) << Describe(missing);
+  EXPECT_TRUE(StartsWith(missing.err, "rise sfm: error: ")) << missing.err;
+  EXPECT_TRUE(Contains(missing.err, "nope")) << missing.err;
+  const fs::path empty = dir_ / "empty";
+  fs::create_directories(empty);
+  WriteFile(empty / "notes.txt", "no images here");
+  const CliResult none = Run({"sfm", empty.string(), "--output", out.string()});
+  EXPECT_EQ(none.exit_code, 1) << Describe(none);
+  EXPECT_TRUE(Contains(none.err, "no images")) << none.err;
+  // Unreadable images only: reported one by one, then no initial pair.
+  WriteFile(empty / "a.jpg", "garbage");
+  WriteFile(empty / "b.png", "");
+  const CliResult junk = Run({"sfm", empty.string(), "--output", out.string()});
+  EXPECT_EQ(junk.exit_code, 1) << Describe(junk);
+  EXPECT_TRUE(Contains(junk.err, "a.jpg")) << junk.err;
+  EXPECT_TRUE(Contains(junk.err, "no initial pair")) << junk.err;
+  EXPECT_FALSE(fs::exists(out));
+  // A calibration file that is not one.
+  WriteFile(dir_ / "calib.yaml", "%YAML:1.0\nfoo: 1\n");
+  const CliResult calib = Run({"sfm", empty.string(), "--calib", (dir_ / "calib.yaml").string()});
+  EXPECT_EQ(calib.exit_code, 1) << Describe(calib);
+  EXPECT_TRUE(Contains(calib.err, "calib.yaml")) << calib.err;
+  // Usage errors exit 2.
+  for (const std::vector<std::string>& args :
+       std::vector<std::vector<std::string>>{{"sfm", empty.string(), "--features", "surf"},
+                                             {"sfm", empty.string(), "--refine-intrinsics", "all"},
+                                             {"sfm", empty.string(), "--loss-scale", "0"},
+                                             {"sfm"}}) {
+    const CliResult u = Run(args);
+    EXPECT_EQ(u.exit_code, 2) << Describe(u);
+  }
+}
+
+TEST_F(CliTest, SfmOutputThatIsAFileIsRefusedAndKept) {
+  const fs::path seq = WriteSequence(dir_);
+  const fs::path out = dir_ / "taken";
+  WriteFile(out, "precious");
+  const CliResult r = Run({"sfm", seq.string(), "--max-features", "500", "--window", "2", "--output", out.string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_TRUE(Contains(r.err, "not a folder")) << r.err;
+  EXPECT_EQ(ReadFile(out), "precious");
 }
 
 }  // namespace

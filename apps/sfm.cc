@@ -1,0 +1,368 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// rise sfm: incremental structure from motion from a folder of images or a
+// video, refined online by RISE as each view arrives.
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "commands.h"
+#include "rise/core/timer.h"
+#include "rise/io/atomic_file.h"
+#include "rise/io/bal.h"
+#include "rise/io/colmap_text.h"
+#include "rise/sfm/calibration.h"
+#include "rise/sfm/export.h"
+#include "rise/sfm/incremental_sfm.h"
+
+namespace rise::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct SfmArgs {
+  std::string input;
+  std::string calib;
+  std::string features = "sift";
+  int max_features = 8000;
+  int every = 1;
+  int max_dim = 0;
+  int window = 8;
+  std::string loss = "pseudo-huber";
+  double loss_scale = 1.0;
+  std::string refine_intrinsics = "auto";
+  bool final_batch = false;
+  std::string output;
+  std::string report;
+  bool quiet = false;
+};
+
+bool IsImageFile(const fs::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  for (const char* e : {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pnm", ".webp"}) {
+    if (ext == e) return true;
+  }
+  return false;
+}
+
+struct Stats {
+  double mean = 0.0, median = 0.0, rms = 0.0;
+};
+
+Stats Describe(std::vector<double> v) {
+  Stats s;
+  if (v.empty()) return s;
+  std::sort(v.begin(), v.end());
+  double sum = 0.0, ss = 0.0;
+  for (double x : v) sum += x, ss += x * x;
+  s.mean = sum / v.size();
+  s.rms = std::sqrt(ss / v.size());
+  const size_t h = v.size() / 2;
+  s.median = v.size() % 2 == 1 ? v[h] : 0.5 * (v[h - 1] + v[h]);
+  return s;
+}
+
+// The tracks over the last registered view: each point it sees, drawn
+// through that point's keypoints in the other views (positions as in their
+// own images, overlaid), ending in a dot at its keypoint here.
+Result<std::string> TracksImage(const SfmReconstruction& rec, const cv::Mat& last_image, int last) {
+  cv::Mat canvas;
+  if (last_image.channels() == 1) {
+    cv::cvtColor(last_image, canvas, cv::COLOR_GRAY2BGR);
+  } else if (last_image.channels() == 4) {
+    cv::cvtColor(last_image, canvas, cv::COLOR_BGRA2BGR);
+  } else {
+    canvas = last_image.clone();
+  }
+  if (canvas.depth() != CV_8U) canvas.convertTo(canvas, CV_8U, 1.0 / 256.0);
+  for (const SfmReconstruction::Point& p : rec.points) {
+    const SfmReconstruction::Observation* here = nullptr;
+    std::vector<cv::Point> path;
+    for (const SfmReconstruction::Observation& ob : p.observations) {
+      const Eigen::Vector2d& k = rec.images[ob.image].keypoints[ob.keypoint];
+      path.emplace_back(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y())));
+      if (ob.image == last) here = &ob;
+    }
+    if (here == nullptr) continue;
+    cv::polylines(canvas, path, false, cv::Scalar(0, 200, 255), 1, cv::LINE_AA);
+    const Eigen::Vector2d& k = rec.images[last].keypoints[here->keypoint];
+    cv::circle(canvas, cv::Point(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y()))), 2,
+               cv::Scalar(0, 255, 0), cv::FILLED, cv::LINE_AA);
+  }
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", canvas, png)) return Status::IoError("cannot encode the tracks image as PNG");
+  return std::string(png.begin(), png.end());
+}
+
+int RunSfm(const SfmArgs& args) {
+  const char* kCmd = "sfm";
+  Timer total;
+  // ---- options (usage errors exit 2) ----
+  SfmOptions options = SfmOptions::Defaults();
+  Result<FeatureType> type = ParseFeatureType(args.features);
+  if (!type.ok()) {
+    PrintError(kCmd, "--features: " + type.status().message());
+    return 2;
+  }
+  options.features.type = *type;
+  options.features.max_features = args.max_features;
+  options.features.max_dim = args.max_dim;
+  options.window = args.window;
+  Result<LossType> loss = ParseLossType(args.loss);
+  if (!loss.ok()) {
+    PrintError(kCmd, "--loss: " + loss.status().message());
+    return 2;
+  }
+  options.kernel.type = *loss;
+  options.kernel.scale = args.loss_scale;
+  options.final_batch = args.final_batch;
+  if (args.refine_intrinsics == "auto") {
+    // A calibration is trusted; a guess is not (COLMAP's SIMPLE_RADIAL).
+    options.refine_intrinsics = args.calib.empty() ? IntrinsicsRefinement::kFocalRadial : IntrinsicsRefinement::kNone;
+  } else {
+    Result<IntrinsicsRefinement> r = ParseIntrinsicsRefinement(args.refine_intrinsics);
+    if (!r.ok()) {
+      PrintError(kCmd, "--refine-intrinsics: " + r.status().message() + " (or auto)");
+      return 2;
+    }
+    options.refine_intrinsics = *r;
+  }
+  if (Status s = options.Validate(); !s.ok()) {
+    PrintError(kCmd, s.message());
+    return 2;
+  }
+
+  // ---- input (errors exit 1, nothing written) ----
+  std::error_code ec;
+  std::vector<fs::path> files;
+  cv::VideoCapture video;
+  const bool folder = fs::is_directory(args.input, ec);
+  if (folder) {
+    for (const fs::directory_entry& e : fs::directory_iterator(args.input, ec)) {
+      if (e.is_regular_file(ec) && IsImageFile(e.path())) files.push_back(e.path());
+    }
+    std::sort(files.begin(), files.end());
+    if (files.empty()) {
+      PrintError(kCmd, args.input + ": no images (jpg, png, bmp, tif, pgm, ppm, webp) in this folder");
+      return 1;
+    }
+  } else if (fs::is_regular_file(args.input, ec)) {
+    bool opened = false;
+    try {
+      opened = video.open(args.input);
+    } catch (const cv::Exception&) {
+      opened = false;
+    }
+    if (!opened) {
+      PrintError(kCmd, args.input + ": not a folder of images nor a video OpenCV can open");
+      return 1;
+    }
+  } else {
+    PrintError(kCmd, args.input + ": no such file or folder");
+    return 1;
+  }
+  IncrementalSfm sfm(options);
+  if (!args.calib.empty()) {
+    Result<CameraCalibration> calib = ReadCalibration(args.calib);
+    if (!calib.ok()) {
+      PrintError(kCmd, calib.status().message());
+      return 1;
+    }
+    sfm.SetCalibration(*calib);
+  }
+  if (!args.output.empty() && fs::exists(args.output, ec) && !fs::is_directory(args.output, ec)) {
+    PrintError(kCmd, "--output " + args.output + ": exists and is not a folder");
+    return 1;
+  }
+
+  // ---- views ----
+  std::vector<SfmViewReport> reports;
+  double t_features = 0.0, t_matching = 0.0, t_registration = 0.0, t_update = 0.0;
+  if (!args.quiet) {
+    std::fprintf(stderr, "rise sfm: %s (%s), %s features (at most %d), window %d, loss %s %.3g px, intrinsics %s\n",
+                 args.input.c_str(), folder ? "images" : "video", args.features.c_str(), args.max_features,
+                 args.window, args.loss.c_str(), args.loss_scale, IntrinsicsRefinementName(options.refine_intrinsics));
+  }
+  cv::Mat last_image;
+  int last_view = -1;
+  auto report_view = [&](const SfmViewReport& r) {
+    t_features += r.time_features_s;
+    t_matching += r.time_matching_s;
+    t_registration += r.time_registration_s;
+    t_update += r.time_update_s;
+    if (!args.quiet) {
+      std::string late;
+      for (int v : r.late) late += " +" + std::to_string(v);
+      std::fprintf(stderr, "view %4d %-24s %5d features %5d matches  %s  %3d registered %6d points  update %.3f s  %.3f px rms  %s%s\n",
+                   r.view, r.name.c_str(), r.features, r.matches, r.skipped ? "skipped   " : r.registered ? "registered" : "pending   ",
+                   r.registered_views, r.points, r.time_update_s, r.rms_px, r.message.c_str(),
+                   late.empty() ? "" : (" (late:" + late + ")").c_str());
+    }
+    reports.push_back(r);
+  };
+  if (folder) {
+    for (size_t i = 0; i < files.size(); i += args.every) {
+      const std::string name = files[i].filename().string();
+      Result<cv::Mat> image = ReadImage(files[i]);
+      if (!image.ok()) {
+        report_view(sfm.SkipView(name, image.status().message()));
+        continue;
+      }
+      const SfmViewReport r = sfm.AddView(name, *image);
+      if (r.registered) last_image = *image, last_view = r.view;
+      report_view(r);
+    }
+  } else {
+    for (int frame = 0;; ++frame) {
+      cv::Mat image;
+      bool ok = false;
+      try {
+        ok = video.read(image);
+      } catch (const cv::Exception&) {
+        ok = false;
+      }
+      if (!ok) break;
+      if (frame % args.every != 0) continue;
+      char name[32];
+      std::snprintf(name, sizeof(name), "frame_%06d.png", frame);
+      const SfmViewReport r = sfm.AddView(name, image);
+      if (r.registered) last_image = image, last_view = r.view;
+      report_view(r);
+    }
+    if (reports.empty()) {
+      PrintError(kCmd, args.input + ": the video has no readable frames");
+      return 1;
+    }
+  }
+  Timer t_final;
+  const Summary summary = sfm.Finish();
+  const double final_time = t_final.ElapsedSeconds();
+  const SfmReconstruction rec = sfm.Reconstruction();
+
+  // ---- figures ----
+  std::vector<double> errors;
+  size_t track_sum = 0;
+  for (const SfmReconstruction::Point& p : rec.points) {
+    track_sum += p.observations.size();
+    for (const SfmReconstruction::Observation& ob : p.observations) errors.push_back(ob.error_px);
+  }
+  const Stats err = Describe(errors);
+  int registered = 0;
+  std::vector<std::string> unregistered;
+  for (const SfmReconstruction::Image& im : rec.images) {
+    if (im.registered) ++registered;
+    else unregistered.push_back(im.name);
+  }
+  std::printf("rise sfm: %d of %zu views registered, %zu points, %zu observations, reprojection error mean %.3f px, "
+              "median %.3f px, rms %.3f px, %.2f s\n",
+              registered, rec.images.size(), rec.points.size(), errors.size(), err.mean, err.median, err.rms,
+              total.ElapsedSeconds());
+  if (!sfm.initialized()) {
+    PrintError(kCmd, "no initial pair: no two views share enough verified matches with enough parallax (no output written)");
+    return 1;
+  }
+
+  // ---- outputs, all or nothing ----
+  Timer t_output;
+  FileTransaction outputs;
+  Status s;
+  if (!args.output.empty()) {
+    fs::create_directories(args.output, ec);
+    if (ec) s = Status::IoError("--output " + args.output + ": cannot create the folder: " + ec.message());
+    const fs::path dir(args.output);
+    if (s.ok()) s = StageColouredPly(rec, dir / "points.ply", &outputs);
+    if (s.ok()) s = StageColmapText(ToColmapModel(rec), dir, &outputs);
+    if (s.ok()) s = WriteBal(ToBalProblem(rec), dir / "model.bal", &outputs);
+    if (s.ok() && last_view >= 0) {
+      Result<std::string> png = TracksImage(rec, last_image, last_view);
+      s = png.ok() ? outputs.AddText(dir / "tracks.png", *png, /*binary=*/true) : png.status();
+    }
+  }
+  nlohmann::json j;
+  j["input"] = args.input;
+  j["views"] = static_cast<int>(rec.images.size());
+  j["registered"] = registered;
+  j["unregistered"] = unregistered;
+  j["points"] = static_cast<int>(rec.points.size());
+  j["observations"] = static_cast<int>(errors.size());
+  j["reprojection_error_px"] = {{"mean", err.mean}, {"median", err.median}, {"rms", err.rms}};
+  j["mean_track_length"] = rec.points.empty() ? 0.0 : static_cast<double>(track_sum) / rec.points.size();
+  j["settings"] = {{"features", args.features}, {"max_features", args.max_features}, {"every", args.every},
+                   {"max_dim", args.max_dim}, {"window", args.window}, {"loss", args.loss},
+                   {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
+                   {"final_batch", args.final_batch}, {"calibration", args.calib}};
+  nlohmann::json cams = nlohmann::json::array();
+  for (const SfmReconstruction::Camera& c : rec.cameras) {
+    cams.push_back({{"width", c.width}, {"height", c.height},
+                    {"intrinsics", std::vector<double>(c.intrinsics.data(), c.intrinsics.data() + 9)}});
+  }
+  j["cameras"] = cams;
+  nlohmann::json per_view = nlohmann::json::array();
+  for (const SfmViewReport& r : reports) {
+    per_view.push_back({{"view", r.view}, {"name", r.name}, {"skipped", r.skipped}, {"message", r.message},
+                        {"features", r.features}, {"matches", r.matches}, {"registered", r.registered},
+                        {"late", r.late}, {"registered_views", r.registered_views}, {"points", r.points},
+                        {"observations", r.observations}, {"rms_px", r.rms_px},
+                        {"time_s", {{"features", r.time_features_s}, {"matching", r.time_matching_s},
+                                    {"registration", r.time_registration_s}, {"update", r.time_update_s}}}});
+  }
+  j["per_view"] = per_view;
+  j["solver"] = SummaryToJson(summary);
+  j["time_s"] = {{"features", t_features}, {"matching", t_matching}, {"registration", t_registration},
+                 {"update", t_update}, {"final", final_time}, {"output", t_output.ElapsedSeconds()},
+                 {"total", total.ElapsedSeconds()}};
+  const std::string text = j.dump(2) + "\n";
+  if (s.ok() && !args.output.empty()) s = outputs.AddText(fs::path(args.output) / "report.json", text);
+  if (s.ok() && !args.report.empty()) s = outputs.AddText(args.report, text);
+  if (s.ok()) s = outputs.Commit();
+  if (!s.ok()) {
+    PrintError(kCmd, s.message() + " (no output written)");
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterSfm(CLI::App* app, int* exit_code) {
+  auto args = std::make_shared<SfmArgs>();
+  CLI::App* cmd = app->add_subcommand("sfm", "Incremental structure from motion from images or a video, refined online by RISE");
+  cmd->add_option("INPUT", args->input, "folder of images (sorted by name) or a video file")->required();
+  cmd->add_option("--calib", args->calib, "OpenCV calibration (YAML/XML: camera_matrix, distortion_coefficients)");
+  cmd->add_option("--features", args->features, "sift | orb | akaze")->capture_default_str();
+  cmd->add_option("--max-features", args->max_features, "features kept per image (the strongest)")
+      ->check(CLI::Range(16, 1000000))
+      ->capture_default_str();
+  cmd->add_option("--every", args->every, "use every N-th image or frame")->check(CLI::Range(1, 1000000))->capture_default_str();
+  cmd->add_option("--max-dim", args->max_dim, "detect on images downscaled to at most this many pixels a side (0: full size)")
+      ->check(CLI::Range(0, 1000000))
+      ->capture_default_str();
+  cmd->add_option("--window", args->window, "match each view against this many previous views")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")
+      ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))
+      ->capture_default_str();
+  cmd->add_option("--loss-scale", args->loss_scale, "robust kernel scale, pixels")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--refine-intrinsics", args->refine_intrinsics,
+                  "auto (radial without --calib, none with it) | none | focal | radial (f and k1)")
+      ->capture_default_str();
+  cmd->add_flag("--final-batch", args->final_batch, "polish with batch dog-leg after the last view");
+  cmd->add_option("--output", args->output,
+                  "folder for points.ply, cameras.txt, images.txt, points3D.txt (COLMAP), model.bal, tracks.png, report.json");
+  cmd->add_option("--report", args->report, "write the JSON report here too");
+  cmd->add_flag("--quiet", args->quiet, "no per-view lines");
+  cmd->callback([args, exit_code] { *exit_code = RunSfm(*args); });
+}
+
+}  // namespace rise::app
