@@ -60,7 +60,8 @@ cv::Mat MakeTexture(const Face& face, uint32_t seed, int face_index) {
     const double r = Uniform(&rng);
     const int radius = 3 + static_cast<int>(17.0 * r * r);
     const int grey = 20 + static_cast<int>(215.0 * Uniform(&rng));
-    cv::circle(texture, centre, radius, cv::Scalar(grey), cv::FILLED, cv::LINE_AA);
+    // LINE_8, not LINE_AA: the blur below smooths the edges anyway, at a fraction of the cost.
+    cv::circle(texture, centre, radius, cv::Scalar(grey), cv::FILLED, cv::LINE_8);
   }
   cv::Mat blurred;
   cv::GaussianBlur(texture, blurred, cv::Size(0, 0), 1.0);

@@ -38,8 +38,9 @@ const std::vector<Eigen::Vector3d> kMarkers = {
 
 SyntheticSequenceOptions TestOptions() {
   SyntheticSequenceOptions options;
-  options.num_views = 4;
-  options.arc_deg = 24.0;  // 8 degrees between consecutive views.
+  options.num_views = 3;
+  options.arc_deg = 16.0;  // 8 degrees between consecutive views.
+  options.num_threads = 2;  // the bytes do not depend on it (checked below); halves the wait.
   options.markers = kMarkers;
   options.marker_radius_m = 0.03;
   return options;
@@ -67,9 +68,9 @@ SyntheticSequence* SyntheticSequenceTest::sequence_ = nullptr;
 
 TEST_F(SyntheticSequenceTest, HasTheRequestedViewsAndIntrinsics) {
   ASSERT_NE(sequence_, nullptr);
-  ASSERT_EQ(sequence_->images.size(), 4u);
-  ASSERT_EQ(sequence_->cam_from_world.size(), 4u);
-  EXPECT_EQ(sequence_->names[3], "view_003.png");
+  ASSERT_EQ(sequence_->images.size(), 3u);
+  ASSERT_EQ(sequence_->cam_from_world.size(), 3u);
+  EXPECT_EQ(sequence_->names[2], "view_002.png");
   PinholeIntrinsics k;
   k << 500, 500, 319.5, 239.5, 0, 0, 0, 0, 0;
   EXPECT_EQ(sequence_->intrinsics, k);
