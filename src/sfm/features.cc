@@ -192,7 +192,7 @@ TwoViewGeometry VerifyMatches(const ViewFeatures& a, const ViewFeatures& b, cons
     const double f = 0.25 * (calib_a->intrinsics[0] + calib_a->intrinsics[1] + calib_b->intrinsics[0] +
                              calib_b->intrinsics[1]);
     const cv::Mat I = cv::Mat::eye(3, 3, CV_64F);
-    cv::Mat E = cv::findEssentialMat(ra, rb, I, cv::RANSAC, options.confidence, options.max_error_px / f, mask);
+    cv::Mat E = cv::findEssentialMat(ra, rb, I, cv::USAC_ACCURATE, options.confidence, options.max_error_px / f, mask);
     if (E.rows < 3 || E.cols != 3) return g;
     E = E.rowRange(0, 3).clone();
     cv::Mat R, t, pose_mask = mask.clone();

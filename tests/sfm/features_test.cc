@@ -1,0 +1,128 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// Features on rendered views: the cap, downscaled detection mapped back to
+// the given image, matching, and essential-matrix verification against the
+// ground-truth relative pose; image reading errors name the file.
+#include "rise/sfm/features.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+
+#include "rise/core/so3.h"
+#include "rise/sfm/synthetic_sequence.h"
+
+namespace rise {
+namespace {
+
+namespace fs = std::filesystem;
+
+class FeaturesTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    SyntheticSequenceOptions o;
+    o.num_views = 2;
+    o.arc_deg = 8.0;
+    Result<SyntheticSequence> s = RenderSyntheticSequence(o);
+    ASSERT_TRUE(s.ok()) << s.status().message();
+    sequence_ = new SyntheticSequence(std::move(s).value());
+  }
+  static void TearDownTestSuite() {
+    delete sequence_;
+    sequence_ = nullptr;
+  }
+  static cv::Mat View(int i) {
+    ImageBgr8& image = sequence_->images[i];
+    return cv::Mat(image.height, image.width, CV_8UC3, image.data.data());
+  }
+  static SyntheticSequence* sequence_;
+};
+
+SyntheticSequence* FeaturesTest::sequence_ = nullptr;
+
+TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
+  for (FeatureType type : {FeatureType::kSift, FeatureType::kOrb, FeatureType::kAkaze}) {
+    FeatureOptions o;
+    o.type = type;
+    o.max_features = 400;
+    Result<ViewFeatures> f = DetectFeatures(View(0), o);
+    ASSERT_TRUE(f.ok()) << f.status().message();
+    EXPECT_GT(f->keypoints.size(), 100u) << FeatureTypeName(type);
+    EXPECT_LE(f->keypoints.size(), 400u) << FeatureTypeName(type);
+    EXPECT_EQ(f->descriptors.rows, static_cast<int>(f->keypoints.size()));
+    EXPECT_EQ(f->colors.size(), f->keypoints.size());
+    EXPECT_EQ(*ParseFeatureType(FeatureTypeName(type)), type);
+  }
+  EXPECT_FALSE(ParseFeatureType("surf").ok());
+}
+
+TEST_F(FeaturesTest, DownscaledDetectionReportsKeypointsInTheGivenImage) {
+  FeatureOptions full, half;
+  full.max_features = half.max_features = 1000;
+  half.max_dim = sequence_->width / 2;
+  Result<ViewFeatures> a = DetectFeatures(View(0), full);
+  Result<ViewFeatures> b = DetectFeatures(View(0), half);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(b->width, sequence_->width);
+  EXPECT_NEAR(b->detection_scale, 0.5, 1e-3);
+  // Most half-size keypoints lie within 2 px of a full-size one.
+  int close = 0;
+  for (const Eigen::Vector2d& k : b->keypoints) {
+    double best = 1e9;
+    for (const Eigen::Vector2d& q : a->keypoints) best = std::min(best, (k - q).norm());
+    close += best < 2.0 ? 1 : 0;
+    EXPECT_GE(k.x(), -0.5);
+    EXPECT_LE(k.x(), sequence_->width - 0.5);
+  }
+  EXPECT_GT(close, static_cast<int>(b->keypoints.size()) / 2);
+}
+
+TEST_F(FeaturesTest, EssentialMatrixRecoversTheRelativePose) {
+  FeatureOptions o;
+  o.max_features = 2000;
+  Result<ViewFeatures> a = DetectFeatures(View(0), o);
+  Result<ViewFeatures> b = DetectFeatures(View(1), o);
+  ASSERT_TRUE(a.ok() && b.ok());
+  const FeatureMatches m = MatchFeatures(*a, *b, MatchOptions());
+  EXPECT_GT(m.size(), 300u);
+  CameraCalibration k;
+  k.intrinsics = sequence_->intrinsics;
+  const TwoViewGeometry g = VerifyMatches(*a, *b, m, &k, &k, VerifyOptions());
+  ASSERT_EQ(g.model, TwoViewGeometry::Model::kEssential);
+  EXPECT_GT(g.inliers.size(), 0.8 * m.size());
+  // Ground truth b_from_a = T_b T_a^-1.
+  const Eigen::Matrix3d Ra = AngleAxisToRotationMatrix(sequence_->cam_from_world[0].head<3>());
+  const Eigen::Matrix3d Rb = AngleAxisToRotationMatrix(sequence_->cam_from_world[1].head<3>());
+  const Eigen::Vector3d ta = sequence_->cam_from_world[0].tail<3>(), tb = sequence_->cam_from_world[1].tail<3>();
+  const Eigen::Matrix3d R = Rb * Ra.transpose();
+  const Eigen::Vector3d t = (tb - R * ta).normalized();
+  EXPECT_LT(RotationMatrixToAngleAxis(g.R.transpose() * R).norm() * 180.0 / M_PI, 0.2);
+  EXPECT_LT(std::acos(std::clamp(g.t.dot(t), -1.0, 1.0)) * 180.0 / M_PI, 2.0);
+  // Without calibration: a fundamental matrix, no pose.
+  EXPECT_EQ(VerifyMatches(*a, *b, m, nullptr, nullptr, VerifyOptions()).model, TwoViewGeometry::Model::kFundamental);
+  // Too few matches: no model.
+  const FeatureMatches few(m.begin(), m.begin() + 10);
+  EXPECT_EQ(VerifyMatches(*a, *b, few, &k, &k, VerifyOptions()).model, TwoViewGeometry::Model::kNone);
+}
+
+TEST(ReadImageTest, ErrorsNameTheFile) {
+  const fs::path dir = fs::temp_directory_path() / ("rise_features_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const fs::path junk = dir / "junk.jpg";
+  std::ofstream(junk) << "not a jpeg";
+  const Result<cv::Mat> a = ReadImage(junk);
+  ASSERT_FALSE(a.ok());
+  EXPECT_NE(a.status().message().find("junk.jpg"), std::string::npos) << a.status().message();
+  const Result<cv::Mat> b = ReadImage(dir / "missing.png");
+  ASSERT_FALSE(b.ok());
+  EXPECT_NE(b.status().message().find("missing.png"), std::string::npos) << b.status().message();
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace rise
