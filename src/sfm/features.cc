@@ -6,6 +6,7 @@
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/features2d.hpp>
+#include <opencv2/flann.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -148,11 +149,18 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
 FeatureMatches MatchFeatures(const ViewFeatures& a, const ViewFeatures& b, const MatchOptions& options) {
   FeatureMatches out;
   if (a.descriptors.empty() || b.descriptors.empty() || a.descriptors.type() != b.descriptors.type()) return out;
-  const int norm = a.descriptors.depth() == CV_8U ? cv::NORM_HAMMING : cv::NORM_L2;
-  cv::BFMatcher matcher(norm);
   std::vector<std::vector<cv::DMatch>> ab, ba;
-  matcher.knnMatch(a.descriptors, b.descriptors, ab, 2);
-  if (options.mutual) matcher.knnMatch(b.descriptors, a.descriptors, ba, 1);
+  if (a.descriptors.depth() == CV_8U) {
+    cv::BFMatcher matcher(cv::NORM_HAMMING);
+    matcher.knnMatch(a.descriptors, b.descriptors, ab, 2);
+    if (options.mutual) matcher.knnMatch(b.descriptors, a.descriptors, ba, 1);
+  } else {
+    // Randomized kd-trees (FLANN): brute force took 2/3 of a KITTI run at
+    // 3500 SIFT features per view. cv::flann seeds its RNG, so runs repeat.
+    cv::FlannBasedMatcher matcher(cv::makePtr<cv::flann::KDTreeIndexParams>(4), cv::makePtr<cv::flann::SearchParams>(64));
+    matcher.knnMatch(a.descriptors, b.descriptors, ab, 2);
+    if (options.mutual) matcher.knnMatch(b.descriptors, a.descriptors, ba, 1);
+  }
   for (const std::vector<cv::DMatch>& m : ab) {
     if (m.empty()) continue;
     if (m.size() > 1 && !(m[0].distance < options.ratio * m[1].distance)) continue;
