@@ -146,21 +146,33 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   return out;
 }
 
-FeatureMatches MatchFeatures(const ViewFeatures& a, const ViewFeatures& b, const MatchOptions& options) {
+FeatureIndex::FeatureIndex(const ViewFeatures& features) {
+  if (features.descriptors.empty()) return;
+  if (features.descriptors.depth() == CV_8U) {
+    matcher_ = cv::makePtr<cv::BFMatcher>(cv::NORM_HAMMING);
+  } else {
+    // Randomized kd-trees: brute force took 2/3 of a KITTI run at 3500 SIFT
+    // features per view. cv::flann seeds its RNG, so runs repeat exactly.
+    matcher_ = cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4),
+                                                  cv::makePtr<cv::flann::SearchParams>(64));
+  }
+  matcher_->add(std::vector<cv::Mat>{features.descriptors});
+  matcher_->train();
+}
+
+void FeatureIndex::Knn(const cv::Mat& queries, int k, std::vector<std::vector<cv::DMatch>>* out) const {
+  out->clear();
+  if (matcher_.empty() || queries.empty()) return;
+  matcher_->knnMatch(queries, *out, k);
+}
+
+FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a, const ViewFeatures& b,
+                             const FeatureIndex& index_b, const MatchOptions& options) {
   FeatureMatches out;
   if (a.descriptors.empty() || b.descriptors.empty() || a.descriptors.type() != b.descriptors.type()) return out;
   std::vector<std::vector<cv::DMatch>> ab, ba;
-  if (a.descriptors.depth() == CV_8U) {
-    cv::BFMatcher matcher(cv::NORM_HAMMING);
-    matcher.knnMatch(a.descriptors, b.descriptors, ab, 2);
-    if (options.mutual) matcher.knnMatch(b.descriptors, a.descriptors, ba, 1);
-  } else {
-    // Randomized kd-trees (FLANN): brute force took 2/3 of a KITTI run at
-    // 3500 SIFT features per view. cv::flann seeds its RNG, so runs repeat.
-    cv::FlannBasedMatcher matcher(cv::makePtr<cv::flann::KDTreeIndexParams>(4), cv::makePtr<cv::flann::SearchParams>(64));
-    matcher.knnMatch(a.descriptors, b.descriptors, ab, 2);
-    if (options.mutual) matcher.knnMatch(b.descriptors, a.descriptors, ba, 1);
-  }
+  index_b.Knn(a.descriptors, 2, &ab);
+  if (options.mutual) index_a.Knn(b.descriptors, 1, &ba);
   for (const std::vector<cv::DMatch>& m : ab) {
     if (m.empty()) continue;
     if (m.size() > 1 && !(m[0].distance < options.ratio * m[1].distance)) continue;
@@ -169,6 +181,10 @@ FeatureMatches MatchFeatures(const ViewFeatures& a, const ViewFeatures& b, const
     out.emplace_back(i, j);
   }
   return out;
+}
+
+FeatureMatches MatchFeatures(const ViewFeatures& a, const ViewFeatures& b, const MatchOptions& options) {
+  return MatchFeatures(a, FeatureIndex(a), b, FeatureIndex(b), options);
 }
 
 std::vector<Eigen::Vector2d> UndistortToRays(const std::vector<Eigen::Vector2d>& pixels,

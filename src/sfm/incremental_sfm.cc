@@ -164,6 +164,7 @@ struct IncrementalSfm::State {
     std::string name;
     bool usable = false;
     ViewFeatures features;
+    std::unique_ptr<FeatureIndex> index;  // built once; matched against up to `window` later views.
     std::vector<Eigen::Vector2d> rays;  // undistorted, per keypoint, under rays_for (see RaysOf).
     PinholeIntrinsics rays_for = PinholeIntrinsics::Zero();
     int camera = -1;
@@ -557,6 +558,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& im
     v.name = name;
     v.usable = true;
     v.features = std::move(*features);
+    v.index = std::make_unique<FeatureIndex>(v.features);
     v.camera = camera;
     v.point_of.assign(v.features.keypoints.size(), -1);
     st.views.push_back(std::move(v));
@@ -572,7 +574,8 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& im
   for (int prev = view - 1; prev >= 0 && matched < st.o.window; --prev) {
     if (!st.views[prev].usable) continue;
     ++matched;
-    const FeatureMatches m = MatchFeatures(st.views[prev].features, st.views[view].features, st.o.matching);
+    const FeatureMatches m = MatchFeatures(st.views[prev].features, *st.views[prev].index, st.views[view].features,
+                                           *st.views[view].index, st.o.matching);
     CameraCalibration ka = st.cameras[st.views[prev].camera].calibration, kb = st.cameras[camera].calibration;
     ka.intrinsics = st.IntrinsicsOf(prev);
     kb.intrinsics = st.CameraIntrinsics(camera);

@@ -11,6 +11,7 @@
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
 
 #include "rise/core/status.h"
 #include "rise/sfm/calibration.h"
@@ -58,6 +59,24 @@ struct MatchOptions {
 // Putative matches (index in a, index in b).
 using FeatureMatches = std::vector<std::pair<int, int>>;
 FeatureMatches MatchFeatures(const ViewFeatures& a, const ViewFeatures& b, const MatchOptions& options);
+
+// One view's descriptors indexed once (FLANN kd-trees for float descriptors,
+// brute-force Hamming for binary ones), so that a view matched against many
+// others is not indexed again for each pair.
+class FeatureIndex {
+ public:
+  explicit FeatureIndex(const ViewFeatures& features);
+  // The k nearest neighbours here of each row of `queries` (trainIdx: ours).
+  void Knn(const cv::Mat& queries, int k, std::vector<std::vector<cv::DMatch>>* out) const;
+  bool empty() const { return matcher_.empty(); }
+
+ private:
+  cv::Ptr<cv::DescriptorMatcher> matcher_;
+};
+
+// MatchFeatures with both views already indexed.
+FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a, const ViewFeatures& b,
+                             const FeatureIndex& index_b, const MatchOptions& options);
 
 struct VerifyOptions {
   double max_error_px = 4.0;  // RANSAC threshold (COLMAP's default).
