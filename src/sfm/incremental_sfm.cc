@@ -420,7 +420,8 @@ struct IncrementalSfm::State {
   }
 
   // PnP RANSAC against the points that this view's tracks already have.
-  bool TryRegister(int view) {
+  // `why` (optional) says how many correspondences and inliers there were.
+  bool TryRegister(int view, std::string* why = nullptr) {
     View& v = views[view];
     std::vector<cv::Point3d> object;
     std::vector<cv::Point2d> image;
@@ -438,7 +439,10 @@ struct IncrementalSfm::State {
       image.emplace_back(v.features.keypoints[k].x(), v.features.keypoints[k].y());
       corr.emplace_back(static_cast<int>(k), point);
     }
-    if (static_cast<int>(corr.size()) < o.pnp_min_inliers) return false;
+    if (static_cast<int>(corr.size()) < o.pnp_min_inliers) {
+      if (why != nullptr) *why = std::to_string(corr.size()) + " 2D-3D correspondences, fewer than " + std::to_string(o.pnp_min_inliers);
+      return false;
+    }
     const PinholeIntrinsics K = IntrinsicsOf(view);
     const cv::Mat Km = (cv::Mat_<double>(3, 3) << K[0], 0, K[2], 0, K[1], K[3], 0, 0, 1);
     const cv::Mat D = (cv::Mat_<double>(1, 5) << K[4], K[5], K[6], K[7], K[8]);
@@ -451,7 +455,13 @@ struct IncrementalSfm::State {
     } catch (const cv::Exception&) {
       ok = false;
     }
-    if (!ok || static_cast<int>(inliers.size()) < o.pnp_min_inliers) return false;
+    if (!ok || static_cast<int>(inliers.size()) < o.pnp_min_inliers) {
+      if (why != nullptr) {
+        *why = std::to_string(corr.size()) + " 2D-3D correspondences, " + std::to_string(ok ? inliers.size() : 0) +
+               " PnP inliers (at least " + std::to_string(o.pnp_min_inliers) + " needed)";
+      }
+      return false;
+    }
     Vector6d pose;
     for (int r = 0; r < 3; ++r) pose[r] = rvec.at<double>(r), pose[3 + r] = tvec.at<double>(r);
     if (!pose.allFinite()) return false;
@@ -607,12 +617,12 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& im
     } else {
       r.message = "waiting for an initial pair (enough inliers and parallax)";
     }
-  } else if (st.TryRegister(view)) {
+  } else if (std::string why; st.TryRegister(view, &why)) {
     staged = true;
     r.registered = true;
     r.message = "registered by PnP";
   } else {
-    r.message = "not registered (too few PnP inliers); retried after later views";
+    r.message = "not registered (" + why + "); retried after later views";
   }
   if (staged) {
     // Earlier views that failed may register against the new points.
