@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <future>
 #include <string>
 #include <vector>
 
@@ -208,39 +209,72 @@ int RunSfm(const SfmArgs& args) {
     }
     reports.push_back(r);
   };
-  if (folder) {
-    for (size_t i = 0; i < files.size(); i += args.every) {
-      const std::string name = files[i].filename().string();
-      Result<cv::Mat> image = ReadImage(files[i]);
-      if (!image.ok()) {
-        report_view(sfm.SkipView(name, image.status().message()));
-        continue;
+  // The next view is read and its features detected on a second thread
+  // while the current one is matched, registered and refined: detection is
+  // the largest stage on big images, and the two do not share state.
+  struct Loaded {
+    bool end = false;  // no more views.
+    std::string name;
+    Result<cv::Mat> image = Status::IoError("not read");
+    Result<ViewFeatures> features = Status::IoError("not detected");
+    double features_time_s = 0.0;
+  };
+  size_t next_file = 0;
+  int next_frame = 0;
+  const FeatureOptions feature_options = sfm.options().features;
+  auto load = [&]() {
+    Loaded l;
+    if (folder) {
+      if (next_file >= files.size()) {
+        l.end = true;
+        return l;
       }
-      const SfmViewReport r = sfm.AddView(name, *image);
-      if (r.registered) last_image = *image, last_view = r.view;
-      report_view(r);
-    }
-  } else {
-    for (int frame = 0;; ++frame) {
-      cv::Mat image;
-      bool ok = false;
-      try {
-        ok = video.read(image);
-      } catch (const cv::Exception&) {
-        ok = false;
+      l.name = files[next_file].filename().string();
+      l.image = ReadImage(files[next_file]);
+      next_file += args.every;
+    } else {
+      cv::Mat frame;
+      for (;;) {
+        bool ok = false;
+        try {
+          ok = video.read(frame);
+        } catch (const cv::Exception&) {
+          ok = false;
+        }
+        if (!ok) {
+          l.end = true;
+          return l;
+        }
+        if (next_frame++ % args.every == 0) break;
       }
-      if (!ok) break;
-      if (frame % args.every != 0) continue;
       char name[32];
-      std::snprintf(name, sizeof(name), "frame_%06d.png", frame);
-      const SfmViewReport r = sfm.AddView(name, image);
-      if (r.registered) last_image = image, last_view = r.view;
-      report_view(r);
+      std::snprintf(name, sizeof(name), "frame_%06d.png", next_frame - 1);
+      l.name = name;
+      l.image = frame;
     }
-    if (reports.empty()) {
-      PrintError(kCmd, args.input + ": the video has no readable frames");
-      return 1;
+    if (l.image.ok()) {
+      Timer t;
+      l.features = DetectFeatures(*l.image, feature_options);
+      l.features_time_s = t.ElapsedSeconds();
     }
+    return l;
+  };
+  std::future<Loaded> pending = std::async(std::launch::async, load);
+  for (;;) {
+    Loaded l = pending.get();
+    if (l.end) break;
+    pending = std::async(std::launch::async, load);
+    if (!l.image.ok()) {
+      report_view(sfm.SkipView(l.name, l.image.status().message()));
+      continue;
+    }
+    const SfmViewReport r = sfm.AddView(l.name, std::move(l.features), l.features_time_s);
+    if (r.registered) last_image = *l.image, last_view = r.view;
+    report_view(r);
+  }
+  if (!folder && reports.empty()) {
+    PrintError(kCmd, args.input + ": the video has no readable frames");
+    return 1;
   }
   Timer t_final;
   const Summary summary = sfm.Finish();

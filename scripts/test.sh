@@ -27,5 +27,11 @@ for config in release asan; do
   cmake -S . -B "build/test-$config" "${flags[@]}"
   cmake --build "build/test-$config" -j"$jobs"
   echo "=== rise: $config tests ==="
-  ctest --test-dir "build/test-$config" -j"$jobs" --output-on-failure
+  if [ "$config" = release ]; then
+    ctest --test-dir "build/test-$config" -j"$jobs" --output-on-failure
+  else
+    # Tests labelled "heavy" (the real-BAL regression, the sphere2500 feed) take
+    # minutes under the sanitizers; the same code runs there on small problems.
+    ctest --test-dir "build/test-$config" -j"$jobs" --output-on-failure -LE heavy
+  fi
 done

@@ -553,12 +553,16 @@ SfmViewReport IncrementalSfm::SkipView(const std::string& name, const std::strin
 }
 
 SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& image) {
-  State& st = *state_;
   Timer t_features;
-  Result<ViewFeatures> features = DetectFeatures(image, st.o.features);
+  Result<ViewFeatures> features = DetectFeatures(image, state_->o.features);
+  return AddView(name, std::move(features), t_features.ElapsedSeconds());
+}
+
+SfmViewReport IncrementalSfm::AddView(const std::string& name, Result<ViewFeatures> features, double features_time_s) {
+  State& st = *state_;
   if (!features.ok()) return SkipView(name, features.status().message());
   std::string error;
-  const int camera = st.CameraFor(image.cols, image.rows, &error);
+  const int camera = st.CameraFor(features->width, features->height, &error);
   if (camera < 0) return SkipView(name, error);
   if (features->keypoints.size() < 8) return SkipView(name, "too few features (" + std::to_string(features->keypoints.size()) + ")");
 
@@ -577,7 +581,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& im
   r.view = view;
   r.name = name;
   r.features = static_cast<int>(st.views[view].features.keypoints.size());
-  r.time_features_s = t_features.ElapsedSeconds();
+  r.time_features_s = features_time_s;
 
   Timer t_matching;
   int matched = 0;
@@ -758,6 +762,8 @@ int IncrementalSfm::num_registered() const {
 }
 
 bool IncrementalSfm::initialized() const { return state_->initialized; }
+
+const SfmOptions& IncrementalSfm::options() const { return state_->o; }
 
 const IncrementalSolver& IncrementalSfm::solver() const { return state_->solver; }
 

@@ -5,4 +5,7 @@ rise_add_test(NAME solve/degeneracy_test SRCS degeneracy_test.cc DEPS rise::rise
 # Accuracy regression on the staged BAL problems (expected values in bal_expected.json).
 rise_add_test(NAME solve/bal_regression_test SRCS bal_regression_test.cc
               DEPS rise::rise nlohmann_json::nlohmann_json)
+# Minutes under the sanitizers (whole real problems, and Ceres); scripts/test.sh
+# runs "heavy" tests in the Release pass only.
+set_tests_properties(solve/bal_regression_test PROPERTIES LABELS "heavy")
 rise_add_test(NAME solve/incremental_test SRCS incremental_test.cc DEPS rise::rise)

@@ -117,6 +117,10 @@ class IncrementalSfm {
   void SetCalibration(const CameraCalibration& calibration);
   // The next view. A view that cannot be used is reported, never fatal.
   SfmViewReport AddView(const std::string& name, const cv::Mat& image);
+  // The same with its features already detected (DetectFeatures with
+  // options().features), e.g. on another thread while the previous view
+  // was registered; a failed detection is reported and skipped.
+  SfmViewReport AddView(const std::string& name, Result<ViewFeatures> features, double features_time_s);
   // A view whose file could not be read (reported and kept in the numbering).
   SfmViewReport SkipView(const std::string& name, const std::string& reason);
   // Final relinearizations (and the batch polish): call once after the last view.
@@ -125,6 +129,7 @@ class IncrementalSfm {
   SfmReconstruction Reconstruction() const;
   int num_registered() const;
   bool initialized() const;
+  const SfmOptions& options() const;
   const IncrementalSolver& solver() const;
 
  private:
