@@ -234,6 +234,11 @@ struct IncrementalSfm::State {
       if (cameras.empty()) {
         Camera c;
         c.calibration = calibration;
+        if (c.calibration.image_width <= 0 || c.calibration.image_height <= 0) {
+          // A file without image_width / image_height: it belongs to the images given.
+          c.calibration.image_width = width;
+          c.calibration.image_height = height;
+        }
         cameras.push_back(c);
       }
       const CameraCalibration& k = cameras[0].calibration;

@@ -178,6 +178,23 @@ TEST_F(IncrementalSfmTest, BadViewsAreReportedAndSkipped) {
   EXPECT_EQ(sfm.Reconstruction().images.size(), 9u);
 }
 
+// A calibration file need not give the image size; the camera then takes the
+// images' (COLMAP's cameras.txt needs it).
+TEST_F(IncrementalSfmTest, CalibrationWithoutImageSizeTakesTheImages) {
+  CameraCalibration k = Calibration();
+  k.image_width = k.image_height = 0;
+  IncrementalSfm sfm(TestOptions());
+  sfm.SetCalibration(k);
+  for (int i = 0; i < 3; ++i) sfm.AddView(sequence_->names[i], View(i));
+  sfm.Finish();
+  const SfmReconstruction rec = sfm.Reconstruction();
+  ASSERT_EQ(rec.cameras.size(), 1u);
+  EXPECT_EQ(rec.cameras[0].width, sequence_->width);
+  EXPECT_EQ(rec.cameras[0].height, sequence_->height);
+  EXPECT_EQ(sfm.num_registered(), 3);
+  EXPECT_TRUE(ValidateColmapModel(ToColmapModel(rec)).ok());
+}
+
 TEST_F(IncrementalSfmTest, ExportsAgreeWithTheReconstruction) {
   IncrementalSfm sfm(TestOptions());
   sfm.SetCalibration(Calibration());
