@@ -17,6 +17,7 @@
 
 #include "rise/core/so3.h"
 
+#include "testing/eigen_helpers.h"
 #include "testing/numeric_jacobian.h"
 
 namespace rise {
@@ -119,10 +120,7 @@ std::string Describe(const BalCamera& camera, const Eigen::Vector3d& X) {
   return os.str();
 }
 
-Eigen::Vector3d RandomUnit(std::mt19937* rng) {
-  std::normal_distribution<double> normal(0.0, 1.0);
-  return Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng)).normalized();
-}
+using testing::RandomUnit;
 
 TEST(CameraTest, RandomCamerasAndPointsMatchReferenceAndCentralDifferences) {
   std::mt19937 rng(20240601);

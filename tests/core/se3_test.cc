@@ -18,19 +18,14 @@
 #include "rise/core/so3.h"
 #include "rise/model/problem.h"
 
+#include "testing/eigen_helpers.h"
+
 namespace rise {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-Eigen::Vector3d RandomUnit(std::mt19937* rng) {
-  std::normal_distribution<double> normal(0.0, 1.0);
-  Eigen::Vector3d v;
-  do {
-    v = Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng));
-  } while (v.norm() < 1e-3);
-  return v.normalized();
-}
+using testing::RandomUnit;
 
 // Rotation angles covering every branch: tiny, the series range, both sides of
 // the switch at 1, the closed forms and the approach to pi.
@@ -63,7 +58,7 @@ Vector6d Twist(double theta, std::mt19937* rng, double rho_scale = 2.0) {
   return xi;
 }
 
-double MaxAbs(const Eigen::MatrixXd& m) { return m.cwiseAbs().maxCoeff(); }
+using testing::MaxAbs;
 
 Eigen::Matrix4d TwistMatrix(const Vector6d& xi) {
   Eigen::Matrix4d X = Eigen::Matrix4d::Zero();

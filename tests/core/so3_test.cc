@@ -13,6 +13,7 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "testing/eigen_helpers.h"
 #include "testing/numeric_jacobian.h"
 
 namespace rise {
@@ -20,14 +21,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-Eigen::Vector3d RandomUnit(std::mt19937* rng) {
-  std::normal_distribution<double> normal(0.0, 1.0);
-  Eigen::Vector3d v;
-  do {
-    v = Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng));
-  } while (v.norm() < 1e-3);
-  return v.normalized();
-}
+using testing::RandomUnit;
 
 // Angles covering every branch of the implementation: the small-angle Taylor
 // branch (theta^2 < 1e-8), both sides of its threshold theta = 1e-4, the
@@ -63,7 +57,7 @@ std::vector<double> TestAngles(std::mt19937* rng) {
   return angles;
 }
 
-double MaxAbs(const Eigen::MatrixXd& m) { return m.cwiseAbs().maxCoeff(); }
+using testing::MaxAbs;
 
 TEST(So3Test, HatIsTheCrossProduct) {
   std::mt19937 rng(1);

@@ -22,6 +22,7 @@
 #include "rise/model/se3_factors.h"
 
 #include "testing/datasets.h"
+#include "testing/eigen_helpers.h"
 
 namespace rise {
 namespace {
@@ -33,7 +34,7 @@ constexpr char kSphereSqrtInfo[] = "10 0 0 0 0 0 10 0 0 0 0 10 0 0 0 100 0 0 100
 
 Vector6d ToVector(const std::array<double, 6>& a) { return Eigen::Map<const Vector6d>(a.data()); }
 
-double MaxAbs(const Eigen::MatrixXd& m) { return m.cwiseAbs().maxCoeff(); }
+using testing::MaxAbs;
 
 // A fresh folder under the system temp dir, removed with everything in it.
 class PoseGraphTest : public ::testing::Test {

@@ -21,6 +21,7 @@
 #include "rise/core/so3.h"
 #include "rise/model/bal_reprojection_factor.h"
 
+#include "testing/eigen_helpers.h"
 #include "testing/numeric_jacobian.h"
 
 namespace rise {
@@ -37,10 +38,7 @@ RobustKernel Kernel(LossType type, double scale, KernelMode mode = KernelMode::k
   return k;
 }
 
-Eigen::Vector3d RandomUnit(std::mt19937* rng) {
-  std::normal_distribution<double> normal(0.0, 1.0);
-  return Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng)).normalized();
-}
+using testing::RandomUnit;
 
 // A small synthetic BA problem: cameras on a circle looking at points near
 // the origin, observations with noise of `noise_px` (and a few outliers).

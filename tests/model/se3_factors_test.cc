@@ -19,6 +19,7 @@
 #include "rise/model/problem.h"
 #include "rise/model/robust_kernel.h"
 
+#include "testing/eigen_helpers.h"
 #include "testing/numeric_jacobian.h"
 
 namespace rise {
@@ -28,14 +29,7 @@ constexpr double kPi = 3.14159265358979323846;
 
 using Jacobian = Eigen::Matrix<double, 6, 6, Eigen::RowMajor>;
 
-Eigen::Vector3d RandomUnit(std::mt19937* rng) {
-  std::normal_distribution<double> normal(0.0, 1.0);
-  Eigen::Vector3d v;
-  do {
-    v = Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng));
-  } while (v.norm() < 1e-3);
-  return v.normalized();
-}
+using testing::RandomUnit;
 
 Vector6d RandomPose(double angle, double translation, std::mt19937* rng) {
   Vector6d p;

@@ -17,33 +17,22 @@
 #include "rise/core/so3.h"
 #include "rise/sfm/synthetic_sequence.h"
 
+#include "testing/rendered_sequence.h"
+
 namespace rise {
 namespace {
 
 namespace fs = std::filesystem;
 
-class FeaturesTest : public ::testing::Test {
+class FeaturesTest : public testing::RenderedSequenceTest {
  protected:
   static void SetUpTestSuite() {
     SyntheticSequenceOptions o;
     o.num_views = 2;
     o.arc_deg = 8.0;
-    Result<SyntheticSequence> s = RenderSyntheticSequence(o);
-    ASSERT_TRUE(s.ok()) << s.status().message();
-    sequence_ = new SyntheticSequence(std::move(s).value());
+    RenderSequence(o);
   }
-  static void TearDownTestSuite() {
-    delete sequence_;
-    sequence_ = nullptr;
-  }
-  static cv::Mat View(int i) {
-    ImageBgr8& image = sequence_->images[i];
-    return cv::Mat(image.height, image.width, CV_8UC3, image.data.data());
-  }
-  static SyntheticSequence* sequence_;
 };
-
-SyntheticSequence* FeaturesTest::sequence_ = nullptr;
 
 TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
   for (FeatureType type : {FeatureType::kSift, FeatureType::kOrb, FeatureType::kAkaze}) {

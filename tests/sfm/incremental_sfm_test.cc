@@ -20,29 +20,21 @@
 #include "rise/sfm/export.h"
 #include "rise/sfm/synthetic_sequence.h"
 
+#include "testing/rendered_sequence.h"
+
 namespace rise {
 namespace {
 
 Eigen::Matrix3d Rotation(const Vector6d& pose) { return AngleAxisToRotationMatrix(pose.head<3>()); }
 Eigen::Vector3d Centre(const Vector6d& pose) { return -Rotation(pose).transpose() * pose.tail<3>(); }
 
-class IncrementalSfmTest : public ::testing::Test {
+class IncrementalSfmTest : public testing::RenderedSequenceTest {
  protected:
   static void SetUpTestSuite() {
     SyntheticSequenceOptions o;
     o.num_views = 8;
     o.arc_deg = 42.0;  // 6 degrees between consecutive views.
-    Result<SyntheticSequence> s = RenderSyntheticSequence(o);
-    ASSERT_TRUE(s.ok()) << s.status().message();
-    sequence_ = new SyntheticSequence(std::move(s).value());
-  }
-  static void TearDownTestSuite() {
-    delete sequence_;
-    sequence_ = nullptr;
-  }
-  static cv::Mat View(int i) {
-    ImageBgr8& image = sequence_->images[i];
-    return cv::Mat(image.height, image.width, CV_8UC3, image.data.data());
+    RenderSequence(o);
   }
   static CameraCalibration Calibration() {
     CameraCalibration c;
@@ -79,11 +71,7 @@ class IncrementalSfmTest : public ::testing::Test {
       *rotation_deg = std::max(*rotation_deg, RotationMatrixToAngleAxis(dR).norm() * 180.0 / M_PI);
     }
   }
-
-  static SyntheticSequence* sequence_;
 };
-
-SyntheticSequence* IncrementalSfmTest::sequence_ = nullptr;
 
 // Fewer features and a shorter window than the defaults keep the tests fast.
 SfmOptions TestOptions() {

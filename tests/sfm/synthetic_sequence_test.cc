@@ -27,6 +27,8 @@
 #include "rise/model/pinhole_reprojection_factor.h"
 #include "rise/sfm/calibration.h"
 
+#include "testing/rendered_sequence.h"
+
 namespace rise {
 namespace {
 
@@ -46,25 +48,10 @@ SyntheticSequenceOptions TestOptions() {
   return options;
 }
 
-class SyntheticSequenceTest : public ::testing::Test {
+class SyntheticSequenceTest : public testing::RenderedSequenceTest {
  protected:
-  static void SetUpTestSuite() {
-    Result<SyntheticSequence> s = RenderSyntheticSequence(TestOptions());
-    ASSERT_TRUE(s.ok()) << s.status().message();
-    sequence_ = new SyntheticSequence(std::move(s).value());
-  }
-  static void TearDownTestSuite() {
-    delete sequence_;
-    sequence_ = nullptr;
-  }
-  static cv::Mat View(int i) {
-    ImageBgr8& image = sequence_->images[i];
-    return cv::Mat(image.height, image.width, CV_8UC3, image.data.data());
-  }
-  static SyntheticSequence* sequence_;
+  static void SetUpTestSuite() { RenderSequence(TestOptions()); }
 };
-
-SyntheticSequence* SyntheticSequenceTest::sequence_ = nullptr;
 
 TEST_F(SyntheticSequenceTest, HasTheRequestedViewsAndIntrinsics) {
   ASSERT_NE(sequence_, nullptr);
