@@ -110,12 +110,7 @@ int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& b
     if (online_steps != nullptr) j["online_steps"] = *online_steps;
     s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
-  if (s.ok()) s = outputs.Commit();
-  if (!s.ok()) {
-    PrintError(kCmd, s.message() + " (no output written)");
-    return 1;
-  }
-  return 0;
+  return CommitOutputs(kCmd, s, &outputs);
 }
 
 bool IsOnline(const std::string& solver) { return solver == "rise" || solver == "isam"; }

@@ -8,6 +8,8 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "rise/core/status.h"
+#include "rise/io/atomic_file.h"
 #include "rise/solve/summary.h"
 
 namespace rise::app {
@@ -28,6 +30,10 @@ std::string IterationTableHeader();
 std::string IterationTableRow(const IterationRecord& record);
 // Prints "rise <command>: error: <message>" to stderr.
 void PrintError(const std::string& command, const std::string& message);
+// The shared end of the commands that write files, so they all report a
+// failure alike: commits `outputs` unless staging them failed (`staged`),
+// prints the staging or commit error, and returns the exit code (0, or 1).
+int CommitOutputs(const std::string& command, Status staged, FileTransaction* outputs);
 
 }  // namespace rise::app
 

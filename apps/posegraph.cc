@@ -180,12 +180,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     }
     s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
-  if (s.ok()) s = outputs.Commit();
-  if (!s.ok()) {
-    PrintError(kCmd, s.message() + " (no output written)");
-    return 1;
-  }
-  return 0;
+  return CommitOutputs(kCmd, s, &outputs);
 }
 
 }  // namespace

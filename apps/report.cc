@@ -57,4 +57,13 @@ void PrintError(const std::string& command, const std::string& message) {
   std::cerr << "rise " << command << ": error: " << message << std::endl;
 }
 
+int CommitOutputs(const std::string& command, Status staged, FileTransaction* outputs) {
+  if (staged.ok()) staged = outputs->Commit();
+  if (!staged.ok()) {
+    PrintError(command, staged.message() + " (no output written)");
+    return 1;
+  }
+  return 0;
+}
+
 }  // namespace rise::app

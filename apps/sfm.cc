@@ -356,12 +356,7 @@ int RunSfm(const SfmArgs& args) {
   const std::string text = j.dump(2) + "\n";
   if (s.ok() && !args.output.empty()) s = outputs.AddText(fs::path(args.output) / "report.json", text);
   if (s.ok() && !args.report.empty()) s = outputs.AddText(args.report, text);
-  if (s.ok()) s = outputs.Commit();
-  if (!s.ok()) {
-    PrintError(kCmd, s.message() + " (no output written)");
-    return 1;
-  }
-  return 0;
+  return CommitOutputs(kCmd, s, &outputs);
 }
 
 }  // namespace

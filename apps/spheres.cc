@@ -534,12 +534,7 @@ int RunSpheres(const SpheresArgs& args) {
   if (s.ok() && !args.csv.empty()) s = outputs.AddText(args.csv, csv_text);
   if (s.ok() && !args.markdown.empty()) s = outputs.AddText(args.markdown, tables);
   if (s.ok() && !args.plot.empty()) s = StagePlot(plot_python, plot_script, csv_text, args.plot, &outputs);
-  if (s.ok()) s = outputs.Commit();
-  if (!s.ok()) {
-    PrintError(kCmd, s.message() + " (no output written)");
-    return 1;
-  }
-  return 0;
+  return CommitOutputs(kCmd, s, &outputs);
 }
 
 }  // namespace
