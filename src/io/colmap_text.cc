@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cctype>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <unordered_map>
@@ -127,90 +128,87 @@ bool AtEnd(std::istringstream& s) {
   return s.eof();
 }
 
-Status OpenForReading(const std::filesystem::path& path, std::ifstream* in) {
-  in->open(path);
-  if (!in->is_open()) return Status::IoError(path.string() + ": cannot open for reading");
-  return Status::Ok();
-}
-
-Status ReadCameras(const std::filesystem::path& path, ColmapModel* model) {
-  std::ifstream in;
-  if (Status s = OpenForReading(path, &in); !s.ok()) return s;
+// The frame the three readers share: opens `path` and hands each data line
+// to parse_line, which reports errors with reader->Error (naming the file and
+// line) and may take further lines from the reader. Stops at the first error.
+Status ForEachDataLine(const std::filesystem::path& path,
+                       const std::function<Status(const std::string& line, LineReader* reader)>& parse_line) {
+  std::ifstream in(path);
+  if (!in.is_open()) return Status::IoError(path.string() + ": cannot open for reading");
   LineReader reader(&in, path.string());
   std::string line;
   while (reader.NextDataLine(&line)) {
-    std::istringstream s(line);
-    ColmapCamera c;
-    if (!ParseFields(s, &c.camera_id, &c.model, &c.width, &c.height)) {
-      return reader.Error("expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]");
-    }
-    const auto count = ModelParamCounts().find(c.model);
-    if (count == ModelParamCounts().end()) return reader.Error("unknown camera model '" + c.model + "'");
-    double p;
-    while (s >> p) c.params.push_back(p);
-    if (!AtEnd(s)) return reader.Error("camera " + std::to_string(c.camera_id) + ": a parameter is not a number");
-    if (static_cast<int>(c.params.size()) != count->second) {
-      return reader.Error("camera " + std::to_string(c.camera_id) + ": model " + c.model + " has " +
-                          std::to_string(count->second) + " parameters, found " + std::to_string(c.params.size()));
-    }
-    model->cameras.push_back(std::move(c));
+    if (Status s = parse_line(line, &reader); !s.ok()) return s;
   }
   if (in.bad()) return Status::IoError(path.string() + ": read error");
   return Status::Ok();
 }
 
+Status ReadCameras(const std::filesystem::path& path, ColmapModel* model) {
+  return ForEachDataLine(path, [model](const std::string& line, LineReader* reader) {
+    std::istringstream s(line);
+    ColmapCamera c;
+    if (!ParseFields(s, &c.camera_id, &c.model, &c.width, &c.height)) {
+      return reader->Error("expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]");
+    }
+    const auto count = ModelParamCounts().find(c.model);
+    if (count == ModelParamCounts().end()) return reader->Error("unknown camera model '" + c.model + "'");
+    double p;
+    while (s >> p) c.params.push_back(p);
+    if (!AtEnd(s)) return reader->Error("camera " + std::to_string(c.camera_id) + ": a parameter is not a number");
+    if (static_cast<int>(c.params.size()) != count->second) {
+      return reader->Error("camera " + std::to_string(c.camera_id) + ": model " + c.model + " has " +
+                           std::to_string(count->second) + " parameters, found " + std::to_string(c.params.size()));
+    }
+    model->cameras.push_back(std::move(c));
+    return Status::Ok();
+  });
+}
+
 Status ReadImages(const std::filesystem::path& path, ColmapModel* model) {
-  std::ifstream in;
-  if (Status s = OpenForReading(path, &in); !s.ok()) return s;
-  LineReader reader(&in, path.string());
-  std::string line;
-  while (reader.NextDataLine(&line)) {
+  return ForEachDataLine(path, [model](const std::string& line, LineReader* reader) {
     std::istringstream s(line);
     ColmapImage image;
     if (!ParseFields(s, &image.image_id, &image.qvec[0], &image.qvec[1], &image.qvec[2], &image.qvec[3],
                      &image.tvec[0], &image.tvec[1], &image.tvec[2], &image.camera_id, &image.name) ||
         !AtEnd(s)) {
-      return reader.Error("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME");
+      return reader->Error("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME");
     }
-    if (!reader.NextLine(&line)) {
-      return reader.Error("image " + std::to_string(image.image_id) + ": missing its POINTS2D line");
+    std::string points_line;
+    if (!reader->NextLine(&points_line)) {
+      return reader->Error("image " + std::to_string(image.image_id) + ": missing its POINTS2D line");
     }
-    std::istringstream p(line);
+    std::istringstream p(points_line);
     ColmapPoint2D point;
     while (p >> point.xy[0]) {
       if (!ParseFields(p, &point.xy[1], &point.point3d_id)) {
-        return reader.Error("image " + std::to_string(image.image_id) + ": POINTS2D entry " +
-                            std::to_string(image.points2d.size()) + ": expected X Y POINT3D_ID");
+        return reader->Error("image " + std::to_string(image.image_id) + ": POINTS2D entry " +
+                             std::to_string(image.points2d.size()) + ": expected X Y POINT3D_ID");
       }
       image.points2d.push_back(point);
     }
     if (!AtEnd(p)) {
-      return reader.Error("image " + std::to_string(image.image_id) + ": POINTS2D entry " +
-                          std::to_string(image.points2d.size()) + ": expected X Y POINT3D_ID");
+      return reader->Error("image " + std::to_string(image.image_id) + ": POINTS2D entry " +
+                           std::to_string(image.points2d.size()) + ": expected X Y POINT3D_ID");
     }
     model->images.push_back(std::move(image));
-  }
-  if (in.bad()) return Status::IoError(path.string() + ": read error");
-  return Status::Ok();
+    return Status::Ok();
+  });
 }
 
 Status ReadPoints(const std::filesystem::path& path, ColmapModel* model) {
-  std::ifstream in;
-  if (Status s = OpenForReading(path, &in); !s.ok()) return s;
-  LineReader reader(&in, path.string());
-  std::string line;
-  while (reader.NextDataLine(&line)) {
+  return ForEachDataLine(path, [model](const std::string& line, LineReader* reader) {
     std::istringstream s(line);
     ColmapPoint3D point;
     int rgb[3];
     if (!ParseFields(s, &point.point3d_id, &point.xyz[0], &point.xyz[1], &point.xyz[2], &rgb[0], &rgb[1], &rgb[2],
                      &point.error)) {
-      return reader.Error("expected POINT3D_ID X Y Z R G B ERROR TRACK[]");
+      return reader->Error("expected POINT3D_ID X Y Z R G B ERROR TRACK[]");
     }
     for (int c = 0; c < 3; ++c) {
       if (rgb[c] < 0 || rgb[c] > 255) {
-        return reader.Error("point " + std::to_string(point.point3d_id) + ": colour component " +
-                            std::to_string(rgb[c]) + " outside [0, 255]");
+        return reader->Error("point " + std::to_string(point.point3d_id) + ": colour component " +
+                             std::to_string(rgb[c]) + " outside [0, 255]");
       }
       point.rgb[c] = static_cast<uint8_t>(rgb[c]);
     }
@@ -224,13 +222,12 @@ Status ReadPoints(const std::filesystem::path& path, ColmapModel* model) {
       point.track.push_back(e);
     }
     if (!paired || !AtEnd(s)) {
-      return reader.Error("point " + std::to_string(point.point3d_id) + ": track element " +
-                          std::to_string(point.track.size()) + ": expected IMAGE_ID POINT2D_IDX");
+      return reader->Error("point " + std::to_string(point.point3d_id) + ": track element " +
+                           std::to_string(point.track.size()) + ": expected IMAGE_ID POINT2D_IDX");
     }
     model->points.push_back(std::move(point));
-  }
-  if (in.bad()) return Status::IoError(path.string() + ": read error");
-  return Status::Ok();
+    return Status::Ok();
+  });
 }
 
 }  // namespace
