@@ -13,6 +13,7 @@
 #include "rise/core/se3.h"
 #include "rise/core/so3.h"
 #include "rise/core/timer.h"
+#include "rise/core/triangulation.h"
 #include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/euler_pose_factors.h"
 #include "rise/model/se3_factors.h"
@@ -55,24 +56,16 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
 
 void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run,
             const PrepareStep& prepare = nullptr) {
-  bool converged = false;
   if (run->steps.empty()) {  // nothing entered (e.g. no two cameras share a point): nothing to polish.
     run->summary = solver->summary();
     run->objective = solver->objective();
     return;
   }
   if (options.final_regularization >= 0.0) solver->set_regularization(options.final_regularization);
-  for (int i = 0; i < options.final_relinearizations && !solver->failed(); ++i) {
-    const double before = solver->objective();
-    const FeedStep step = RecordStep(solver, -1, options, run, true, RunPrepare(prepare));
-    if (step.update.failed) break;
-    // An exact fit (S = 0) cannot decrease further, accepted step or not.
-    if ((step.update.accepted && before - solver->objective() <= options.final_tolerance * before) ||
-        solver->objective() == 0.0) {
-      converged = true;
-      break;
-    }
-  }
+  const bool converged =
+      RelinearizeUntilConverged(solver, options.final_relinearizations, options.final_tolerance, [&] {
+        return RecordStep(solver, -1, options, run, true, RunPrepare(prepare)).update;
+      });
   run->summary = solver->summary();
   if (converged) {
     run->summary.termination = TerminationType::kConverged;
@@ -98,15 +91,14 @@ Matrix6d EulerOrderSqrtInformation(const Matrix6d& s) {
 }
 
 // Linear triangulation from BAL observations under `cameras`: each pixel is
-// undistorted to its ray p (fixed point of u / f = (1 + k1 r^2 + k2 r^4) p),
-// and P = R X + t with P.xy + p P.z = 0 gives two rows per view. False when
-// the rays do not determine X (parallel, or a camera with f <= 0).
+// undistorted to its ray p (fixed point of u / f = (1 + k1 r^2 + k2 r^4) p);
+// BAL's cameras look down -z, so P.xy = -p P.z. False when the rays do not
+// determine X (parallel, or a camera with f <= 0).
 bool TriangulateBal(const std::vector<const double*>& cameras, const std::vector<Eigen::Vector2d>& pixels,
                     Eigen::Vector3d* X) {
-  const int k = static_cast<int>(cameras.size());
-  Eigen::MatrixXd A(2 * k, 3);
-  Eigen::VectorXd b(2 * k);
-  for (int i = 0; i < k; ++i) {
+  std::vector<Eigen::Vector2d> rays;
+  rays.reserve(cameras.size());
+  for (size_t i = 0; i < cameras.size(); ++i) {
     const double* c = cameras[i];
     const double f = c[6], k1 = c[7], k2 = c[8];
     if (!(f > 0.0) || !std::isfinite(f)) return false;
@@ -116,18 +108,9 @@ bool TriangulateBal(const std::vector<const double*>& cameras, const std::vector
       const double r2 = p.squaredNorm();
       p = q / (1.0 + k1 * r2 + k2 * r2 * r2);
     }
-    const Eigen::Matrix3d R = AngleAxisToRotationMatrix(Eigen::Vector3d(c[0], c[1], c[2]));
-    const Eigen::Vector3d t(c[3], c[4], c[5]);
-    for (int a = 0; a < 2; ++a) {
-      A.row(2 * i + a) = R.row(a) + p[a] * R.row(2);
-      b[2 * i + a] = -(t[a] + p[a] * t[2]);
-    }
+    rays.push_back(-p);
   }
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Eigen::Vector3d sv = svd.singularValues();
-  if (!(sv[2] > 1e-9 * sv[0])) return false;
-  *X = svd.solve(b);
-  return X->allFinite();
+  return TriangulateLinear(cameras, rays, X);  // a BAL camera starts with its pose (w, t).
 }
 
 }  // namespace
@@ -267,18 +250,7 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
         pixels.emplace_back(ob.x, ob.y);
       }
       Eigen::Vector3d X;
-      if (cams.size() < 2 || !TriangulateBal(cams, pixels, &X)) continue;
-      const int off = solver.problem().parameter_offset(v);
-      const double current = VariableObjective(solver.problem(), v, params.data());
-      std::copy_n(X.data(), 3, params.data() + off);
-      double candidate = VariableObjective(solver.problem(), v, params.data());
-      if (candidate < current) candidate = RefineVariableAlone(solver.problem(), v, candidate, &params);
-      if (candidate < current) {
-        solver.SetValues(v, params.data() + off);
-        ++moved;
-      } else {
-        std::copy_n(solver.problem().values(v), 3, params.data() + off);
-      }
+      if (cams.size() >= 2 && TriangulateBal(cams, pixels, &X) && MoveIfBetter(&solver, v, X.data(), &params)) ++moved;
     }
     return moved;
   };

@@ -571,4 +571,16 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
   return u;
 }
 
+bool RelinearizeUntilConverged(IncrementalSolver* solver, int max_steps, double tolerance,
+                               const std::function<UpdateSummary()>& step) {
+  for (int i = 0; i < max_steps && !solver->failed(); ++i) {
+    const double before = solver->objective();
+    const UpdateSummary u = step();
+    if (u.failed) return false;
+    // An exact fit (S = 0) cannot decrease further, accepted step or not.
+    if ((u.accepted && before - solver->objective() <= tolerance * before) || solver->objective() == 0.0) return true;
+  }
+  return false;
+}
+
 }  // namespace rise

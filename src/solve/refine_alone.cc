@@ -65,4 +65,20 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
   return objective;
 }
 
+bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters) {
+  const Problem& problem = solver->problem();
+  const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
+  double* x = parameters->data() + off;
+  const double current = VariableObjective(problem, variable, parameters->data());
+  std::copy_n(X, dim, x);
+  double candidate = VariableObjective(problem, variable, parameters->data());
+  if (candidate < current) candidate = RefineVariableAlone(problem, variable, candidate, parameters);
+  if (candidate < current) {
+    solver->SetValues(variable, x);
+    return true;
+  }
+  std::copy_n(problem.values(variable), dim, x);
+  return false;
+}
+
 }  // namespace rise

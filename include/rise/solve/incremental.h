@@ -2,6 +2,7 @@
 #ifndef RISE_SOLVE_INCREMENTAL_H_
 #define RISE_SOLVE_INCREMENTAL_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -145,6 +146,13 @@ class IncrementalSolver {
   Summary summary_;
   std::vector<UpdateSummary> updates_;
 };
+
+// Final relinearizations after the last data: `step` relinearizes once (e.g.
+// after re-triangulating) and returns its summary; it runs up to `max_steps`
+// times, until an accepted step lowers S by less than `tolerance` relative
+// or S = 0 (true: converged), a step fails, or the solver has failed.
+bool RelinearizeUntilConverged(IncrementalSolver* solver, int max_steps, double tolerance,
+                               const std::function<UpdateSummary()>& step);
 
 }  // namespace rise
 

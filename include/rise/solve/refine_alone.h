@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "rise/model/problem.h"
+#include "rise/solve/incremental.h"
 
 namespace rise {
 
@@ -16,6 +17,12 @@ double VariableObjective(const Problem& problem, int variable, const double* par
 // solver steps. `objective` is its VariableObjective at the start; returns
 // the final one (never larger).
 double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters);
+
+// Moves an estimated Euclidean variable (a point) to X when, refined alone
+// from there, its objective beats where it is, through SetValues so that the
+// solver's S and next step follow. `parameters` is a snapshot of the
+// estimate, left equal to it. True when the variable moved.
+bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters);
 
 }  // namespace rise
 
