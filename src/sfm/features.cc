@@ -123,14 +123,23 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   std::vector<cv::KeyPoint> keypoints;
   cv::Ptr<cv::Feature2D> detector;
   switch (options.type) {
-    case FeatureType::kSift: detector = cv::SIFT::create(options.max_features); break;
+    case FeatureType::kSift: detector = cv::SIFT::create(); break;
     case FeatureType::kOrb: detector = cv::ORB::create(options.max_features); break;
     case FeatureType::kAkaze: detector = cv::AKAZE::create(); break;
   }
   detector->detect(grey, keypoints);
-  // SIFT's nfeatures can keep a few more than asked (ties); AKAZE has no cap.
   if (static_cast<int>(keypoints.size()) > options.max_features) {
-    cv::KeyPointsFilter::retainBest(keypoints, options.max_features);
+    if (options.type == FeatureType::kSift) {
+      // The largest scales, as COLMAP keeps: on a large image the strongest
+      // responses are nearly all fine-scale ones, which another view at a
+      // different distance does not see (measured on Sceaux: a close-up's
+      // verified matches 43 with the strongest 8000, 369 downscaled).
+      std::stable_sort(keypoints.begin(), keypoints.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+        return a.size != b.size ? a.size > b.size : a.response > b.response;
+      });
+    } else {
+      cv::KeyPointsFilter::retainBest(keypoints, options.max_features);
+    }
     keypoints.resize(std::min<size_t>(keypoints.size(), options.max_features));
   }
   detector->compute(grey, keypoints, out.descriptors);

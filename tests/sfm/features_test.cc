@@ -10,9 +10,12 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <vector>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include "rise/core/so3.h"
 #include "rise/sfm/synthetic_sequence.h"
@@ -48,6 +51,33 @@ TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
     EXPECT_EQ(*ParseFeatureType(FeatureTypeName(type)), type);
   }
   EXPECT_FALSE(ParseFeatureType("surf").ok());
+}
+
+// SIFT's cap keeps the largest scales (what a view from farther away sees),
+// not the strongest responses, which on a large image are fine-scale ones.
+TEST_F(FeaturesTest, SiftCapKeepsTheLargestScales) {
+  cv::Mat grey;
+  cv::cvtColor(View(0), grey, cv::COLOR_BGR2GRAY);
+  std::vector<cv::KeyPoint> all;
+  cv::SIFT::create()->detect(grey, all);
+  FeatureOptions o;
+  o.max_features = 300;
+  ASSERT_GT(all.size(), 2u * o.max_features);
+  Result<ViewFeatures> f = DetectFeatures(View(0), o);
+  ASSERT_TRUE(f.ok()) << f.status().message();
+  ASSERT_EQ(f->keypoints.size(), 300u);
+  std::vector<float> sizes;
+  for (const cv::KeyPoint& k : all) sizes.push_back(k.size);
+  std::sort(sizes.begin(), sizes.end(), std::greater<float>());
+  const float smallest_kept = sizes[o.max_features - 1];
+  // Every kept keypoint is one of SIFT's with a size among the 300 largest.
+  for (const Eigen::Vector2d& kept : f->keypoints) {
+    float size = -1.0f;
+    for (const cv::KeyPoint& k : all) {
+      if (std::abs(k.pt.x - kept.x()) < 1e-3 && std::abs(k.pt.y - kept.y()) < 1e-3) size = std::max(size, k.size);
+    }
+    EXPECT_GE(size, smallest_kept) << kept.transpose();
+  }
 }
 
 TEST_F(FeaturesTest, DownscaledDetectionReportsKeypointsInTheGivenImage) {
