@@ -13,6 +13,7 @@
 #include "rise/core/check.h"
 #include "rise/core/so3.h"
 #include "rise/core/timer.h"
+#include "rise/core/triangulation.h"
 #include "rise/model/pinhole_reprojection_factor.h"
 #include "rise/solve/batch_solvers.h"
 #include "rise/solve/refine_alone.h"
@@ -21,6 +22,11 @@ namespace rise {
 namespace {
 
 constexpr double kDegToRad = M_PI / 180.0;
+// Points that must agree on a relative registration's baseline to set it.
+constexpr int kMinScaleSupport = 3;
+// How close an essential matrix's rotation must be to confirm a PnP pose
+// with fewer than SfmOptions::pnp_min_inliers inliers.
+constexpr double kMaxConfirmedRotationErrorDeg = 2.0;
 
 int64_t Key(int image, int feature) { return (static_cast<int64_t>(image) << 32) | static_cast<uint32_t>(feature); }
 
@@ -28,29 +34,6 @@ Eigen::Matrix3d RotationOf(const double* pose) { return AngleAxisToRotationMatri
 
 Eigen::Vector3d CentreOf(const double* pose) {
   return -RotationOf(pose).transpose() * Eigen::Vector3d(pose[3], pose[4], pose[5]);
-}
-
-// Linear triangulation from undistorted rays (x, y) under cam_from_world
-// poses: P = R X + t with P.xy = (x, y) P.z gives two rows per view.
-bool TriangulateRays(const std::vector<const double*>& poses, const std::vector<Eigen::Vector2d>& rays,
-                     Eigen::Vector3d* X) {
-  const int k = static_cast<int>(poses.size());
-  if (k < 2) return false;
-  Eigen::MatrixXd A(2 * k, 3);
-  Eigen::VectorXd b(2 * k);
-  for (int i = 0; i < k; ++i) {
-    const Eigen::Matrix3d R = RotationOf(poses[i]);
-    const Eigen::Vector3d t(poses[i][3], poses[i][4], poses[i][5]);
-    for (int a = 0; a < 2; ++a) {
-      A.row(2 * i + a) = R.row(a) - rays[i][a] * R.row(2);
-      b[2 * i + a] = rays[i][a] * t[2] - t[a];
-    }
-  }
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Eigen::Vector3d sv = svd.singularValues();
-  if (!(sv[2] > 1e-12 * sv[0])) return false;
-  *X = svd.solve(b);
-  return X->allFinite();
 }
 
 // Largest angle, at X, between the rays to the given camera centres.
@@ -153,6 +136,7 @@ Status SfmOptions::Validate() const {
   if (!(max_error_px > 0.0)) return Status::InvalidArgument("max_error_px: must be > 0");
   if (init_min_inliers < 8) return Status::InvalidArgument("init_min_inliers: must be >= 8");
   if (pnp_min_inliers < 6) return Status::InvalidArgument("pnp_min_inliers: must be >= 6");
+  if (pnp_min_confirmed_inliers < 6) return Status::InvalidArgument("pnp_min_confirmed_inliers: must be >= 6");
   if (final_relinearizations < 0) return Status::InvalidArgument("final_relinearizations: must be >= 0");
   return Status::Ok();
 }
@@ -301,13 +285,69 @@ struct IncrementalSfm::State {
     points[point].observations.push_back({view, keypoint});
   }
 
-  // Pixel error of a world point in a registered view; < 0 when behind it.
-  double ErrorIn(int view, const Eigen::Vector3d& X, int keypoint) const {
+  // Pixel error of a world point under a cam_from_world pose of the view;
+  // < 0 when behind it.
+  double ErrorAt(const double* pose, int view, const Eigen::Vector3d& X, int keypoint) const {
     double px[2];
-    if (!ProjectPinholeRadTan(PoseOf(view), IntrinsicsOf(view).data(), X.data(), px, nullptr, nullptr, nullptr)) {
-      return -1.0;
-    }
+    if (!ProjectPinholeRadTan(pose, IntrinsicsOf(view).data(), X.data(), px, nullptr, nullptr, nullptr)) return -1.0;
     return (Eigen::Vector2d(px[0], px[1]) - views[view].features.keypoints[keypoint]).norm();
+  }
+  double ErrorIn(int view, const Eigen::Vector3d& X, int keypoint) const { return ErrorAt(PoseOf(view), view, X, keypoint); }
+
+  Eigen::Vector3d PointOf(int point) const { return Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[point].var)); }
+
+  // A point has at most one observation per image.
+  bool Sees(int point, int image) const {
+    for (const FeatureRef& obs : points[point].observations) {
+      if (obs.image == image) return true;
+    }
+    return false;
+  }
+
+  // (keypoint, point) for the view's keypoints whose tracks already have a point.
+  std::vector<std::pair<int, int>> PointCorrespondences(int view) const {
+    std::vector<std::pair<int, int>> corr;
+    const View& v = views[view];
+    for (size_t k = 0; k < v.features.keypoints.size(); ++k) {
+      const auto it = track_of.find(Key(view, static_cast<int>(k)));
+      if (it == track_of.end()) continue;
+      int point = -1;
+      for (const FeatureRef& f : tracks.tracks[it->second].features) {
+        if (views[f.image].point_of[f.feature] >= 0) point = views[f.image].point_of[f.feature];
+      }
+      if (point >= 0) corr.emplace_back(static_cast<int>(k), point);
+    }
+    return corr;
+  }
+
+  // Observations in a just registered view of the points it reprojects well.
+  void ObservePoints(int view, const std::vector<std::pair<int, int>>& corr) {
+    for (const auto& [k, point] : corr) {
+      if (Sees(point, view) || views[view].point_of[k] >= 0) continue;
+      const double e = ErrorIn(view, PointOf(point), k);
+      if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, view, k);
+    }
+  }
+
+  // Median triangulation angle of two views' verified matches under the given
+  // poses, over the matches that triangulate in front of both (counted in
+  // *in_front); 0 with none.
+  double MedianParallax(int a, int b, const Vector6d& pa, const Vector6d& pb, const FeatureMatches& inliers,
+                        int* in_front) {
+    std::vector<double> angles;
+    const Eigen::Vector3d ca = CentreOf(pa.data()), cb = CentreOf(pb.data());
+    for (const auto& [i, j] : inliers) {
+      Eigen::Vector3d X;
+      if (!TriangulateLinear({pa.data(), pb.data()}, {RaysOf(a)[i], RaysOf(b)[j]}, &X)) continue;
+      const Eigen::Vector3d Xa = RotationOf(pa.data()) * X + pa.tail<3>();
+      const Eigen::Vector3d Xb = RotationOf(pb.data()) * X + pb.tail<3>();
+      if (Xa.z() <= 0.0 || Xb.z() <= 0.0) continue;
+      angles.push_back(MaxAngle({ca, cb}, X));
+    }
+    *in_front = static_cast<int>(angles.size());
+    if (angles.empty()) return 0.0;
+    std::nth_element(angles.begin(), angles.begin() + angles.size() / 2, angles.end());
+    return angles[angles.size() / 2];
   }
 
   void Register(int view, const Vector6d& pose) {
@@ -348,12 +388,9 @@ struct IncrementalSfm::State {
       }
       if (conflict) continue;
       if (point >= 0) {
-        const Eigen::Vector3d X = Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[point].var));
+        const Eigen::Vector3d X = PointOf(point);
         for (const FeatureRef& f : track.features) {
-          if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0) continue;
-          bool seen = false;
-          for (const FeatureRef& obs : points[point].observations) seen = seen || obs.image == f.image;
-          if (seen) continue;
+          if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0 || Sees(point, f.image)) continue;
           const double e = ErrorIn(f.image, X, f.feature);
           if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, f.image, f.feature);
         }
@@ -370,7 +407,7 @@ struct IncrementalSfm::State {
       }
       if (obs.size() < 2) continue;
       Eigen::Vector3d X;
-      if (!TriangulateRays(poses, rays, &X)) continue;
+      if (!TriangulateLinear(poses, rays, &X)) continue;
       std::vector<FeatureRef> good;
       std::vector<Eigen::Vector3d> centres;
       for (const FeatureRef& f : obs) {
@@ -403,18 +440,9 @@ struct IncrementalSfm::State {
       Vector6d pa = Vector6d::Zero(), pb;
       pb.head<3>() = RotationMatrixToAngleAxis(pair->geometry.R);
       pb.tail<3>() = pair->geometry.t;
-      std::vector<double> angles;
-      const Eigen::Vector3d cb = CentreOf(pb.data());
-      for (const auto& [i, j] : pair->geometry.inliers) {
-        Eigen::Vector3d X;
-        if (!TriangulateRays({pa.data(), pb.data()}, {RaysOf(pair->a)[i], RaysOf(pair->b)[j]}, &X)) continue;
-        const Eigen::Vector3d Xb = RotationOf(pb.data()) * X + pb.tail<3>();
-        if (X.z() <= 0.0 || Xb.z() <= 0.0) continue;
-        angles.push_back(MaxAngle({Eigen::Vector3d::Zero(), cb}, X));
-      }
-      if (static_cast<int>(angles.size()) < o.init_min_inliers / 2) continue;
-      std::nth_element(angles.begin(), angles.begin() + angles.size() / 2, angles.end());
-      if (angles[angles.size() / 2] < o.init_min_angle_deg * kDegToRad) continue;
+      int in_front = 0;
+      const double parallax = MedianParallax(pair->a, pair->b, pa, pb, pair->geometry.inliers, &in_front);
+      if (in_front < o.init_min_inliers / 2 || parallax < o.init_min_angle_deg * kDegToRad) continue;
       Register(pair->a, pa);
       initialized = true;
       Register(pair->b, pb);
@@ -427,26 +455,19 @@ struct IncrementalSfm::State {
   // PnP RANSAC against the points that this view's tracks already have.
   // `why` (optional) says how many correspondences and inliers there were.
   bool TryRegister(int view, std::string* why = nullptr) {
-    View& v = views[view];
+    const View& v = views[view];
+    const std::vector<std::pair<int, int>> corr = PointCorrespondences(view);
+    const int fewest = std::min(o.pnp_min_inliers, o.pnp_min_confirmed_inliers);
+    if (static_cast<int>(corr.size()) < fewest) {
+      if (why != nullptr) *why = std::to_string(corr.size()) + " 2D-3D correspondences, fewer than " + std::to_string(fewest);
+      return false;
+    }
     std::vector<cv::Point3d> object;
     std::vector<cv::Point2d> image;
-    std::vector<std::pair<int, int>> corr;  // (keypoint, point)
-    for (size_t k = 0; k < v.features.keypoints.size(); ++k) {
-      const auto it = track_of.find(Key(view, static_cast<int>(k)));
-      if (it == track_of.end()) continue;
-      int point = -1;
-      for (const FeatureRef& f : tracks.tracks[it->second].features) {
-        if (views[f.image].point_of[f.feature] >= 0) point = views[f.image].point_of[f.feature];
-      }
-      if (point < 0) continue;
-      const double* X = solver.problem().values(points[point].var);
+    for (const auto& [k, point] : corr) {
+      const Eigen::Vector3d X = PointOf(point);
       object.emplace_back(X[0], X[1], X[2]);
       image.emplace_back(v.features.keypoints[k].x(), v.features.keypoints[k].y());
-      corr.emplace_back(static_cast<int>(k), point);
-    }
-    if (static_cast<int>(corr.size()) < o.pnp_min_inliers) {
-      if (why != nullptr) *why = std::to_string(corr.size()) + " 2D-3D correspondences, fewer than " + std::to_string(o.pnp_min_inliers);
-      return false;
     }
     const PinholeIntrinsics K = IntrinsicsOf(view);
     const cv::Mat Km = (cv::Mat_<double>(3, 3) << K[0], 0, K[2], 0, K[1], K[3], 0, 0, 1);
@@ -460,27 +481,161 @@ struct IncrementalSfm::State {
     } catch (const cv::Exception&) {
       ok = false;
     }
-    if (!ok || static_cast<int>(inliers.size()) < o.pnp_min_inliers) {
+    Vector6d pose;
+    for (int r = 0; r < 3; ++r) pose[r] = ok ? rvec.at<double>(r) : 0.0, pose[3 + r] = ok ? tvec.at<double>(r) : 0.0;
+    ok = ok && pose.allFinite();
+    const int n = ok ? static_cast<int>(inliers.size()) : 0;
+    // Fewer inliers do when an essential matrix with a registered view
+    // gives the same rotation: two independent witnesses.
+    const int confirmed_by =
+        n < o.pnp_min_inliers && n >= o.pnp_min_confirmed_inliers ? RotationConfirmedBy(view, RotationOf(pose.data())) : -1;
+    if (n < o.pnp_min_inliers && confirmed_by < 0) {
       if (why != nullptr) {
-        *why = std::to_string(corr.size()) + " 2D-3D correspondences, " + std::to_string(ok ? inliers.size() : 0) +
-               " PnP inliers (at least " + std::to_string(o.pnp_min_inliers) + " needed)";
+        *why = std::to_string(corr.size()) + " 2D-3D correspondences, " + std::to_string(n) + " PnP inliers (at least " +
+               std::to_string(o.pnp_min_inliers) + " needed, or " + std::to_string(o.pnp_min_confirmed_inliers) +
+               " with a rotation that an essential matrix confirms)";
       }
       return false;
     }
-    Vector6d pose;
-    for (int r = 0; r < 3; ++r) pose[r] = rvec.at<double>(r), pose[3 + r] = tvec.at<double>(r);
-    if (!pose.allFinite()) return false;
-    Register(view, pose);
-    for (int i : inliers) {
-      const auto [k, point] = corr[i];
-      bool seen = false;
-      for (const FeatureRef& obs : points[point].observations) seen = seen || obs.image == view;
-      if (seen) continue;
-      const Eigen::Vector3d X = Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[point].var));
-      const double e = ErrorIn(view, X, k);
-      if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, view, k);
+    if (why != nullptr) {
+      *why = "registered by PnP (" + std::to_string(n) + " inliers" +
+             (confirmed_by >= 0 ? ", rotation confirmed by the essential matrix with view " + std::to_string(confirmed_by) : "") +
+             ")";
     }
+    Register(view, pose);
+    std::vector<std::pair<int, int>> kept;
+    for (int i : inliers) kept.push_back(corr[i]);
+    ObservePoints(view, kept);
     ExtendTracks();
+    return true;
+  }
+
+  // A registered view whose verified essential matrix (enough inliers) with
+  // this one gives the rotation R (cam_from_world) too; -1 if none.
+  int RotationConfirmedBy(int view, const Eigen::Matrix3d& R) const {
+    for (const Pair& p : pairs) {
+      if (p.a != view && p.b != view) continue;
+      const int other = p.a == view ? p.b : p.a;
+      if (!views[other].registered || p.geometry.model != TwoViewGeometry::Model::kEssential ||
+          static_cast<int>(p.geometry.inliers.size()) < o.init_min_inliers) {
+        continue;
+      }
+      const Eigen::Matrix3d R_rel = p.b == view ? p.geometry.R : Eigen::Matrix3d(p.geometry.R.transpose());
+      const Eigen::Matrix3d expected = R_rel * RotationOf(PoseOf(other));
+      if (Eigen::AngleAxisd(R * expected.transpose()).angle() < kMaxConfirmedRotationErrorDeg * kDegToRad) return other;
+    }
+    return -1;
+  }
+
+  // A view that sees too few points for PnP (a turn, new ground) but shares
+  // a well-verified essential matrix, with enough parallax, with a
+  // registered view takes that relative pose. Its baseline's length comes
+  // from the points it does see where they agree on one (a 1-D consensus),
+  // else from the partner's distance to its nearest registered view, as in
+  // a steadily moving sequence; RISE then refines it with the rest.
+  bool TryRegisterRelative(int view, std::string* why = nullptr) {
+    if (!o.relative_registration) return false;
+    std::vector<const Pair*> candidates;
+    for (const Pair& p : pairs) {
+      if (p.a != view && p.b != view) continue;
+      const int other = p.a == view ? p.b : p.a;
+      if (views[other].registered && p.geometry.model == TwoViewGeometry::Model::kEssential &&
+          static_cast<int>(p.geometry.inliers.size()) >= o.init_min_inliers) {
+        candidates.push_back(&p);
+      }
+    }
+    if (candidates.empty()) {
+      if (why != nullptr) *why += "; no registered view shares " + std::to_string(o.init_min_inliers) + " verified matches";
+      return false;
+    }
+    std::stable_sort(candidates.begin(), candidates.end(), [](const Pair* x, const Pair* y) {
+      return x->geometry.inliers.size() > y->geometry.inliers.size();
+    });
+    for (const Pair* pair : candidates) {
+      if (RegisterRelativeTo(view, *pair, why)) return true;
+    }
+    return false;
+  }
+
+  bool RegisterRelativeTo(int view, const Pair& pair, std::string* why) {
+    const int partner = pair.a == view ? pair.b : pair.a;
+    // Verified again under the current intrinsics, which RISE may have refined.
+    CameraCalibration ka = cameras[views[pair.a].camera].calibration, kb = cameras[views[pair.b].camera].calibration;
+    ka.intrinsics = IntrinsicsOf(pair.a);
+    kb.intrinsics = IntrinsicsOf(pair.b);
+    const TwoViewGeometry g = VerifyMatches(views[pair.a].features, views[pair.b].features, pair.geometry.inliers,
+                                            &ka, &kb, o.verify);
+    if (g.model != TwoViewGeometry::Model::kEssential || static_cast<int>(g.inliers.size()) < o.init_min_inliers) {
+      if (why != nullptr) *why += "; its essential matrix with view " + std::to_string(partner) + " does not hold";
+      return false;
+    }
+    // view_from_partner, unit baseline.
+    Eigen::Matrix3d R = g.R;
+    Eigen::Vector3d t = g.t;
+    if (pair.a == view) R = g.R.transpose(), t = -g.R.transpose() * g.t;
+    const double* pp = PoseOf(partner);
+    const Eigen::Matrix3d Rp = RotationOf(pp);
+    const Eigen::Vector3d tp(pp[3], pp[4], pp[5]);
+    auto pose_at = [&](double s) {
+      Vector6d pose;
+      pose.head<3>() = RotationMatrixToAngleAxis(R * Rp);
+      pose.tail<3>() = R * tp + s * t;
+      return pose;
+    };
+    Vector6d unit_a = Vector6d::Zero(), unit_b;
+    unit_b.head<3>() = RotationMatrixToAngleAxis(g.R);
+    unit_b.tail<3>() = g.t;
+    int in_front = 0;
+    const double parallax = MedianParallax(pair.a, pair.b, unit_a, unit_b, g.inliers, &in_front);
+    if (in_front < o.init_min_inliers / 2 || parallax < o.min_angle_deg * kDegToRad) {
+      if (why != nullptr) {
+        *why += "; too little parallax with view " + std::to_string(partner) + " (median " +
+                std::to_string(parallax / kDegToRad) + " degrees)";
+      }
+      return false;
+    }
+    // Each point seen fixes s by its ray: u x (R P + s t) = 0.
+    const std::vector<std::pair<int, int>> corr = PointCorrespondences(view);
+    std::vector<double> scales;
+    for (const auto& [k, point] : corr) {
+      const Eigen::Vector3d u(RaysOf(view)[k].x(), RaysOf(view)[k].y(), 1.0);
+      const Eigen::Vector3d a = u.cross(R * (Rp * PointOf(point) + tp)), b = u.cross(t);
+      if (b.squaredNorm() > 0.0) scales.push_back(-a.dot(b) / b.squaredNorm());
+    }
+    // Support for s: the points that fit at s but not at s / 2 or 2 s (far
+    // ones fit any baseline, and say nothing of it).
+    auto fits = [&](const Vector6d& pose, int k, int point) {
+      const double e = ErrorAt(pose.data(), view, PointOf(point), k);
+      return e >= 0.0 && e <= o.max_error_px;
+    };
+    double scale = 0.0;
+    int support = 0;
+    for (double s : scales) {
+      if (!(s > 0.0)) continue;
+      const Vector6d pose = pose_at(s), half = pose_at(0.5 * s), twice = pose_at(2.0 * s);
+      int n = 0;
+      for (const auto& [k, point] : corr) n += fits(pose, k, point) && !(fits(half, k, point) && fits(twice, k, point));
+      if (n > support) support = n, scale = s;
+    }
+    std::string scale_from = "from " + std::to_string(support) + " near points";
+    if (support < kMinScaleSupport) {
+      double nearest = 0.0;
+      const Eigen::Vector3d cp = CentreOf(pp);
+      for (size_t w = 0; w < views.size(); ++w) {
+        if (static_cast<int>(w) == partner || !views[w].registered) continue;
+        const double d = (CentreOf(PoseOf(static_cast<int>(w))) - cp).norm();
+        if (d > 0.0 && (nearest == 0.0 || d < nearest)) nearest = d;
+      }
+      if (!(nearest > 0.0)) return false;
+      scale = nearest;
+      scale_from = "from view " + std::to_string(partner) + "'s baseline";
+    }
+    Register(view, pose_at(scale));
+    ObservePoints(view, corr);
+    ExtendTracks();
+    if (why != nullptr) {
+      *why = "registered by its essential matrix with view " + std::to_string(partner) + ", scale " + scale_from;
+    }
     return true;
   }
 
@@ -494,18 +649,7 @@ struct IncrementalSfm::State {
       std::vector<Eigen::Vector2d> rays;
       for (const FeatureRef& f : p.observations) poses.push_back(PoseOf(f.image)), rays.push_back(RaysOf(f.image)[f.feature]);
       Eigen::Vector3d X;
-      if (!TriangulateRays(poses, rays, &X)) continue;
-      const int off = solver.problem().parameter_offset(p.var);
-      const double current = VariableObjective(solver.problem(), p.var, params.data());
-      std::copy_n(X.data(), 3, params.data() + off);
-      double candidate = VariableObjective(solver.problem(), p.var, params.data());
-      if (candidate < current) candidate = RefineVariableAlone(solver.problem(), p.var, candidate, &params);
-      if (candidate < current) {
-        solver.SetValues(p.var, params.data() + off);
-        ++moved;
-      } else {
-        std::copy_n(solver.problem().values(p.var), 3, params.data() + off);
-      }
+      if (TriangulateLinear(poses, rays, &X) && MoveIfBetter(&solver, p.var, X.data(), &params)) ++moved;
     }
     return moved;
   }
@@ -514,8 +658,7 @@ struct IncrementalSfm::State {
     double ss = 0.0;
     int n = 0;
     for (const FactorInfo& f : factors) {
-      const double e = ErrorIn(f.image, Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[f.point].var)),
-                               f.keypoint);
+      const double e = ErrorIn(f.image, PointOf(f.point), f.keypoint);
       if (e >= 0.0) ss += e * e, ++n;
     }
     return n > 0 ? std::sqrt(ss / n) : 0.0;
@@ -629,23 +772,31 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name, Result<ViewFeatur
   } else if (std::string why; st.TryRegister(view, &why)) {
     staged = true;
     r.registered = true;
-    r.message = "registered by PnP";
+    r.message = why;
+  } else if (st.TryRegisterRelative(view, &why)) {
+    staged = true;
+    r.registered = true;
+    r.message = why;
   } else {
     r.message = "not registered (" + why + "); retried after later views";
   }
   if (staged) {
-    // Earlier views that failed may register against the new points.
+    // Earlier views that failed may register against the new points; by
+    // PnP first, and by a relative pose only when no view can.
+    auto retry = [&](int v) {
+      if (v == view) {
+        r.registered = true;
+      } else {
+        r.late.push_back(v);
+      }
+    };
     for (bool again = true; again;) {
       again = false;
       for (int v = 0; v <= view; ++v) {
-        if (st.views[v].usable && !st.views[v].registered && st.TryRegister(v)) {
-          if (v == view) {
-            r.registered = true;
-          } else {
-            r.late.push_back(v);
-          }
-          again = true;
-        }
+        if (st.views[v].usable && !st.views[v].registered && st.TryRegister(v)) retry(v), again = true;
+      }
+      for (int v = 0; v <= view && !again; ++v) {
+        if (st.views[v].usable && !st.views[v].registered && st.TryRegisterRelative(v)) retry(v), again = true;
       }
     }
   }
@@ -663,17 +814,10 @@ Summary IncrementalSfm::Finish() {
   State& st = *state_;
   if (!st.initialized || st.solver.failed()) return st.solver.summary();
   st.solver.set_regularization(1e-8);
-  bool converged = false;
-  for (int i = 0; i < st.o.final_relinearizations; ++i) {
+  const bool converged = RelinearizeUntilConverged(&st.solver, st.o.final_relinearizations, 1e-6, [&st] {
     if (st.o.retriangulate) st.Retriangulate();
-    const double before = st.solver.objective();
-    const UpdateSummary u = st.solver.Relinearize();
-    if (u.failed) break;
-    if ((u.accepted && before - st.solver.objective() <= 1e-6 * before) || st.solver.objective() == 0.0) {
-      converged = true;
-      break;
-    }
-  }
+    return st.solver.Relinearize();
+  });
   Summary summary = st.solver.summary();
   if (converged) summary.termination = TerminationType::kConverged;
   if (st.o.final_batch) {

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <string>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -126,6 +127,61 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   }
   std::sort(errors.begin(), errors.end());
   EXPECT_LT(errors[errors.size() / 2], 0.5);
+}
+
+// With PnP out of reach (no view may register by it), every view after the
+// first pair takes its relative pose from an essential matrix and its
+// baseline from the points it sees; RISE then reaches the same bounds.
+TEST_F(IncrementalSfmTest, RegistersByRelativePoseWhenPnpCannot) {
+  SfmOptions o = TestOptions();
+  o.pnp_min_inliers = 1000000;
+  o.pnp_min_confirmed_inliers = 1000000;
+  IncrementalSfm sfm(o);
+  sfm.SetCalibration(Calibration());
+  for (int i = 0; i < static_cast<int>(sequence_->images.size()); ++i) {
+    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+    if (i >= 2) {
+      EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
+      EXPECT_NE(r.message.find("registered by its essential matrix with view"), std::string::npos) << r.message;
+      EXPECT_NE(r.message.find("near points"), std::string::npos) << r.message;
+    }
+  }
+  EXPECT_EQ(sfm.num_registered(), static_cast<int>(sequence_->images.size()));
+  EXPECT_TRUE(sfm.Finish().IsSolutionUsable());
+  double rotation_deg = 0.0, centre_m = 0.0;
+  Compare(sfm.Reconstruction(), &rotation_deg, &centre_m);
+  EXPECT_LT(rotation_deg, 0.5);
+  EXPECT_LT(centre_m, 0.01 * 4.0);
+}
+
+// Off, the same views stay unregistered: nothing else registers them.
+TEST_F(IncrementalSfmTest, WithoutRelativeRegistrationTooFewInliersDoNotRegister) {
+  SfmOptions o = TestOptions();
+  o.pnp_min_inliers = 1000000;
+  o.pnp_min_confirmed_inliers = 1000000;
+  o.relative_registration = false;
+  IncrementalSfm sfm(o);
+  sfm.SetCalibration(Calibration());
+  for (int i = 0; i < static_cast<int>(sequence_->images.size()); ++i) sfm.AddView(sequence_->names[i], View(i));
+  EXPECT_EQ(sfm.num_registered(), 2);
+}
+
+// A PnP pose with fewer inliers than pnp_min_inliers registers when an
+// essential matrix gives the same rotation, and the message says so.
+TEST_F(IncrementalSfmTest, FewPnpInliersRegisterWhenAnEssentialMatrixConfirmsTheRotation) {
+  SfmOptions o = TestOptions();
+  o.pnp_min_inliers = 1000000;
+  o.relative_registration = false;
+  IncrementalSfm sfm(o);
+  sfm.SetCalibration(Calibration());
+  for (int i = 0; i < static_cast<int>(sequence_->images.size()); ++i) {
+    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+    if (i >= 2) {
+      EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
+      EXPECT_NE(r.message.find("rotation confirmed by the essential matrix with view"), std::string::npos) << r.message;
+    }
+  }
+  EXPECT_EQ(sfm.num_registered(), static_cast<int>(sequence_->images.size()));
 }
 
 TEST_F(IncrementalSfmTest, GuessedIntrinsicsAreRefined) {

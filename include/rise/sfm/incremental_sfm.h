@@ -41,7 +41,13 @@ struct SfmOptions {
   // of its inliers above this (a short baseline fixes depth badly).
   int init_min_inliers = 50;
   double init_min_angle_deg = 2.0;
-  int pnp_min_inliers = 20;          // a view registers with at least this many PnP inliers.
+  int pnp_min_inliers = 20;          // a view registers with at least this many PnP inliers,
+  int pnp_min_confirmed_inliers = 10;  // or this many when an essential matrix with a registered view gives its rotation.
+  // A view with too few points for PnP (a turn onto new ground) takes its
+  // relative pose from an essential matrix with a registered view (at least
+  // init_min_inliers inliers, median parallax min_angle_deg), the baseline's
+  // length from the points it sees.
+  bool relative_registration = true;
   double min_angle_deg = 1.0;        // a new point needs rays this far apart.
   double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
   IncrementalOptions incremental;    // RISE (see SfmOptions::Defaults()).
