@@ -5,6 +5,9 @@
 
 #include <Eigen/Core>
 
+#include "rise/core/check.h"
+#include "rise/core/so3.h"
+
 namespace rise {
 namespace {
 
@@ -72,6 +75,26 @@ bool Se3PriorFactor::Evaluate(const double* const* values, double* residual, dou
   Jacobian d;
   if (!ResidualAndJacobian(sqrt_information_, E, T, residual, &d)) return false;
   Eigen::Map<Jacobian>{dres_dpose} = d;
+  return true;
+}
+
+CentreDistanceFactor::CentreDistanceFactor(int pose, const Eigen::Vector3d& from, double distance, double weight)
+    : Factor(1, {pose}), from_(from), distance_(distance), weight_(weight / distance) {
+  RISE_CHECK(distance > 0.0 && weight > 0.0) << "CentreDistanceFactor: distance and weight must be > 0";
+}
+
+bool CentreDistanceFactor::Evaluate(const double* const* values, double* residual, double* const* jacobians) const {
+  const Eigen::Map<const Vector6d> T(values[0]);
+  const Eigen::Matrix3d R = AngleAxisToRotationMatrix(T.head<3>());
+  const Eigen::Vector3d d = -R.transpose() * T.tail<3>() - from_;
+  const double n = d.norm();
+  if (!(n > 0.0) || !std::isfinite(n)) return false;
+  residual[0] = weight_ * (n - distance_);
+  if (jacobians != nullptr && jacobians[0] != nullptr) {
+    // T <- Exp(dw, dt) T moves the centre by -R^T dt to first order, not with dw.
+    const Eigen::Vector3d g = -(weight_ / n) * (R * d);
+    for (int i = 0; i < 3; ++i) jacobians[0][i] = 0.0, jacobians[0][3 + i] = g[i];
+  }
   return true;
 }
 

@@ -15,6 +15,7 @@
 #include "rise/core/timer.h"
 #include "rise/core/triangulation.h"
 #include "rise/model/pinhole_reprojection_factor.h"
+#include "rise/model/se3_factors.h"
 #include "rise/solve/batch_solvers.h"
 #include "rise/solve/refine_alone.h"
 
@@ -180,7 +181,7 @@ struct IncrementalSfm::State {
   std::vector<View> views;
   std::vector<Camera> cameras;
   std::vector<Point> points;
-  std::vector<FactorInfo> factors;  // per solver factor.
+  std::vector<FactorInfo> factors;  // per reprojection factor (the solver also has the scale's).
   std::vector<Pair> pairs;
   TrackBuilder builder;
   TrackSet tracks;
@@ -278,8 +279,7 @@ struct IncrementalSfm::State {
           v.pose_var, cam.var, points[point].var, cam.calibration.intrinsics,
           o.refine_intrinsics == IntrinsicsRefinement::kFocalRadial, v.features.keypoints[keypoint]);
     }
-    const int f = solver.AddFactor(std::move(factor), o.kernel);
-    RISE_CHECK(f == static_cast<int>(factors.size()));
+    solver.AddFactor(std::move(factor), o.kernel);
     factors.push_back({view, keypoint, point});
     v.point_of[keypoint] = point;
     points[point].observations.push_back({view, keypoint});
@@ -446,6 +446,9 @@ struct IncrementalSfm::State {
       Register(pair->a, pa);
       initialized = true;
       Register(pair->b, pb);
+      // The scale: the pair's unit baseline, held (the first view is constant).
+      solver.AddFactor(std::make_unique<CentreDistanceFactor>(views[pair->b].pose_var, Eigen::Vector3d::Zero(), 1.0,
+                                                              100.0));
       ExtendTracks();
       return true;
     }

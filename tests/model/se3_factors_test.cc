@@ -16,6 +16,7 @@
 #include <gtest/gtest.h>
 
 #include "rise/core/se3.h"
+#include "rise/core/so3.h"
 #include "rise/model/problem.h"
 #include "rise/model/robust_kernel.h"
 
@@ -98,6 +99,25 @@ void CheckJacobians(const Vector6d& T_i,
   // and 1e-6 relative covers the O(h^2) truncation of the curved log.
   EXPECT_JACOBIANS_NEAR(problem, between, 1e-6, 1e-6);
   EXPECT_JACOBIANS_NEAR(problem, prior, 1e-6, 1e-6);
+}
+
+TEST(Se3FactorsTest, CentreDistanceJacobianMatchesCentralDifferences) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> angle(0.0, 3.0);
+  for (int trial = 0; trial < 40; ++trial) {
+    const Vector6d T = RandomPose(angle(rng), 5.0, &rng);
+    Problem problem;
+    const int pose = problem.AddVariable(Manifold::kSe3, VariableRole::kPose, T.data(), 6);
+    const Eigen::Vector3d from(0.5, -1.0, 2.0);
+    const int f = problem.AddFactor(std::make_unique<CentreDistanceFactor>(pose, from, 2.0, 100.0));
+    EXPECT_JACOBIANS_NEAR(problem, f, 1e-6, 1e-6);
+    // r = (100 / 2) (|c - from| - 2).
+    const Eigen::Vector3d c = -AngleAxisToRotationMatrix(T.head<3>()).transpose() * T.tail<3>();
+    double r = 0.0;
+    const double* values[] = {T.data()};
+    ASSERT_TRUE(problem.factor(f).Evaluate(values, &r, nullptr));
+    EXPECT_NEAR(r, 50.0 * ((c - from).norm() - 2.0), 1e-9);
+  }
 }
 
 std::vector<RobustKernel> Kernels() {

@@ -119,6 +119,10 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   // The bounds: < 0.5 degrees, < 1% of the scene (cameras 4 m from the box).
   EXPECT_LT(rotation_deg, 0.5);
   EXPECT_LT(centre_m, 0.01 * 4.0);
+  // The gauge: the first pair (views 0 and 1, 6 degrees apart) keeps view 0
+  // at the origin and a unit baseline.
+  EXPECT_EQ(rec.images[0].cam_from_world, Vector6d::Zero());
+  EXPECT_NEAR((Centre(rec.images[1].cam_from_world) - Centre(rec.images[0].cam_from_world)).norm(), 1.0, 1e-3);
   // Points reproject as the report says.
   std::vector<double> errors;
   for (const SfmReconstruction::Point& p : rec.points) {

@@ -49,6 +49,21 @@ class Se3PriorFactor final : public Factor {
   Matrix6d sqrt_information_;
 };
 
+// A camera's distance from a fixed point: r = w (|c - from| - distance), with
+// c = -R^T t the centre of a cam_from_world pose, over variable (pose). Holds
+// a reconstruction's scale, the gauge freedom that a constant first camera
+// leaves (data never pull against it). w = weight / distance, so that `weight`
+// whitened units cost a relative change of 1. False at c = from.
+class CentreDistanceFactor final : public Factor {
+ public:
+  CentreDistanceFactor(int pose, const Eigen::Vector3d& from, double distance, double weight);
+  bool Evaluate(const double* const* values, double* residual, double* const* jacobians) const override;
+
+ private:
+  Eigen::Vector3d from_;
+  double distance_, weight_;
+};
+
 }  // namespace rise
 
 #endif  // RISE_MODEL_SE3_FACTORS_H_
