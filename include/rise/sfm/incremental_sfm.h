@@ -51,7 +51,7 @@ struct SfmOptions {
   double min_angle_deg = 1.0;        // a new point needs rays this far apart.
   double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
   IncrementalOptions incremental;    // RISE (see SfmOptions::Defaults()).
-  int final_relinearizations = 50;   // after the last view, stopping once S decreases by < 1e-6 relative.
+  int final_relinearizations = 100;  // after the last view, stopping once S decreases by < 1e-6 relative.
   bool final_batch = false;          // then a batch dog-leg polish over the filtered observations.
   bool retriangulate = true;         // before every update, as SolveBalOnline does (rise/online/feeds.h).
   // The RISE settings measured on BA (BalOnlineDefaults): relinearize every
