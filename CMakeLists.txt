@@ -28,6 +28,8 @@ find_package(BZip2 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d videoio)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBEXIF REQUIRED IMPORTED_TARGET libexif)  # EXIF focal lengths (rise sfm's first guess).
 
 # Before any target: rise_add_library's INSTALL_INTERFACE and install() read these.
 include(GNUInstallDirs)

@@ -218,6 +218,7 @@ int RunSfm(const SfmArgs& args) {
     Result<cv::Mat> image = Status::IoError("not read");
     Result<ViewFeatures> features = Status::IoError("not detected");
     double features_time_s = 0.0;
+    double exif_focal_px = 0.0;  // 0: none.
   };
   size_t next_file = 0;
   int next_frame = 0;
@@ -231,6 +232,7 @@ int RunSfm(const SfmArgs& args) {
       }
       l.name = files[next_file].filename().string();
       l.image = ReadImage(files[next_file]);
+      if (l.image.ok()) l.exif_focal_px = ExifFocalLengthPx(files[next_file], l.image->cols, l.image->rows);
       next_file += args.every;
     } else {
       cv::Mat frame;
@@ -268,7 +270,7 @@ int RunSfm(const SfmArgs& args) {
       report_view(sfm.SkipView(l.name, l.image.status().message()));
       continue;
     }
-    const SfmViewReport r = sfm.AddView(l.name, std::move(l.features), l.features_time_s);
+    const SfmViewReport r = sfm.AddView(l.name, std::move(l.features), l.features_time_s, l.exif_focal_px);
     if (r.registered) last_image = *l.image, last_view = r.view;
     report_view(r);
   }

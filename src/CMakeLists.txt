@@ -37,7 +37,7 @@ rise_add_library(sfm
   SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc sfm/incremental_sfm.cc
        sfm/export.cc
   DEPS rise::model rise::io rise::solve opencv_core
-  PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d)
+  PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d PkgConfig::LIBEXIF)
 
 add_library(rise INTERFACE)
 add_library(rise::rise ALIAS rise)

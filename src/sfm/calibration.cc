@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <libexif/exif-data.h>
 #include <opencv2/core.hpp>
 
 namespace rise {
@@ -148,14 +149,49 @@ Result<CameraCalibration> ReadCalibration(const std::filesystem::path& path) {
   }
 }
 
-CameraCalibration GuessIntrinsics(int width, int height) {
-  RISE_CHECK(width > 0 && height > 0) << "GuessIntrinsics(" << width << ", " << height << ")";
+CameraCalibration GuessIntrinsics(int width, int height) { return GuessIntrinsics(width, height, 1.2 * std::max(width, height)); }
+
+CameraCalibration GuessIntrinsics(int width, int height, double focal_px) {
+  RISE_CHECK(width > 0 && height > 0 && focal_px > 0.0)
+      << "GuessIntrinsics(" << width << ", " << height << ", " << focal_px << ")";
   CameraCalibration c;
-  const double f = 1.2 * std::max(width, height);
-  c.intrinsics << f, f, 0.5 * (width - 1), 0.5 * (height - 1), 0, 0, 0, 0, 0;
+  c.intrinsics << focal_px, focal_px, 0.5 * (width - 1), 0.5 * (height - 1), 0, 0, 0, 0, 0;
   c.image_width = width;
   c.image_height = height;
   return c;
+}
+
+namespace {
+
+// One EXIF-IFD value as a double (SHORT, LONG or RATIONAL); 0 if absent.
+double ExifNumber(ExifData* data, ExifTag tag) {
+  ExifEntry* e = exif_content_get_entry(data->ifd[EXIF_IFD_EXIF], tag);
+  if (e == nullptr || e->components < 1 || e->data == nullptr) return 0.0;
+  const ExifByteOrder order = exif_data_get_byte_order(data);
+  switch (e->format) {
+    case EXIF_FORMAT_SHORT: return exif_get_short(e->data, order);
+    case EXIF_FORMAT_LONG: return exif_get_long(e->data, order);
+    case EXIF_FORMAT_RATIONAL: {
+      const ExifRational r = exif_get_rational(e->data, order);
+      return r.denominator != 0 ? static_cast<double>(r.numerator) / r.denominator : 0.0;
+    }
+    default: return 0.0;
+  }
+}
+
+}  // namespace
+
+double ExifFocalLengthPx(const std::filesystem::path& image, int width, int height) {
+  if (width <= 0 || height <= 0) return 0.0;
+  ExifData* data = exif_data_new_from_file(image.string().c_str());
+  if (data == nullptr) return 0.0;
+  // FocalLength over a sensor width from FocalPlaneXResolution is not used:
+  // resized copies keep the original's resolution (balbianello's says a
+  // 3 mm sensor, f = 3765 px, where Bundler has 519 px).
+  const double f35 = ExifNumber(data, EXIF_TAG_FOCAL_LENGTH_IN_35MM_FILM);
+  exif_data_unref(data);
+  const double f = f35 * std::hypot(width, height) / std::hypot(36.0, 24.0);
+  return std::isfinite(f) && f > 0.0 ? f : 0.0;
 }
 
 void DownscaledSize(int width, int height, int max_dim, int* new_width, int* new_height) {

@@ -214,7 +214,9 @@ struct IncrementalSfm::State {
     return v.rays;
   }
 
-  int CameraFor(int width, int height, std::string* error) {
+  // The camera of an image size; a new one is guessed from the EXIF focal
+  // length when there is one (and no calibration), as COLMAP does.
+  int CameraFor(int width, int height, double exif_focal_px, std::string* error) {
     if (have_calibration) {
       if (cameras.empty()) {
         Camera c;
@@ -254,7 +256,7 @@ struct IncrementalSfm::State {
       }
     }
     Camera c;
-    c.calibration = GuessIntrinsics(width, height);
+    c.calibration = exif_focal_px > 0.0 ? GuessIntrinsics(width, height, exif_focal_px) : GuessIntrinsics(width, height);
     cameras.push_back(c);
     return static_cast<int>(cameras.size()) - 1;
   }
@@ -709,11 +711,12 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& im
   return AddView(name, std::move(features), t_features.ElapsedSeconds());
 }
 
-SfmViewReport IncrementalSfm::AddView(const std::string& name, Result<ViewFeatures> features, double features_time_s) {
+SfmViewReport IncrementalSfm::AddView(const std::string& name, Result<ViewFeatures> features, double features_time_s,
+                                      double exif_focal_px) {
   State& st = *state_;
   if (!features.ok()) return SkipView(name, features.status().message());
   std::string error;
-  const int camera = st.CameraFor(features->width, features->height, &error);
+  const int camera = st.CameraFor(features->width, features->height, exif_focal_px, &error);
   if (camera < 0) return SkipView(name, error);
   if (features->keypoints.size() < 8) return SkipView(name, "too few features (" + std::to_string(features->keypoints.size()) + ")");
 

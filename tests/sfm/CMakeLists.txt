@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: BSD-3-Clause
-rise_add_test(NAME sfm/calibration_test SRCS calibration_test.cc DEPS rise::rise)
+# Writes JPEGs with EXIF (libexif, OpenCV) to check ExifFocalLengthPx.
+rise_add_test(NAME sfm/calibration_test SRCS calibration_test.cc DEPS rise::rise opencv_core opencv_imgcodecs PkgConfig::LIBEXIF)
 # Links OpenCV and nlohmann_json to check the images with SIFT and to parse the ground truth.
 rise_add_test(NAME sfm/synthetic_sequence_test SRCS synthetic_sequence_test.cc
   DEPS rise::rise rise_testing_sfm opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d nlohmann_json::nlohmann_json)

@@ -6,12 +6,20 @@
 #include "rise/sfm/calibration.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <random>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
+#include <libexif/exif-data.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "testing/datasets.h"
 
 namespace rise {
 namespace {
@@ -152,6 +160,73 @@ TEST(CalibrationGuessTest, GuessIsColmapsDefault) {
   EXPECT_EQ(c.image_width, 640);
   EXPECT_EQ(c.image_height, 480);
   EXPECT_EQ(GuessIntrinsics(480, 1000).intrinsics[0], 1200.0);
+}
+
+// A JPEG whose APP1 segment holds the given EXIF entries (built with
+// libexif, spliced after the SOI of an OpenCV-encoded image).
+void WriteJpegWithExif(const fs::path& path, int width, int height, const std::vector<std::pair<ExifTag, double>>& tags) {
+  ExifData* data = exif_data_new();
+  exif_data_set_byte_order(data, EXIF_BYTE_ORDER_INTEL);
+  const ExifByteOrder order = exif_data_get_byte_order(data);
+  for (const auto& [tag, value] : tags) {
+    ExifEntry* e = exif_entry_new();
+    exif_content_add_entry(data->ifd[EXIF_IFD_EXIF], e);
+    exif_entry_initialize(e, tag);
+    if (e->format == EXIF_FORMAT_SHORT) {
+      exif_set_short(e->data, order, static_cast<ExifShort>(value));
+    } else if (e->format == EXIF_FORMAT_LONG) {
+      exif_set_long(e->data, order, static_cast<ExifLong>(value));
+    } else {
+      // exif_entry_initialize leaves RATIONAL tags without storage.
+      if (e->data == nullptr) {
+        e->components = 1;
+        e->format = EXIF_FORMAT_RATIONAL;
+        e->size = exif_format_get_size(EXIF_FORMAT_RATIONAL);
+        e->data = static_cast<unsigned char*>(malloc(e->size));
+      }
+      exif_set_rational(e->data, order, ExifRational{static_cast<ExifLong>(value * 1000.0), 1000});
+    }
+    exif_entry_unref(e);
+  }
+  unsigned char* app1 = nullptr;
+  unsigned int app1_size = 0;
+  exif_data_save_data(data, &app1, &app1_size);
+  exif_data_unref(data);
+  std::vector<uchar> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", cv::Mat(height, width, CV_8UC3, cv::Scalar(40, 80, 120)), jpeg));
+  std::ofstream out(path, std::ios::binary);
+  const unsigned char header[] = {0xFF, 0xD8, 0xFF, 0xE1, static_cast<unsigned char>((app1_size + 2) >> 8),
+                                  static_cast<unsigned char>((app1_size + 2) & 0xFF)};
+  out.write(reinterpret_cast<const char*>(header), sizeof(header));
+  out.write(reinterpret_cast<const char*>(app1), app1_size);
+  out.write(reinterpret_cast<const char*>(jpeg.data() + 2), static_cast<std::streamsize>(jpeg.size() - 2));
+  free(app1);
+}
+
+TEST_F(CalibrationTest, ExifFocalLengthFromThe35mmEquivalent) {
+  // The 43.27 mm diagonal over the image's 1280 pixels.
+  const fs::path a = dir_ / "a.jpg";
+  WriteJpegWithExif(a, 1024, 768, {{EXIF_TAG_FOCAL_LENGTH_IN_35MM_FILM, 35.0}, {EXIF_TAG_FOCAL_LENGTH, 4.3}});
+  EXPECT_NEAR(ExifFocalLengthPx(a, 1024, 768), 35.0 * 1280.0 / std::hypot(36.0, 24.0), 1e-9);
+  // FocalLength and a focal-plane resolution alone are not trusted: a
+  // resized copy keeps the original's resolution.
+  const fs::path b = dir_ / "b.jpg";
+  WriteJpegWithExif(b, 640, 427,
+                    {{EXIF_TAG_FOCAL_LENGTH, 18.0}, {EXIF_TAG_FOCAL_PLANE_X_RESOLUTION, 5315.4},
+                     {EXIF_TAG_FOCAL_PLANE_RESOLUTION_UNIT, 2.0}, {EXIF_TAG_PIXEL_X_DIMENSION, 640.0}});
+  EXPECT_EQ(ExifFocalLengthPx(b, 640, 427), 0.0);
+  // No EXIF, or no file: 0, not an error.
+  const fs::path png = dir_ / "plain.png";
+  ASSERT_TRUE(cv::imwrite(png.string(), cv::Mat(48, 64, CV_8UC3, cv::Scalar(1, 2, 3))));
+  EXPECT_EQ(ExifFocalLengthPx(png, 64, 48), 0.0);
+  EXPECT_EQ(ExifFocalLengthPx(dir_ / "none.jpg", 64, 48), 0.0);
+  EXPECT_EQ(GuessIntrinsics(1024, 768, 1035.0).intrinsics[0], 1035.0);
+}
+
+TEST(CalibrationExifTest, LundImagesGiveTheir35mmFocalLength) {
+  RISE_REQUIRE_DATASET(image, "images/opensfm_lund/images/01.jpg");
+  // EXIF: FocalLengthIn35mmFilm 35.
+  EXPECT_NEAR(ExifFocalLengthPx(image, 1024, 768), 35.0 * 1280.0 / std::hypot(36.0, 24.0), 1e-9);
 }
 
 TEST(CalibrationScaleTest, DownscaledSizeRoundsAsCvResize) {

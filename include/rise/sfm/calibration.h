@@ -30,6 +30,15 @@ Result<CameraCalibration> ReadCalibration(const std::filesystem::path& path);
 // convention, COLMAP's width / 2), no distortion. width, height > 0.
 CameraCalibration GuessIntrinsics(int width, int height);
 
+// The focal length in pixels that an image's EXIF FocalLengthIn35mmFilm
+// gives (over the 35 mm frame's 43.27 mm diagonal, the image's), a first
+// guess as COLMAP makes from EXIF. 0 when the file has no such tag (not an
+// error: PNGs, video frames, stripped JPEGs, older cameras).
+double ExifFocalLengthPx(const std::filesystem::path& image, int width, int height);
+
+// GuessIntrinsics with a known focal length (f > 0), e.g. from EXIF.
+CameraCalibration GuessIntrinsics(int width, int height, double focal_px);
+
 // The image size after downscaling so that max(width, height) <= max_dim
 // (--max-dim), rounded as cv::resize rounds; unchanged when already small
 // enough or max_dim <= 0. width, height > 0.

@@ -125,8 +125,11 @@ class IncrementalSfm {
   SfmViewReport AddView(const std::string& name, const cv::Mat& image);
   // The same with its features already detected (DetectFeatures with
   // options().features), e.g. on another thread while the previous view
-  // was registered; a failed detection is reported and skipped.
-  SfmViewReport AddView(const std::string& name, Result<ViewFeatures> features, double features_time_s);
+  // was registered; a failed detection is reported and skipped. Without a
+  // calibration, a focal length from the image's EXIF (ExifFocalLengthPx;
+  // 0: none) is the first guess for the camera of its size.
+  SfmViewReport AddView(const std::string& name, Result<ViewFeatures> features, double features_time_s,
+                        double exif_focal_px = 0.0);
   // A view whose file could not be read (reported and kept in the numbering).
   SfmViewReport SkipView(const std::string& name, const std::string& reason);
   // Final relinearizations (and the batch polish): call once after the last view.
