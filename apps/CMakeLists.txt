@@ -10,5 +10,5 @@ target_sources(rise_cli PRIVATE spheres.cc posegraph.cc pose_graph_solve.cc exte
 target_compile_definitions(rise_cli PRIVATE RISE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 install(PROGRAMS ${PROJECT_SOURCE_DIR}/scripts/plot_spheres.py DESTINATION ${CMAKE_INSTALL_DATADIR}/rise)
 # rise sfm (images or a video in, cameras and points out).
-target_sources(rise_cli PRIVATE sfm.cc)
+target_sources(rise_cli PRIVATE sfm.cc bench_sfm.cc)
 target_link_libraries(rise_cli PRIVATE opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)

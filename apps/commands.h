@@ -18,6 +18,8 @@ namespace rise::app {
 // through *exit_code once CLI11 has parsed the command line.
 void RegisterBal(CLI::App* app, int* exit_code);
 void RegisterBench(CLI::App* app, int* exit_code);
+// `rise bench sfm`, under `bench`.
+void RegisterBenchSfm(CLI::App* bench, int* exit_code);
 void RegisterGenerateBal(CLI::App* app, int* exit_code);
 void RegisterSpheres(CLI::App* app, int* exit_code);
 void RegisterPoseGraph(CLI::App* app, int* exit_code);

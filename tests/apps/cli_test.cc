@@ -853,5 +853,26 @@ TEST_F(CliTest, SfmOutputThatIsAFileIsRefusedAndKept) {
   EXPECT_EQ(ReadFile(out), "precious");
 }
 
+TEST_F(CliTest, BenchSfmWithoutColmapSaysHowToGetIt) {
+  const fs::path seq = dir_ / "seq";
+  fs::create_directories(seq);
+  const CliResult r = Run({"bench", "sfm", seq.string(), "--colmap", (dir_ / "no-colmap").string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_TRUE(Contains(r.err, "not found")) << r.err;
+  EXPECT_TRUE(Contains(r.err, "apt-get install colmap")) << r.err;
+}
+
+// Both tools side by side on the rendered sequence, where COLMAP is installed.
+TEST_F(CliTest, BenchSfmRunsRiseAndColmapSideBySide) {
+  if (std::system("colmap help > /dev/null 2>&1") != 0) GTEST_SKIP() << "COLMAP not installed (apt-get install colmap)";
+  const fs::path seq = WriteSequence(dir_);
+  const CliResult r = Run({"bench", "sfm", seq.string(), "--calib", seq.string() + "=" + (seq / "calibration.yaml").string(),
+                           "--work-dir", dir_.string()});
+  EXPECT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_TRUE(Contains(r.out, "| rise | 6 | 6 |")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "| colmap | 6 |")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "COLMAP / rise time")) << r.out;
+}
+
 }  // namespace
 }  // namespace rise
