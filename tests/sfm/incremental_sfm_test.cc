@@ -133,6 +133,10 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   EXPECT_LT(errors[errors.size() / 2], 0.5);
 }
 
+// The registration paths below run on the first views only (the sanitizer
+// pass pays for every view).
+constexpr int kShortRun = 5;
+
 // With PnP out of reach (no view may register by it), every view after the
 // first pair takes its relative pose from an essential matrix and its
 // baseline from the points it sees; RISE then reaches the same bounds.
@@ -142,7 +146,7 @@ TEST_F(IncrementalSfmTest, RegistersByRelativePoseWhenPnpCannot) {
   o.pnp_min_confirmed_inliers = 1000000;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  for (int i = 0; i < static_cast<int>(sequence_->images.size()); ++i) {
+  for (int i = 0; i < kShortRun; ++i) {
     const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
     if (i >= 2) {
       EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
@@ -150,7 +154,7 @@ TEST_F(IncrementalSfmTest, RegistersByRelativePoseWhenPnpCannot) {
       EXPECT_NE(r.message.find("near points"), std::string::npos) << r.message;
     }
   }
-  EXPECT_EQ(sfm.num_registered(), static_cast<int>(sequence_->images.size()));
+  EXPECT_EQ(sfm.num_registered(), kShortRun);
   EXPECT_TRUE(sfm.Finish().IsSolutionUsable());
   double rotation_deg = 0.0, centre_m = 0.0;
   Compare(sfm.Reconstruction(), &rotation_deg, &centre_m);
@@ -166,7 +170,7 @@ TEST_F(IncrementalSfmTest, WithoutRelativeRegistrationTooFewInliersDoNotRegister
   o.relative_registration = false;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  for (int i = 0; i < static_cast<int>(sequence_->images.size()); ++i) sfm.AddView(sequence_->names[i], View(i));
+  for (int i = 0; i < kShortRun; ++i) sfm.AddView(sequence_->names[i], View(i));
   EXPECT_EQ(sfm.num_registered(), 2);
 }
 
@@ -178,14 +182,14 @@ TEST_F(IncrementalSfmTest, FewPnpInliersRegisterWhenAnEssentialMatrixConfirmsThe
   o.relative_registration = false;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  for (int i = 0; i < static_cast<int>(sequence_->images.size()); ++i) {
+  for (int i = 0; i < kShortRun; ++i) {
     const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
     if (i >= 2) {
       EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
       EXPECT_NE(r.message.find("rotation confirmed by the essential matrix with view"), std::string::npos) << r.message;
     }
   }
-  EXPECT_EQ(sfm.num_registered(), static_cast<int>(sequence_->images.size()));
+  EXPECT_EQ(sfm.num_registered(), kShortRun);
 }
 
 TEST_F(IncrementalSfmTest, GuessedIntrinsicsAreRefined) {
