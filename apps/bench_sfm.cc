@@ -83,7 +83,9 @@ Outcome RunRise(const std::string& input, const std::string& calib, const fs::pa
   const fs::path report = work / "rise_report.json";
   std::error_code ec;
   const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  std::vector<std::string> argv = {ec ? "rise" : self.string(), "sfm", input, "--report", report.string(), "--quiet"};
+  // With its outputs, as COLMAP writes its model.
+  std::vector<std::string> argv = {ec ? "rise" : self.string(), "sfm", input, "--output", (work / "model").string(),
+                                   "--report", report.string(), "--quiet"};
   if (!calib.empty()) argv.insert(argv.end(), {"--calib", calib});
   std::string log;
   Timer timer;
