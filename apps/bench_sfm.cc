@@ -13,6 +13,8 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -66,14 +68,11 @@ std::string CalibrationFor(const BenchSfmArgs& args, const std::string& input) {
   return "";
 }
 
+// As rise sfm lists a folder.
 int CountImages(const fs::path& dir) {
   int n = 0;
   std::error_code ec;
-  for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) {
-    std::string ext = e.path().extension().string();
-    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".bmp" || ext == ".tif" || ext == ".tiff") ++n;
-  }
+  for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) n += e.is_regular_file(ec) && IsImageFile(e.path());
   return n;
 }
 
@@ -121,40 +120,28 @@ Outcome RunRise(const std::string& input, const std::string& calib, const fs::pa
 Status DescribeColmapModel(const fs::path& dir, Outcome* out) {
   Result<ColmapModel> model = ReadColmapText(dir);
   if (!model.ok()) return model.status();
-  std::vector<PinholeIntrinsics> K(model->cameras.size());
-  std::vector<int> camera_index;
-  for (size_t c = 0; c < model->cameras.size(); ++c) {
-    Result<PinholeIntrinsics> k = PinholeFromColmapCamera(model->cameras[c]);
+  std::unordered_map<int, PinholeIntrinsics> K;  // by camera id.
+  for (const ColmapCamera& c : model->cameras) {
+    Result<PinholeIntrinsics> k = PinholeFromColmapCamera(c);
     if (!k.ok()) return k.status();
-    K[c] = *k;
+    K[c.camera_id] = *k;
   }
-  auto camera_of = [&](int id) {
-    for (size_t c = 0; c < model->cameras.size(); ++c) {
-      if (model->cameras[c].camera_id == id) return static_cast<int>(c);
-    }
-    return -1;
-  };
-  auto image_of = [&](int id) {
-    for (size_t i = 0; i < model->images.size(); ++i) {
-      if (model->images[i].image_id == id) return static_cast<int>(i);
-    }
-    return -1;
-  };
+  std::unordered_map<int, const ColmapImage*> image_of;
+  for (const ColmapImage& im : model->images) image_of[im.image_id] = &im;
   std::vector<double> errors;
   for (const ColmapPoint3D& p : model->points) {
     for (const ColmapTrackElement& t : p.track) {
-      const int i = image_of(t.image_id);
-      if (i < 0) continue;
-      const ColmapImage& im = model->images[i];
-      const int c = camera_of(im.camera_id);
-      if (c < 0 || t.point2d_idx < 0 || t.point2d_idx >= static_cast<int>(im.points2d.size())) continue;
-      const Eigen::Quaterniond q(im.qvec[0], im.qvec[1], im.qvec[2], im.qvec[3]);
-      const Eigen::AngleAxisd aa(q.normalized());
+      const auto im_it = image_of.find(t.image_id);
+      if (im_it == image_of.end()) continue;
+      const ColmapImage& im = *im_it->second;
+      const auto k_it = K.find(im.camera_id);
+      if (k_it == K.end() || t.point2d_idx < 0 || t.point2d_idx >= static_cast<int>(im.points2d.size())) continue;
+      const Eigen::AngleAxisd aa(Eigen::Quaterniond(im.qvec[0], im.qvec[1], im.qvec[2], im.qvec[3]).normalized());
       double pose[6];
       const Eigen::Vector3d w = aa.angle() * aa.axis();
       for (int k = 0; k < 3; ++k) pose[k] = w[k], pose[3 + k] = im.tvec[k];
       double px[2];
-      if (!ProjectPinholeRadTan(pose, K[c].data(), p.xyz.data(), px, nullptr, nullptr, nullptr)) continue;
+      if (!ProjectPinholeRadTan(pose, k_it->second.data(), p.xyz.data(), px, nullptr, nullptr, nullptr)) continue;
       const Eigen::Vector2d observed = im.points2d[t.point2d_idx].xy - Eigen::Vector2d(0.5, 0.5);
       errors.push_back((Eigen::Vector2d(px[0], px[1]) - observed).norm());
     }
@@ -162,14 +149,8 @@ Status DescribeColmapModel(const fs::path& dir, Outcome* out) {
   out->registered = static_cast<int>(model->images.size());
   out->points = static_cast<int>(model->points.size());
   out->observations = static_cast<long long>(errors.size());
-  if (!errors.empty()) {
-    double sum = 0.0, ss = 0.0;
-    for (double e : errors) sum += e, ss += e * e;
-    std::sort(errors.begin(), errors.end());
-    out->mean_px = sum / errors.size();
-    out->rms_px = std::sqrt(ss / errors.size());
-    out->median_px = errors[errors.size() / 2];
-  }
+  const ErrorStats e = DescribeErrors(std::move(errors));
+  out->mean_px = e.mean, out->median_px = e.median, out->rms_px = e.rms;
   return Status::Ok();
 }
 

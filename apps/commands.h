@@ -2,6 +2,7 @@
 #ifndef RISE_APPS_COMMANDS_H_
 #define RISE_APPS_COMMANDS_H_
 
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -30,6 +31,14 @@ nlohmann::json SummaryToJson(const Summary& summary);
 // The per-iteration table, like Ceres's minimizer progress.
 std::string IterationTableHeader();
 std::string IterationTableRow(const IterationRecord& record);
+// Whether a file name has an image extension rise sfm reads (jpg, png, bmp,
+// tif, pgm, ppm, webp; any case).
+bool IsImageFile(const std::filesystem::path& path);
+// Mean, median and RMS of reprojection errors (pixels); zeros for none.
+struct ErrorStats {
+  double mean = 0.0, median = 0.0, rms = 0.0;
+};
+ErrorStats DescribeErrors(std::vector<double> errors);
 // Prints "rise <command>: error: <message>" to stderr.
 void PrintError(const std::string& command, const std::string& message);
 // The shared end of the commands that write files, so they all report a

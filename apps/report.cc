@@ -1,4 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
+#include <algorithm>
+#include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 
@@ -55,6 +58,28 @@ std::string IterationTableRow(const IterationRecord& r) {
 
 void PrintError(const std::string& command, const std::string& message) {
   std::cerr << "rise " << command << ": error: " << message << std::endl;
+}
+
+bool IsImageFile(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  for (const char* e : {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pnm", ".webp"}) {
+    if (ext == e) return true;
+  }
+  return false;
+}
+
+ErrorStats DescribeErrors(std::vector<double> errors) {
+  ErrorStats s;
+  if (errors.empty()) return s;
+  std::sort(errors.begin(), errors.end());
+  double sum = 0.0, ss = 0.0;
+  for (double x : errors) sum += x, ss += x * x;
+  s.mean = sum / errors.size();
+  s.rms = std::sqrt(ss / errors.size());
+  const size_t h = errors.size() / 2;
+  s.median = errors.size() % 2 == 1 ? errors[h] : 0.5 * (errors[h - 1] + errors[h]);
+  return s;
 }
 
 int CommitOutputs(const std::string& command, Status staged, FileTransaction* outputs) {

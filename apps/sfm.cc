@@ -45,32 +45,6 @@ struct SfmArgs {
   bool quiet = false;
 };
 
-bool IsImageFile(const fs::path& p) {
-  std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  for (const char* e : {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pnm", ".webp"}) {
-    if (ext == e) return true;
-  }
-  return false;
-}
-
-struct Stats {
-  double mean = 0.0, median = 0.0, rms = 0.0;
-};
-
-Stats Describe(std::vector<double> v) {
-  Stats s;
-  if (v.empty()) return s;
-  std::sort(v.begin(), v.end());
-  double sum = 0.0, ss = 0.0;
-  for (double x : v) sum += x, ss += x * x;
-  s.mean = sum / v.size();
-  s.rms = std::sqrt(ss / v.size());
-  const size_t h = v.size() / 2;
-  s.median = v.size() % 2 == 1 ? v[h] : 0.5 * (v[h - 1] + v[h]);
-  return s;
-}
-
 // The tracks over the last registered view: each point it sees, drawn
 // through that point's keypoints in the other views (positions as in their
 // own images, overlaid), ending in a dot at its keypoint here.
@@ -290,7 +264,7 @@ int RunSfm(const SfmArgs& args) {
     track_sum += p.observations.size();
     for (const SfmReconstruction::Observation& ob : p.observations) errors.push_back(ob.error_px);
   }
-  const Stats err = Describe(errors);
+  const ErrorStats err = DescribeErrors(errors);
   int registered = 0;
   std::vector<std::string> unregistered;
   for (const SfmReconstruction::Image& im : rec.images) {

@@ -29,8 +29,24 @@ namespace {
 Eigen::Matrix3d Rotation(const Vector6d& pose) { return AngleAxisToRotationMatrix(pose.head<3>()); }
 Eigen::Vector3d Centre(const Vector6d& pose) { return -Rotation(pose).transpose() * pose.tail<3>(); }
 
+// The registration-path tests run on the first views only (the sanitizer
+// pass pays for every view).
+constexpr int kShortRun = 5;
+
 class IncrementalSfmTest : public testing::RenderedSequenceTest {
  protected:
+  // Adds the first kShortRun views: every one after the first pair (views 0
+  // and 1) registers as it arrives, its message saying how (each of `how`).
+  static void AddShortRun(IncrementalSfm* sfm, const std::vector<std::string>& how) {
+    for (int i = 0; i < kShortRun; ++i) {
+      const SfmViewReport r = sfm->AddView(sequence_->names[i], View(i));
+      if (i < 2) continue;
+      EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
+      for (const std::string& h : how) EXPECT_NE(r.message.find(h), std::string::npos) << r.message;
+    }
+    EXPECT_EQ(sfm->num_registered(), kShortRun);
+  }
+
   static void SetUpTestSuite() {
     SyntheticSequenceOptions o;
     o.num_views = 8;
@@ -133,9 +149,6 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   EXPECT_LT(errors[errors.size() / 2], 0.5);
 }
 
-// The registration paths below run on the first views only (the sanitizer
-// pass pays for every view).
-constexpr int kShortRun = 5;
 
 // With PnP out of reach (no view may register by it), every view after the
 // first pair takes its relative pose from an essential matrix and its
@@ -146,15 +159,7 @@ TEST_F(IncrementalSfmTest, RegistersByRelativePoseWhenPnpCannot) {
   o.pnp_min_confirmed_inliers = 1000000;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  for (int i = 0; i < kShortRun; ++i) {
-    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
-    if (i >= 2) {
-      EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
-      EXPECT_NE(r.message.find("registered by its essential matrix with view"), std::string::npos) << r.message;
-      EXPECT_NE(r.message.find("near points"), std::string::npos) << r.message;
-    }
-  }
-  EXPECT_EQ(sfm.num_registered(), kShortRun);
+  AddShortRun(&sfm, {"registered by its essential matrix with view", "near points"});
   EXPECT_TRUE(sfm.Finish().IsSolutionUsable());
   double rotation_deg = 0.0, centre_m = 0.0;
   Compare(sfm.Reconstruction(), &rotation_deg, &centre_m);
@@ -182,14 +187,7 @@ TEST_F(IncrementalSfmTest, FewPnpInliersRegisterWhenAnEssentialMatrixConfirmsThe
   o.relative_registration = false;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  for (int i = 0; i < kShortRun; ++i) {
-    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
-    if (i >= 2) {
-      EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
-      EXPECT_NE(r.message.find("rotation confirmed by the essential matrix with view"), std::string::npos) << r.message;
-    }
-  }
-  EXPECT_EQ(sfm.num_registered(), kShortRun);
+  AddShortRun(&sfm, {"rotation confirmed by the essential matrix with view"});
 }
 
 TEST_F(IncrementalSfmTest, GuessedIntrinsicsAreRefined) {
