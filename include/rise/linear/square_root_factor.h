@@ -15,16 +15,39 @@ struct SparseRow {
   std::vector<double> values;
 };
 
+// What the incremental solvers read from a square-root information factor:
+// R (n x n, upper triangular in the factor's own elimination order) and d
+// with R^T R = J^T J + D and R^T d = -J^T r (D: regularization and damping
+// rows), so that Algorithm 4 runs unchanged on any structure. Vectors over
+// the unknowns are in column order; Multiply's result and d() in R's row order.
+class SquareRootInformation {
+ public:
+  virtual ~SquareRootInformation() = default;
+  virtual int size() const = 0;
+  // h with R h = d (the Gauss-Newton step, eq. 22); non-finite where R is singular.
+  virtual Eigen::VectorXd Solve() const = 0;
+  virtual Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const = 0;  // R v
+  virtual const Eigen::VectorXd& d() const = 0;
+  // min_i |R_ii| / |R e_i| (scale-free per column); 0 with an empty row or a
+  // non-finite entry, 1 when size() == 0.
+  virtual double DiagonalRatio() const = 0;
+  virtual int FirstZeroDiagonal() const = 0;  // a column, or -1 when every diagonal is nonzero.
+  // |R e_i|^2 = (J^T J + D)_ii per column.
+  virtual const std::vector<double>& column_squared_norms() const = 0;
+  virtual long long nonzeros() const = 0;
+  virtual Eigen::MatrixXd ToDense() const = 0;  // rows in row order; for tests and small problems.
+};
+
 // The square-root information factor of iSAM: an n x n upper-triangular R and
 // its right-hand side d, so that |J h + r|^2 = |R h - d|^2 + |e|^2 for all h.
 // Rows are stored as sparse vectors, so a Givens pass touches only the rows
 // on the path of the new row's nonzeros (the elimination-tree path of its
-// leading column) and nothing else; Q is never formed.
-class SquareRootFactor {
+// leading column) and nothing else; Q is never formed. Row order = column order.
+class SquareRootFactor final : public SquareRootInformation {
  public:
   SquareRootFactor() = default;
 
-  int size() const { return static_cast<int>(rows_.size()); }
+  int size() const override { return static_cast<int>(rows_.size()); }
   // Appends `count` columns (new variables at the end of the ordering), with
   // empty rows until measurement rows are folded in.
   void Grow(int count);
@@ -39,23 +62,22 @@ class SquareRootFactor {
 
   // h with R h = d (back-substitution). Zero diagonals give non-finite entries;
   // check MinAbsDiagonal() first where that matters.
-  Eigen::VectorXd Solve() const;
-  Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const;           // R v
+  Eigen::VectorXd Solve() const override;
+  Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const override;  // R v
   Eigen::VectorXd TransposeMultiply(const Eigen::VectorXd& v) const;  // R^T v
-  // min_i |R_ii| / |R e_i|: each pivot against its column's norm (= the norm of
-  // J's column, which rotations preserve), so the test is scale-free per
-  // variable. 0 with an empty row or a non-finite entry; 1 when size() == 0.
-  double DiagonalRatio() const;
-  int FirstZeroDiagonal() const;  // -1 when every diagonal is nonzero.
+  // Each pivot against its column's norm (= the norm of J's column, which
+  // rotations preserve), so the test is scale-free per variable.
+  double DiagonalRatio() const override;
+  int FirstZeroDiagonal() const override;
   // |R e_i|^2 = |J e_i|^2 per column (J: every row folded in, or factored).
-  const std::vector<double>& column_squared_norms() const { return column_sq_; }
+  const std::vector<double>& column_squared_norms() const override { return column_sq_; }
 
-  const Eigen::VectorXd& d() const { return d_; }
+  const Eigen::VectorXd& d() const override { return d_; }
   // Squared norm of the part of the right-hand sides R cannot explain (|e|^2),
   // accumulated by AddRow since the last Assign.
   double residual_squared() const { return residual_squared_; }
-  long long nonzeros() const;
-  Eigen::MatrixXd ToDense() const;  // for tests and small problems.
+  long long nonzeros() const override;
+  Eigen::MatrixXd ToDense() const override;
 
  private:
   std::vector<SparseRow> rows_;  // row i starts at column i when nonempty.

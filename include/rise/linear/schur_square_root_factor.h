@@ -1,0 +1,191 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_LINEAR_SCHUR_SQUARE_ROOT_FACTOR_H_
+#define RISE_LINEAR_SCHUR_SQUARE_ROOT_FACTOR_H_
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "rise/core/status.h"
+#include "rise/linear/square_root_factor.h"
+
+namespace rise {
+
+struct SchurFactorOptions {
+  // D = regularization * diag(J^T J) on every column (the batch solvers' mu).
+  double regularization = 0.0;
+  // A point block or the root that is not positive definite is retried with
+  // + mu * max diag * I, mu = damping_start, x100 up to damping_max (RISE);
+  // false: Factorize fails instead (iSAM's early termination).
+  bool damp_on_failure = true;
+  double damping_start = 1e-10;
+  double damping_max = 1e-2;
+  // Recompute the reduced camera system from scratch (no differences) when
+  // more than this fraction of the points must be eliminated again.
+  double rebuild_fraction = 0.5;
+  int num_threads = 1;  // results are identical for every count.
+};
+
+// What one Factorize did.
+struct SchurFactorizeStats {
+  int points_eliminated = 0;  // point blocks eliminated again.
+  int factors_folded = 0;     // factors whose rows entered since the last Factorize.
+  bool rebuilt = false;       // the reduced system was recomputed from scratch.
+  int root_size = 0;          // scalar columns of the root (the reduced camera system).
+  int root_refactored = 0;    // trailing root columns refactored (root_size: all).
+  bool damped = false;        // a block needed damping (message says which).
+  std::string message;
+  double eliminate_time_s = 0.0;  // point blocks and their update of the root.
+  double root_time_s = 0.0;       // Cholesky of the root and d.
+};
+
+// The square-root information factor with bundle adjustment's structure:
+//
+//   R = [ R_pp  R_pc ]   each eliminated variable (a point) has its own small
+//       [  0    R_cc ]   upper-triangular block R_pp and a row block R_pc on
+//                        the root variables (cameras, poses, intrinsics) its
+//                        factors touch; R_cc = L^T with L L^T = S, the reduced
+//                        camera system S = H_cc + D_c - sum_p R_pc^T R_pc.
+//
+// Points are eliminated before every root variable, so a new camera causes no
+// fill across later points, and a new or relinearized factor re-eliminates
+// only its point and updates S by difference. S is dense (a camera sees most
+// of its neighbours' points); L is refactored only from the first root column
+// whose part of S changed, so with the root in arrival order a new camera
+// costs the trailing columns it touches. R^T R = J^T J + D and R^T d = -J^T r
+// hold exactly (up to rounding) after each Factorize.
+//
+// Columns are in variable arrival order (column(v)); R's rows are the points'
+// rows in arrival order, then the root's.
+class SchurSquareRootFactor final : public SquareRootInformation {
+ public:
+  explicit SchurSquareRootFactor(const SchurFactorOptions& options = SchurFactorOptions());
+
+  // Appends a variable of `dim` columns; eliminated (dim <= kMaxPointDim)
+  // variables get their own block, the others join the root. Returns its index.
+  int AddVariable(int dim, bool eliminated);
+  static constexpr int kMaxPointDim = 6;
+  int num_variables() const { return static_cast<int>(vars_.size()); }
+  int column(int variable) const { return vars_[variable].col; }
+  int dim(int variable) const { return vars_[variable].dim; }
+  bool eliminated(int variable) const { return vars_[variable].point >= 0; }
+  int root_size() const { return n_root_; }
+  int num_points() const { return static_cast<int>(points_.size()); }
+
+  // Stores factor `id`'s linearization: residual r (k) and, per variable
+  // vars[j], its k x dim row-major block J_j. A new id must equal
+  // num_factors(); an existing one must keep its variables (its old rows are
+  // replaced). Fails (changing nothing) when two of vars are eliminated.
+  Status SetFactor(int id, int k, const std::vector<int>& vars, const double* r, const double* const* jacobians);
+  int num_factors() const { return static_cast<int>(factors_.size()); }
+
+  // The next Factorize recomputes everything from the stored rows.
+  void Rebuild() { rebuild_ = true; }
+  void set_regularization(double regularization);
+  void set_num_threads(int num_threads) { options_.num_threads = num_threads; }
+  const SchurFactorOptions& options() const { return options_; }
+
+  // Re-eliminates the points whose factors changed, updates S and refactors
+  // its Cholesky factor from the first changed column. Fails (kNumerical,
+  // naming the variable) on a block that is not positive definite when
+  // damping is off or exhausted; the factor is then unusable until rebuilt.
+  Status Factorize(SchurFactorizeStats* stats = nullptr);
+  int failed_variable() const { return failed_variable_; }  // after a failed Factorize.
+
+  // J^T r at the stored rows (= -R^T d), in column order.
+  const Eigen::VectorXd& gradient() const { return g_; }
+  // The regularization and damping on each column (R^T R - J^T J is diag(D)).
+  Eigen::VectorXd Damping() const;
+
+  int size() const override { return n_cols_; }
+  Eigen::VectorXd Solve() const override;
+  Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const override;
+  const Eigen::VectorXd& d() const override { return d_; }
+  double DiagonalRatio() const override;
+  int FirstZeroDiagonal() const override;
+  const std::vector<double>& column_squared_norms() const override { return colsq_; }
+  long long nonzeros() const override;
+  Eigen::MatrixXd ToDense() const override;
+
+ private:
+  struct Variable {
+    int dim = 0;
+    int col = 0;         // first column (column order).
+    int point = -1;      // index in points_, or -1 for a root variable.
+    int root = -1;       // index in root_vars_, or -1.
+    int root_col = -1;   // first column within the root.
+  };
+  // One eliminated variable's block row [R_pp | R_pc | d_p].
+  struct Point {
+    int var = -1;
+    int dim = 0;
+    int row = 0;                  // first row of R (row order).
+    std::vector<int> factors;     // its factors, in arrival order.
+    std::vector<int> roots;       // root variables of R_pc, by increasing root column.
+    std::vector<int> offset;      // column of each root within R_pc.
+    int width = 0;                // columns of R_pc.
+    std::vector<double> R;        // dim x (dim + width), row-major.
+    std::vector<double> d;        // dim.
+    double damping = 0.0;         // added to the block's diagonal.
+    bool in_root = false;         // its -R_pc^T R_pc and R_pc^T d_p are in S and w_.
+  };
+  struct FactorRows {
+    int k = 0;
+    int point = -1;          // index in points_, or -1.
+    int point_slot = -1;     // slot of the point in vars.
+    std::vector<int> vars;
+    std::vector<int> block;  // per slot: offset of its k x dim block in jac_.
+    int res = 0;             // offset of r in res_.
+  };
+  // A point's new block, computed before it replaces the old one.
+  struct Elimination {
+    std::vector<int> roots, offset;
+    int width = 0;
+    std::vector<double> R, d, g, diag;
+    double damping = 0.0;
+    bool ok = true;
+  };
+
+  void GrowRoot(int new_size);
+  // Adds sign * J_a^T J_b (root slots of factor f) to S, J^T r to g and
+  // squared column norms to diag_ for the root columns of factor f, for the
+  // root variables that thread `part` of `parts` owns.
+  void FoldRootRows(int f, double sign, int part, int parts);
+  void EliminatePoint(int p, Elimination* e) const;
+  // Subtracts R_pc^T R_pc and R_pc^T d of one block from S and w_ (sign = +1
+  // removes an old block's contribution, -1 adds a new one), owned pairs only.
+  void ScatterPoint(const std::vector<int>& roots, const std::vector<int>& offset, int width, int dim,
+                    const double* R, const double* d, double sign, int part, int parts);
+  Status FactorRoot(SchurFactorizeStats* stats);
+  void ComputeD();
+
+  SchurFactorOptions options_;
+  std::vector<Variable> vars_;
+  std::vector<Point> points_;
+  std::vector<int> root_vars_;
+  std::vector<FactorRows> factors_;
+  std::vector<double> res_, jac_;
+  std::vector<int> queued_;          // factors whose new rows are not yet folded.
+  std::vector<char> factor_queued_;
+  std::vector<char> point_dirty_;
+  std::vector<int> dirty_points_;
+  std::vector<Elimination> fresh_;  // scratch of Factorize, kept: no allocation per update.
+  int n_cols_ = 0, n_root_ = 0, point_rows_ = 0;
+  bool rebuild_ = true;
+  int root_dirty_from_ = 0;  // first root column of S or D changed since the last Factorize.
+  Eigen::MatrixXd S_;        // root: lower triangle of J_c^T J_c - sum_p R_pc^T R_pc (no D); capacity-sized.
+  Eigen::MatrixXd L_;        // lower Cholesky factor of S + D, leading n_root_ block.
+  Eigen::VectorXd w_;        // root: sum_p R_pc^T d_p.
+  Eigen::VectorXd g_;        // J^T r, column order.
+  Eigen::VectorXd diag_;     // diag(J^T J), column order.
+  Eigen::VectorXd d_;        // row order.
+  std::vector<double> colsq_;
+  double root_damping_ = 0.0;
+  bool factored_ = false;
+  int failed_variable_ = -1;
+};
+
+}  // namespace rise
+
+#endif  // RISE_LINEAR_SCHUR_SQUARE_ROOT_FACTOR_H_
