@@ -3,15 +3,14 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
-#include <Eigen/SparseCore>
-
-#include "../linear/incremental_support.h"
+#include "incremental_inspector.h"
+#include "incremental_system.h"
 #include "rise/core/check.h"
 #include "rise/core/parallel.h"
 #include "rise/core/timer.h"
-#include "rise/linear/square_root_factor.h"
 #include "rise/solve/trust_region.h"
 
 namespace rise {
@@ -26,20 +25,42 @@ std::string Format(double v) {
 
 bool AllFinite(const Eigen::VectorXd& v) { return v.allFinite(); }
 
+// Where RISE and iSAM differ (paper Sec. V); everything else is one loop.
+struct MethodPolicy {
+  bool dog_leg;            // RISE: the dog-leg step within Delta (Alg. 1); iSAM: h = h_gn.
+  bool reject;             // RISE: keep the estimate unless rho > 0 (Alg. 4, line 20); iSAM takes every finite step.
+  bool tolerate_singular;  // RISE: damp a singular system, or take the Cauchy point; iSAM: early termination.
+};
+
+MethodPolicy PolicyOf(IncrementalMethod method) {
+  if (method == IncrementalMethod::kRise) return {true, true, true};
+  return {false, false, false};
+}
+
 }  // namespace
 
 const char* IncrementalMethodName(IncrementalMethod method) {
   return method == IncrementalMethod::kRise ? "rise" : "isam";
 }
 
+const char* IncrementalFactorizationName(IncrementalFactorization factorization) {
+  switch (factorization) {
+    case IncrementalFactorization::kAuto: return "auto";
+    case IncrementalFactorization::kRowSparse: return "row-sparse";
+    case IncrementalFactorization::kSchur: return "schur";
+  }
+  return "?";
+}
+
 Status IncrementalOptions::Validate() const {
   std::ostringstream os;
+  auto threshold_ok = [](const VariableThresholds& t) { return t.point >= 0.0 && t.other >= 0.0; };
   if (!(initial_radius > 0.0) || !std::isfinite(initial_radius)) {
     os << "IncrementalOptions::initial_radius = " << initial_radius << ": must be finite and > 0";
   } else if (!(max_radius >= initial_radius)) {
     os << "IncrementalOptions::max_radius = " << max_radius << ": must be >= initial_radius";
-  } else if (relinearize_every < 1) {
-    os << "IncrementalOptions::relinearize_every = " << relinearize_every << ": must be >= 1";
+  } else if (relinearize_every < 0) {
+    os << "IncrementalOptions::relinearize_every = " << relinearize_every << ": must be >= 0";
   } else if (!(singular_tolerance >= 0.0 && singular_tolerance < 1.0)) {
     os << "IncrementalOptions::singular_tolerance = " << singular_tolerance << ": must be in [0, 1)";
   } else if (!(damping_start > 0.0) || !(damping_max >= damping_start)) {
@@ -47,6 +68,16 @@ Status IncrementalOptions::Validate() const {
        << ")";
   } else if (!(regularization >= 0.0 && regularization < 1.0)) {
     os << "IncrementalOptions::regularization = " << regularization << ": must be in [0, 1)";
+  } else if (!threshold_ok(relinearize_threshold)) {
+    os << "IncrementalOptions::relinearize_threshold = {" << relinearize_threshold.point << ", "
+       << relinearize_threshold.other << "}: must be >= 0";
+  } else if (!threshold_ok(wildfire_threshold) || !std::isfinite(wildfire_threshold.point) ||
+             !std::isfinite(wildfire_threshold.other)) {
+    os << "IncrementalOptions::wildfire_threshold = {" << wildfire_threshold.point << ", " << wildfire_threshold.other
+       << "}: must be finite and >= 0";
+  } else if (!(full_relinearization_fraction >= 0.0 && full_relinearization_fraction <= 1.0)) {
+    os << "IncrementalOptions::full_relinearization_fraction = " << full_relinearization_fraction
+       << ": must be in [0, 1]";
   } else if (num_threads < 1) {
     os << "IncrementalOptions::num_threads = " << num_threads << ": must be >= 1";
   } else {
@@ -55,25 +86,57 @@ Status IncrementalOptions::Validate() const {
   return Status::InvalidArgument(os.str());
 }
 
+// One update's step and what it led to.
+struct IncrementalSolver::Proposal {
+  Eigen::VectorXd h;         // the dog-leg (or GN) step from x_lin, unscaled.
+  Eigen::VectorXd h_taken;   // the step the proposal takes (h where a variable moved, delta elsewhere).
+  Eigen::VectorXd scale;
+  double predicted = 0.0;    // L(0) - L(h_taken), exactly.
+  std::vector<double> proposed;  // the proposed estimate.
+  std::vector<char> moved;       // per variable.
+  std::vector<double> trial;     // S_f at the proposal.
+  double objective = 0.0;        // S at the proposal.
+  double actual = 0.0;           // S(x_lin) - S(proposal).
+  bool finite = true;
+};
+
 // Everything Algorithm 4 caches between updates. Vectors over the tangent
-// space are in R's column order; each free variable owns a contiguous range.
+// space are in the system's column order; each free variable owns a
+// contiguous range. The estimate is x_lin [+] delta, variable by variable.
 struct IncrementalSolver::State {
-  SquareRootFactor R;
-  Eigen::VectorXd g;           // J^T r at the linearization point (objective / 2 units).
-  Eigen::VectorXd h_accepted;  // last accepted step from x_lin (zero-padded for new variables).
-  std::vector<double> x_lin;   // linearization point: a full parameter snapshot.
-  double objective_lin = 0.0;  // S(x_lin) over every incorporated factor.
+  std::unique_ptr<internal::IncrementalSystem> system;  // R, d, g (created at the first update).
+  std::vector<double> x_lin;      // linearization point: a full parameter snapshot.
+  Eigen::VectorXd delta;          // accepted step from x_lin.
+  Eigen::VectorXd scale;          // trust-region metric of the last step (1 for columns not seen by one).
+  double objective_lin = 0.0;     // S(x_lin) over every incorporated factor.
+  std::vector<double> factor_objective_lin;  // S_f at x_lin.
   double radius = 0.0;
   int known_variables = 0;
   int known_factors = 0;
   int updates = 0;
-  std::vector<int> col_start;  // per variable: first column in R, -1 when constant.
-  std::vector<int> newest;     // variables that arrived in the latest update (CCOLAMD keeps them last).
+  // This update's new variables, factors and columns.
+  int first_new_variable = 0;
+  int first_new_factor = 0;
+  int new_columns = 0;
+  std::vector<int> newest;  // variables that arrived in the latest update (CCOLAMD keeps them last).
   // S per factor at the current estimate; valid[f] false until evaluated there.
   std::vector<double> factor_objective;
   std::vector<char> factor_valid;
+  std::vector<char> marked;       // per variable: moved by SetValues; its factors relinearize next.
+  bool moved_by_caller = false;   // SetValues under a system that relinearizes only fully.
+  bool stale = false;             // RefineInBatch moved everything: relinearize fully next.
+  std::vector<int> last_moved;    // per variable (IncrementalSolver::last_moved).
+  std::vector<int> stamp;         // per factor: scratch for deduplication.
+  int stamp_value = 0;
   std::string failure;
-  bool moved_by_caller = false;  // SetValues since the last step: relinearize.
+  // The last computed step (before wildfire), for internal::IncrementalInspector.
+  Eigen::VectorXd last_step;
+  Eigen::VectorXd last_scale;
+  double last_step_radius = 0.0;
+  // Scratch kept across updates, so that a steady update allocates nothing large.
+  internal::LinearizedFactors rows;
+  std::vector<int> ids;
+  Proposal proposal;
 };
 
 IncrementalSolver::IncrementalSolver(const IncrementalOptions& options)
@@ -111,6 +174,21 @@ void IncrementalSolver::SetConstant(int variable, bool constant) {
 void IncrementalSolver::set_regularization(double regularization) {
   RISE_CHECK(regularization >= 0.0 && regularization < 1.0) << "regularization " << regularization;
   options_.regularization = regularization;
+  if (state_->system) state_->system->set_regularization(regularization);
+}
+
+double IncrementalSolver::factor_objective(int factor) const {
+  RISE_CHECK(factor >= 0 && factor < state_->known_factors) << "factor " << factor << " is not incorporated yet";
+  return state_->factor_objective[factor];
+}
+
+int IncrementalSolver::last_moved(int variable) const {
+  RISE_CHECK(variable >= 0 && variable < problem_.num_variables()) << variable;
+  return variable < static_cast<int>(state_->last_moved.size()) ? state_->last_moved[variable] : state_->updates + 1;
+}
+
+IncrementalFactorization IncrementalSolver::factorization() const {
+  return state_->system ? state_->system->kind() : IncrementalFactorization::kAuto;
 }
 
 void IncrementalSolver::SetValues(int variable, const double* values) {
@@ -125,11 +203,30 @@ void IncrementalSolver::SetValues(int variable, const double* values) {
     st.factor_objective[f] = problem_.FactorObjective(f);
     objective_ += st.factor_objective[f];
   }
-  st.moved_by_caller = true;
+  st.last_moved[variable] = st.updates;
+  if (st.system && st.system->fluid()) {
+    st.marked[variable] = 1;
+  } else {
+    st.moved_by_caller = true;
+  }
 }
 
 UpdateSummary IncrementalSolver::Update() { return Step(false); }
 UpdateSummary IncrementalSolver::Relinearize() { return Step(true); }
+
+UpdateSummary IncrementalSolver::Fail(const std::string& message, UpdateSummary u) {
+  failed_ = true;
+  state_->failure = message;
+  u.failed = true;
+  u.accepted = false;
+  u.message = message;
+  u.objective = objective_;
+  summary_.termination = TerminationType::kFailure;
+  summary_.message = "update " + std::to_string(u.update) + ": " + message;
+  summary_.total_time_s += u.time_s;
+  updates_.push_back(u);
+  return u;
+}
 
 UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
   State& st = *state_;
@@ -144,302 +241,245 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
     return u;
   }
   ++st.updates;
-  const bool rise = options_.method == IncrementalMethod::kRise;
-  const int threads = options_.num_threads;
-  const Robustification how = options_.robustification;
-
   auto fail = [&](const std::string& message) {
-    failed_ = true;
-    st.failure = message;
-    u.failed = true;
-    u.accepted = false;
-    u.message = message;
-    u.objective = objective_;
     u.time_s = total.ElapsedSeconds();
-    summary_.termination = TerminationType::kFailure;
-    summary_.message = "update " + std::to_string(u.update) + ": " + message;
-    summary_.total_time_s += u.time_s;
-    updates_.push_back(u);
-    return u;
+    return Fail(message, u);
   };
 
-  // 1. New variables: appended at the end of R's ordering, with zero-padded
-  // g and h; their linearization point is their initial value.
+  EnsureSystem();
+  AddNewColumns(&u);
+  std::vector<int> relinearize_variables, relinearize_factors;
+  u.relinearized = PlanRelinearization(force_relinearize, &relinearize_variables, &relinearize_factors);
+  const Status linear = u.relinearized ? RelinearizeAll(&u)
+                                       : FoldAndRelinearize(relinearize_variables, relinearize_factors, &u);
+  if (!linear.ok()) return fail(linear.message());
+  if (u.damped) summary_.warnings.push_back("update " + std::to_string(u.update) + ": " + u.message);
+  u.r_nonzeros = st.system->factor().nonzeros();
+
+  Proposal& p = st.proposal;
+  p.finite = true;
+  if (Status s = ComputeStep(&p, &u); !s.ok()) return fail(s.message());
+  EvaluateProposal(&p, &u);
+  if (Status s = Conclude(&p, &u); !s.ok()) return fail(s.message());
+  u.time_s = total.ElapsedSeconds();
+  Record(p, &u);
+  return u;
+}
+
+void IncrementalSolver::EnsureSystem() {
+  State& st = *state_;
+  if (st.system) return;
+  internal::SystemSettings settings;
+  settings.regularization = options_.regularization;
+  settings.damp_on_failure = PolicyOf(options_.method).tolerate_singular;
+  settings.damping_start = options_.damping_start;
+  settings.damping_max = options_.damping_max;
+  settings.ordering = options_.ordering;
+  settings.num_threads = options_.num_threads;
+  st.system = internal::ChooseFactorization(problem_, options_.factorization) == IncrementalFactorization::kSchur
+                  ? internal::MakeSchurSystem(settings)
+                  : internal::MakeRowSparseSystem(settings);
+}
+
+// Phase 1: new variables get columns at the end of the ordering, zero step,
+// and their initial value as linearization point.
+void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
+  State& st = *state_;
   const int n_vars = problem_.num_variables();
   st.newest.clear();
-  int added_cols = 0;
-  st.col_start.resize(n_vars, -1);
-  for (int v = st.known_variables; v < n_vars; ++v) {
-    st.newest.push_back(v);
-    if (problem_.IsConstant(v)) continue;
-    st.col_start[v] = st.R.size() + added_cols;
-    added_cols += problem_.dim(v);
-  }
-  st.R.Grow(added_cols);
-  const int n = st.R.size();
-  st.g.conservativeResize(n);
-  st.g.tail(added_cols).setZero();
-  st.h_accepted.conservativeResize(n);
-  st.h_accepted.tail(added_cols).setZero();
+  for (int v = st.known_variables; v < n_vars; ++v) st.newest.push_back(v);
+  const int old_n = st.system->size();
+  st.system->AddVariables(problem_, st.known_variables, n_vars);
+  const int n = st.system->size();
+  st.new_columns = n - old_n;
+  st.delta.conservativeResize(n);
+  st.delta.tail(st.new_columns).setZero();
+  st.scale.conservativeResize(n);
+  st.scale.tail(st.new_columns).setOnes();
   const std::vector<double>& estimate = problem_.parameters();
   const size_t old_size = st.x_lin.size();
   st.x_lin.resize(estimate.size());
   std::copy(estimate.begin() + static_cast<long>(old_size), estimate.end(), st.x_lin.begin() + static_cast<long>(old_size));
+  st.marked.resize(n_vars, 0);
+  st.last_moved.resize(n_vars, st.updates);
+  st.first_new_variable = st.known_variables;
   st.known_variables = n_vars;
 
   const int m = problem_.num_factors();
   st.factor_objective.resize(m, 0.0);
   st.factor_valid.resize(m, 0);
-  const int first_new_factor = st.known_factors;
+  st.factor_objective_lin.resize(m, 0.0);
+  st.stamp.resize(m, 0);
+  st.first_new_factor = st.known_factors;
   st.known_factors = m;
+  (void)u;
+}
 
-  // Per factor: robustified residual and Jacobian blocks (row-major k x dim).
-  auto linearize = [&](int f, const double* params, std::vector<double>* r, std::vector<std::vector<double>>* J) {
-    const Factor& factor = problem_.factor(f);
-    const int k = factor.residual_dim();
-    const int arity = static_cast<int>(factor.variables().size());
-    r->resize(k);
-    J->resize(arity);
-    std::vector<double*> ptrs(arity, nullptr);
-    for (int j = 0; j < arity; ++j) {
-      const int v = factor.variables()[j];
-      if (problem_.IsConstant(v)) continue;
-      (*J)[j].resize(static_cast<size_t>(k) * problem_.dim(v));
-      ptrs[j] = (*J)[j].data();
-    }
-    return problem_.Linearize(f, r->data(), ptrs.data(), params, how);
-  };
-
-  u.relinearized = force_relinearize || st.moved_by_caller || (st.updates % options_.relinearize_every == 0);
+// Policy: a full relinearization when forced, periodic, after a caller moved
+// variables a row-sparse R cannot relinearize alone, or when fluid
+// relinearization would touch most factors; otherwise (kSchur) the
+// variables whose accumulated step passed their threshold, and their factors.
+bool IncrementalSolver::PlanRelinearization(bool force, std::vector<int>* variables, std::vector<int>* factors) {
+  State& st = *state_;
+  const bool periodic = options_.relinearize_every > 0 && st.updates % options_.relinearize_every == 0;
+  const bool full = force || periodic || st.moved_by_caller || st.stale;
   st.moved_by_caller = false;
-  if (u.relinearized) {
-    // 3. Relinearization: every factor at the current estimate, new ordering,
-    // R from scratch (Cholesky of J^T J: R = L^T, as the original iSAM does).
-    Timer t_lin;
-    st.x_lin = estimate;
-    st.h_accepted.setZero();
-    // Order the free variables (block columns).
-    std::vector<int> free_vars, compact(n_vars, -1);
-    for (int v = 0; v < n_vars; ++v) {
-      if (!problem_.IsConstant(v)) compact[v] = static_cast<int>(free_vars.size()), free_vars.push_back(v);
+  st.stale = false;
+  if (full || !st.system->fluid()) return full;
+  ++st.stamp_value;
+  for (int v = 0; v < st.first_new_variable; ++v) {
+    const int col = st.system->column(v);
+    if (col < 0) continue;
+    bool relinearize = st.marked[v] != 0;
+    const double tau = problem_.role(v) == VariableRole::kPoint ? options_.relinearize_threshold.point
+                                                                : options_.relinearize_threshold.other;
+    // |delta_i| / s_i is the change of all its factors' whitened residuals
+    // together; over sqrt(its factors) it is their RMS change, which decides
+    // how stale a linearization is, so a camera seen 600 times is not
+    // relinearized for 0.04 px per observation. (Measured with IRLS; the
+    // sqrt(C) model is nonlinear at the kernel's scale and needs lower
+    // thresholds: docs/benchmarks.md.)
+    const double per_factor = 1.0 / std::sqrt(std::max<double>(1.0, problem_.factors_of(v).size()));
+    for (int i = 0; i < problem_.dim(v) && !relinearize; ++i) {
+      const double step = std::abs(st.delta[col + i]) / st.scale[col + i] * per_factor;
+      relinearize = tau == 0.0 ? step > 0.0 : step > tau;
     }
-    std::vector<std::vector<int>> pattern(m);
-    for (int f = 0; f < m; ++f) {
-      for (int v : problem_.factor(f).variables()) {
-        if (compact[v] >= 0) pattern[f].push_back(compact[v]);
-      }
-      std::sort(pattern[f].begin(), pattern[f].end());
-      pattern[f].erase(std::unique(pattern[f].begin(), pattern[f].end()), pattern[f].end());
-    }
-    std::vector<int> order(free_vars.size());
-    for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
-    if (options_.ordering != IncrementalOrdering::kNatural) {
-      std::vector<int> group;
-      if (options_.ordering == IncrementalOrdering::kConstrainedColamd) {
-        group.assign(free_vars.size(), 0);
-        for (int v : st.newest) {
-          if (compact[v] >= 0) group[compact[v]] = 1;
-        }
-      }
-      order = internal::OrderColumns(static_cast<int>(free_vars.size()), pattern, group);
-    }
-    int col = 0;
-    for (int k : order) {
-      const int v = free_vars[k];
-      st.col_start[v] = col;
-      col += problem_.dim(v);
-    }
-    RISE_CHECK(col == n);
-
-    // Linearize all factors in parallel, then assemble J^T J (upper) and J^T r.
-    std::vector<std::vector<double>> residuals(m);
-    std::vector<std::vector<std::vector<double>>> jacobians(m);
-    std::vector<char> ok(m, 1);
-    ParallelFor(m, threads, [&](int begin, int end, int) {
-      for (int f = begin; f < end; ++f) {
-        ok[f] = linearize(f, st.x_lin.data(), &residuals[f], &jacobians[f]) ? 1 : 0;
-        // kSqrtCost's residual has |r~|^2 = C: no second evaluation needed.
-        if (how == Robustification::kSqrtCost && ok[f]) {
-          double c = 0.0;
-          for (double x : residuals[f]) c += x * x;
-          st.factor_objective[f] = c;
-        } else {
-          st.factor_objective[f] = problem_.FactorObjective(f, st.x_lin.data());
-        }
-        st.factor_valid[f] = 1;
-      }
-    });
-    for (int f = 0; f < m; ++f) {
-      if (!ok[f]) return fail("factor " + std::to_string(f) + " is undefined or not finite at the linearization point");
-    }
-    Eigen::VectorXd b = Eigen::VectorXd::Zero(n);
-    std::vector<Eigen::Triplet<double>> triplets;
-    for (int f = 0; f < m; ++f) {
-      const Factor& factor = problem_.factor(f);
-      const int k = factor.residual_dim();
-      const std::vector<int>& vars = factor.variables();
-      for (size_t a = 0; a < vars.size(); ++a) {
-        const int va = vars[a];
-        if (st.col_start[va] < 0 || problem_.IsConstant(va)) continue;
-        const int da = problem_.dim(va);
-        const double* Ja = jacobians[f][a].data();
-        for (int i = 0; i < da; ++i) {
-          double s = 0.0;
-          for (int row = 0; row < k; ++row) s += Ja[row * da + i] * residuals[f][row];
-          b[st.col_start[va] + i] -= s;
-        }
-        for (size_t c = 0; c < vars.size(); ++c) {
-          const int vc = vars[c];
-          if (problem_.IsConstant(vc) || st.col_start[vc] < st.col_start[va]) continue;
-          const int dc = problem_.dim(vc);
-          const double* Jc = jacobians[f][c].data();
-          for (int i = 0; i < da; ++i) {
-            for (int j = 0; j < dc; ++j) {
-              const int gi = st.col_start[va] + i, gj = st.col_start[vc] + j;
-              if (gj < gi) continue;
-              double s = 0.0;
-              for (int row = 0; row < k; ++row) s += Ja[row * da + i] * Jc[row * dc + j];
-              triplets.emplace_back(gi, gj, s);
-            }
-          }
-        }
+    if (!relinearize) continue;
+    variables->push_back(v);
+    for (int f : problem_.factors_of(v)) {
+      if (f < st.first_new_factor && st.stamp[f] != st.stamp_value) {
+        st.stamp[f] = st.stamp_value;
+        factors->push_back(f);
       }
     }
-    Eigen::SparseMatrix<double> A(n, n);
-    A.setFromTriplets(triplets.begin(), triplets.end());
-    A.makeCompressed();
-    if (options_.regularization > 0.0) {
-      for (int i = 0; i < n; ++i) A.coeffRef(i, i) *= 1.0 + options_.regularization;
-    }
-    u.linearize_time_s = t_lin.ElapsedSeconds();
-
-    Timer t_factor;
-    Eigen::SparseMatrix<double> L;
-    int failed_column = -1;
-    Status status = internal::FactorLowerCholesky(A, &L, &failed_column);
-    if (!status.ok()) {
-      if (!rise) return fail("relinearization: " + status.message() + ": rank-deficient Jacobian");
-      double max_diag = 0.0;
-      for (int i = 0; i < n; ++i) max_diag = std::max(max_diag, A.coeff(i, i));
-      for (double mu = options_.damping_start; !status.ok() && mu <= options_.damping_max; mu *= 100.0) {
-        Eigen::SparseMatrix<double> D(n, n);
-        D.setIdentity();
-        Eigen::SparseMatrix<double> damped = A + (mu * std::max(max_diag, 1.0)) * D;
-        damped.makeCompressed();
-        status = internal::FactorLowerCholesky(damped, &L, &failed_column);
-        if (status.ok()) {
-          u.damped = true;
-          u.message = "relinearization: J^T J not positive definite; damped with mu = " + Format(mu) + " max diag";
-          summary_.warnings.push_back("update " + std::to_string(u.update) + ": " + u.message);
-        }
-      }
-      if (!status.ok()) return fail("relinearization: " + status.message() + " even with damping");
-    }
-    const Eigen::VectorXd d = n > 0 ? Eigen::VectorXd(L.triangularView<Eigen::Lower>().solve(b)) : Eigen::VectorXd();
-    st.R.AssignFromLowerTriangular(L, d);
-    st.g = -b;  // = -R^T d (eq. 29), exactly so when undamped.
-    st.objective_lin = 0.0;
-    for (int f = 0; f < m; ++f) st.objective_lin += st.factor_objective[f];
-    u.rows_touched = n;
-    u.factor_time_s = t_factor.ElapsedSeconds();
-  } else {
-    // 2. Fold the new factors' rows W into R and d by Givens rotations and
-    // update the gradient, g_bar = (g; 0) + W^T r_new (eq. 27).
-    Timer t_lin;
-    std::vector<double> r;
-    std::vector<std::vector<double>> J;
-    std::vector<SparseRow> rows;
-    std::vector<double> rhs;
-    for (int f = first_new_factor; f < m; ++f) {
-      if (!linearize(f, st.x_lin.data(), &r, &J)) {
-        return fail("factor " + std::to_string(f) + " is undefined or not finite at the linearization point");
-      }
-      st.objective_lin += problem_.FactorObjective(f, st.x_lin.data());
-      const Factor& factor = problem_.factor(f);
-      const int k = factor.residual_dim();
-      // Blocks sorted by their column in R, so each row's indices increase.
-      std::vector<int> blocks;
-      for (size_t j = 0; j < factor.variables().size(); ++j) {
-        if (!problem_.IsConstant(factor.variables()[j])) blocks.push_back(static_cast<int>(j));
-      }
-      std::sort(blocks.begin(), blocks.end(), [&](int a, int b) {
-        return st.col_start[factor.variables()[a]] < st.col_start[factor.variables()[b]];
-      });
-      for (int row = 0; row < k; ++row) {
-        SparseRow w;
-        for (int j : blocks) {
-          const int v = factor.variables()[j];
-          const int dv = problem_.dim(v);
-          for (int i = 0; i < dv; ++i) {
-            w.cols.push_back(st.col_start[v] + i);
-            w.values.push_back(J[j][row * dv + i]);
-            st.g[st.col_start[v] + i] += J[j][row * dv + i] * r[row];
-          }
-        }
-        rows.push_back(std::move(w));
-        rhs.push_back(-r[row]);
-      }
-    }
-    if (options_.regularization > 0.0 && added_cols > 0) {
-      std::vector<double> column_sq(added_cols, 0.0);
-      const int first_new_col = n - added_cols;
-      for (const SparseRow& w : rows) {
-        for (size_t k = 0; k < w.cols.size(); ++k) {
-          if (w.cols[k] >= first_new_col) column_sq[w.cols[k] - first_new_col] += w.values[k] * w.values[k];
-        }
-      }
-      for (int i = 0; i < added_cols; ++i) {
-        if (column_sq[i] > 0.0) {
-          rows.push_back(SparseRow{{first_new_col + i}, {std::sqrt(options_.regularization * column_sq[i])}});
-          rhs.push_back(0.0);
-        }
-      }
-    }
-    u.linearize_time_s = t_lin.ElapsedSeconds();
-    Timer t_factor;
-    for (size_t i = 0; i < rows.size(); ++i) u.rows_touched += st.R.AddRow(rows[i], rhs[i]);
-    u.factor_time_s = t_factor.ElapsedSeconds();
   }
-  u.r_nonzeros = st.R.nonzeros();
+  if (static_cast<double>(factors->size()) > options_.full_relinearization_fraction * problem_.num_factors()) {
+    variables->clear();
+    factors->clear();
+    return true;
+  }
+  std::sort(factors->begin(), factors->end());
+  return false;
+}
 
-  // 4. The step: h_gn from R h = d; alpha = |g|^2 / |R g|^2 (eq. 30); dog-leg.
+// Phase 3 (Algorithm 4, lines 4-7): every factor at the current estimate,
+// R and d from scratch (the row-sparse system also reorders).
+Status IncrementalSolver::RelinearizeAll(UpdateSummary* u) {
+  State& st = *state_;
+  Timer t_lin;
+  const int m = problem_.num_factors();
+  st.x_lin = problem_.parameters();
+  st.delta.setZero();
+  std::fill(st.marked.begin(), st.marked.end(), 0);
+  std::vector<int>& ids = st.ids;
+  ids.resize(m);
+  for (int f = 0; f < m; ++f) ids[f] = f;
+  internal::LinearizedFactors& all = st.rows;
+  Status status = internal::LinearizeFactors(problem_, ids, st.x_lin.data(), options_.robustification, true,
+                                             options_.num_threads, &all);
+  if (!status.ok()) return status;
+  for (int f = 0; f < m; ++f) {
+    st.factor_objective[f] = all.objective[f];
+    st.factor_objective_lin[f] = all.objective[f];
+    st.factor_valid[f] = 1;
+  }
+  u->linearize_time_s = t_lin.ElapsedSeconds();
+  status = st.system->Rebuild(problem_, all, st.newest, u);
+  if (!status.ok()) return status;
+  st.objective_lin = 0.0;
+  for (int f = 0; f < m; ++f) st.objective_lin += st.factor_objective[f];
+  for (int v = 0; v < problem_.num_variables(); ++v) u->variables_relinearized += problem_.IsConstant(v) ? 0 : 1;
+  u->factors_linearized = m;
+  return Status::Ok();
+}
+
+// Phase 2 (Algorithm 4, lines 9-12) with fluid relinearization: the new
+// factors, and the factors of variables whose linearization point moves to
+// the estimate, are linearized and folded into R and d.
+Status IncrementalSolver::FoldAndRelinearize(const std::vector<int>& variables, const std::vector<int>& factors,
+                                             UpdateSummary* u) {
+  State& st = *state_;
+  Timer t_lin;
+  const int m = problem_.num_factors();
+  for (int v : variables) {
+    const int off = problem_.parameter_offset(v);
+    std::copy_n(problem_.values(v), problem_.dim(v), st.x_lin.data() + off);
+    st.delta.segment(st.system->column(v), problem_.dim(v)).setZero();
+    st.marked[v] = 0;
+  }
+  std::vector<int>& ids = st.ids;
+  ids = factors;
+  for (int f = st.first_new_factor; f < m; ++f) ids.push_back(f);
+  internal::LinearizedFactors& rows = st.rows;
+  // The row-sparse system keeps iSAM 1's bookkeeping: a new factor's S at x_lin by a second evaluation.
+  Status status = internal::LinearizeFactors(problem_, ids, st.x_lin.data(), options_.robustification,
+                                             st.system->fluid(), options_.num_threads, &rows);
+  if (!status.ok()) return status;
+  for (int i = 0; i < rows.size(); ++i) {
+    const int f = rows.ids[i];
+    st.objective_lin += f >= st.first_new_factor ? rows.objective[i] : rows.objective[i] - st.factor_objective_lin[f];
+    st.factor_objective_lin[f] = rows.objective[i];
+  }
+  u->linearize_time_s = t_lin.ElapsedSeconds();
+  status = st.system->Fold(problem_, rows, st.first_new_factor, st.new_columns, u);
+  if (!status.ok()) return status;
+  u->variables_relinearized = static_cast<int>(variables.size());
+  u->factors_linearized = rows.size();
+  return Status::Ok();
+}
+
+// Phase 4 (Algorithm 4, lines 13-16): h_gn from R h = d; alpha = |g|^2 /
+// |R g|^2 (eq. 30); the dog-leg step (RISE) or h_gn (iSAM); the exact model
+// reduction L(0) - L(h) = |d|^2 - |d - R h|^2.
+Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
+  State& st = *state_;
+  const MethodPolicy policy = PolicyOf(options_.method);
   Timer t_solve;
+  const SquareRootInformation& R = st.system->factor();
+  const Eigen::VectorXd& g = st.system->gradient();
+  const int n = R.size();
   // The trust-region metric: h = s .* h~ (s = 1 without Jacobian scaling).
   Eigen::VectorXd scale = Eigen::VectorXd::Ones(n);
   if (options_.jacobian_scaling) {
-    const std::vector<double>& column_sq = st.R.column_squared_norms();
+    const std::vector<double>& column_sq = R.column_squared_norms();
     for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
   }
   // Steepest descent in the scaled variables: h~_sd = -alpha s.*g, i.e.
   // h_sd = -alpha q with q = s.*s.*g, alpha = |s.*g|^2 / |R q|^2 (eq. 30).
-  const Eigen::VectorXd q = scale.cwiseProduct(scale).cwiseProduct(st.g);
-  // The two passes over R are independent: with two threads R q (RISE only)
-  // runs beside the back-substitution.
+  const Eigen::VectorXd q = scale.cwiseProduct(scale).cwiseProduct(g);
   Eigen::VectorXd h_gn, Rq;
-  ParallelFor(rise ? 2 : 1, threads, [&](int begin, int end, int) {
-    for (int task = begin; task < end; ++task) {
-      if (task == 0) h_gn = st.R.Solve();
-      else Rq = st.R.Multiply(q);
-    }
-  });
-  const double ratio = st.R.DiagonalRatio();
+  if (st.system->kind() == IncrementalFactorization::kRowSparse) {
+    // The two passes over R are independent: with two threads R q (RISE
+    // only) runs beside the back-substitution.
+    ParallelFor(policy.dog_leg ? 2 : 1, options_.num_threads, [&](int begin, int end, int) {
+      for (int task = begin; task < end; ++task) {
+        if (task == 0) h_gn = R.Solve();
+        else Rq = R.Multiply(q);
+      }
+    });
+  } else {
+    // The Schur factor's passes are parallel over points themselves.
+    h_gn = R.Solve();
+    if (policy.dog_leg) Rq = R.Multiply(q);
+  }
+  const double ratio = R.DiagonalRatio();
   const bool singular = !(ratio > options_.singular_tolerance) || !AllFinite(h_gn);
   Eigen::VectorXd h;
   // h = a h_sd + b h_gn, so R h = -a alpha R q + b d needs no third pass.
   double a = 0.0, b = 1.0, alpha = 0.0;
-  if (!rise) {
+  if (!policy.dog_leg) {
     if (singular) {
-      const int zero = st.R.FirstZeroDiagonal();
-      return fail("early termination: R is singular (min |R_ii| / |R e_i| = " + Format(ratio) +
-                  (zero >= 0 ? ", zero diagonal at column " + std::to_string(zero) : std::string()) +
-                  "): rank-deficient Jacobian");
+      const int zero = R.FirstZeroDiagonal();
+      return Status::Numerical("early termination: R is singular (min |R_ii| / |R e_i| = " + Format(ratio) +
+                               (zero >= 0 ? ", zero diagonal at column " + std::to_string(zero) : std::string()) +
+                               "): rank-deficient Jacobian");
     }
     h = h_gn;
-    u.step_kind = StepKind::kGaussNewton;
-    u.step_norm = h.norm();
+    u->step_kind = StepKind::kGaussNewton;
+    u->step_norm = h.norm();
   } else {
-    alpha = SteepestDescentScale(scale.cwiseProduct(st.g).squaredNorm(), Rq.squaredNorm());
-    const Eigen::VectorXd h_sd_scaled = -alpha * scale.cwiseProduct(st.g);
+    alpha = SteepestDescentScale(scale.cwiseProduct(g).squaredNorm(), Rq.squaredNorm());
+    const Eigen::VectorXd h_sd_scaled = -alpha * scale.cwiseProduct(g);
     const double sd_norm = h_sd_scaled.norm();
     Eigen::VectorXd h_scaled;
     if (singular) {
@@ -447,12 +487,12 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
       a = sd_norm > st.radius ? st.radius / sd_norm : 1.0;
       b = 0.0;
       h_scaled = a * h_sd_scaled;
-      u.step_kind = StepKind::kSteepestDescent;
-      u.message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
-      summary_.warnings.push_back("update " + std::to_string(u.update) + ": " + u.message);
+      u->step_kind = StepKind::kSteepestDescent;
+      u->message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
+      summary_.warnings.push_back("update " + std::to_string(u->update) + ": " + u->message);
     } else {
       DogLegStep step = ComputeDogLegStep(h_gn.cwiseQuotient(scale), h_sd_scaled, st.radius);
-      u.step_kind = step.kind;
+      u->step_kind = step.kind;
       if (step.kind == StepKind::kSteepestDescent) {
         a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
         b = 0.0;
@@ -462,73 +502,144 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
       }
       h_scaled = std::move(step.h);
     }
-    u.step_norm = h_scaled.norm();
+    u->step_norm = h_scaled.norm();
     h = scale.cwiseProduct(h_scaled);
   }
   // Exact model reduction L(0) - L(h) = |d|^2 - |d - R h|^2 = 2 d.Rh - |Rh|^2.
-  Eigen::VectorXd Rh = b * st.R.d();
+  Eigen::VectorXd Rh = b * R.d();
   if (a != 0.0) Rh -= (a * alpha) * Rq;
-  const double predicted = 2.0 * st.R.d().dot(Rh) - Rh.squaredNorm();
-  std::vector<double> proposed = st.x_lin;
-  for (int v = 0; v < n_vars; ++v) {
-    if (st.col_start[v] < 0 || problem_.IsConstant(v)) continue;
-    const int off = problem_.parameter_offset(v);
-    Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, h.data() + st.col_start[v],
-                  proposed.data() + off);
-  }
-  u.solve_time_s = t_solve.ElapsedSeconds();
+  p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
+  st.last_step = h;
+  st.last_scale = scale;
+  st.last_step_radius = st.radius;
+  p->h = std::move(h);
+  p->scale = std::move(scale);
+  u->solve_time_s = t_solve.ElapsedSeconds();
+  return Status::Ok();
+}
 
-  // 5. The true objective at the proposal: only factors whose variables moved
-  // (or that are new) are evaluated again.
+// Phase 5 (Algorithm 4, lines 17-18): the proposal and its gain ratio. Only
+// factors whose variables moved (or that are new) are evaluated again; with
+// a wildfire threshold (kSchur) a variable whose step barely changed keeps
+// its estimate, and the model reduction is that of the step taken.
+void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
+  State& st = *state_;
   Timer t_eval;
-  std::vector<char> moved(n_vars, 0);
-  bool finite = true;
-  for (int v = 0; v < n_vars; ++v) {
-    const int off = problem_.parameter_offset(v);
-    for (int i = 0; i < problem_.dim(v); ++i) {
-      if (!std::isfinite(proposed[off + i])) finite = false;
-      if (proposed[off + i] != estimate[off + i]) moved[v] = 1;
+  const int n_vars = problem_.num_variables();
+  const int m = problem_.num_factors();
+  const std::vector<double>& estimate = problem_.parameters();
+  const VariableThresholds& tau = options_.wildfire_threshold;
+  const bool wildfire = st.system->fluid() && (tau.point > 0.0 || tau.other > 0.0);
+  p->moved.assign(n_vars, 0);
+  if (!wildfire) {
+    p->proposed = st.x_lin;
+    p->h_taken = p->h;
+    for (int v = 0; v < n_vars; ++v) {
+      const int col = st.system->column(v);
+      if (col < 0 || problem_.IsConstant(v)) continue;
+      const int off = problem_.parameter_offset(v);
+      Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, p->h.data() + col,
+                    p->proposed.data() + off);
+    }
+    for (int v = 0; v < n_vars; ++v) {
+      const int off = problem_.parameter_offset(v);
+      for (int i = 0; i < problem_.dim(v); ++i) {
+        if (!std::isfinite(p->proposed[off + i])) p->finite = false;
+        if (p->proposed[off + i] != estimate[off + i]) p->moved[v] = 1;
+      }
+    }
+  } else {
+    p->proposed = estimate;
+    p->h_taken = st.delta;
+    bool held_back = false;
+    for (int v = 0; v < n_vars; ++v) {
+      const int col = st.system->column(v);
+      if (col < 0) continue;
+      const double t = problem_.role(v) == VariableRole::kPoint ? tau.point : tau.other;
+      double change = 0.0;
+      for (int i = 0; i < problem_.dim(v); ++i) {
+        change = std::max(change, std::abs(p->h[col + i] - st.delta[col + i]) / p->scale[col + i]);
+      }
+      if (!(change > t) && !(t == 0.0 && change > 0.0) && std::isfinite(change)) {
+        held_back = held_back || change > 0.0;
+        continue;
+      }
+      const int off = problem_.parameter_offset(v);
+      Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, p->h.data() + col,
+                    p->proposed.data() + off);
+      p->h_taken.segment(col, problem_.dim(v)) = p->h.segment(col, problem_.dim(v));
+      p->moved[v] = 1;
+      for (int i = 0; i < problem_.dim(v); ++i) {
+        if (!std::isfinite(p->proposed[off + i])) p->finite = false;
+      }
+    }
+    if (held_back) {
+      // L(0) - L(h) = 2 d.Rh - |Rh|^2 for the step actually taken.
+      const SquareRootInformation& R = st.system->factor();
+      const Eigen::VectorXd Rh = R.Multiply(p->h_taken);
+      p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
     }
   }
-  std::vector<double> trial(m);
-  const int chunks = NumChunks(m, threads);
+  for (int v = 0; v < n_vars; ++v) u->variables_moved += p->moved[v];
+  p->trial.resize(m);
+  const int chunks = NumChunks(m, options_.num_threads);
   std::vector<double> partial(chunks, 0.0);
-  ParallelFor(m, threads, [&](int begin, int end, int thread) {
+  std::vector<int> evaluated(chunks, 0);
+  ParallelFor(m, options_.num_threads, [&](int begin, int end, int thread) {
     double sum = 0.0;
+    int count = 0;
     for (int f = begin; f < end; ++f) {
       bool reuse = st.factor_valid[f] != 0;
-      for (int v : problem_.factor(f).variables()) reuse = reuse && !moved[v];
-      trial[f] = reuse ? st.factor_objective[f] : problem_.FactorObjective(f, proposed.data());
-      sum += trial[f];
+      for (int v : problem_.factor(f).variables()) reuse = reuse && !p->moved[v];
+      if (reuse) {
+        p->trial[f] = st.factor_objective[f];
+      } else {
+        p->trial[f] = problem_.FactorObjective(f, p->proposed.data());
+        ++count;
+      }
+      sum += p->trial[f];
     }
     partial[thread] = sum;
+    evaluated[thread] = count;
   });
-  double objective_proposed = 0.0;
-  for (double p : partial) objective_proposed += p;
-  const double actual = st.objective_lin - objective_proposed;
-  u.rho = GainRatio(actual, predicted);
-  u.evaluate_time_s = t_eval.ElapsedSeconds();
+  p->objective = 0.0;
+  for (double s : partial) p->objective += s;
+  for (int c : evaluated) u->factors_evaluated += c;
+  p->actual = st.objective_lin - p->objective;
+  u->rho = GainRatio(p->actual, p->predicted);
+  u->evaluate_time_s = t_eval.ElapsedSeconds();
+}
 
-  if (!rise) {
-    if (!finite || !std::isfinite(objective_proposed)) {
-      return fail("early termination: the Gauss-Newton step made the estimate non-finite");
+// Phase 6 (Algorithm 4, lines 19-24): accept or keep the last estimate, and
+// the trust radius (Algorithm 2).
+Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
+  State& st = *state_;
+  const MethodPolicy policy = PolicyOf(options_.method);
+  if (!policy.reject) {
+    if (!p->finite || !std::isfinite(p->objective)) {
+      return Status::Numerical("early termination: the Gauss-Newton step made the estimate non-finite");
     }
-    u.accepted = true;
+    u->accepted = true;
   } else {
-    u.accepted = finite && u.rho > 0.0;  // Algorithm 4, line 20.
-    st.radius = std::min(UpdateTrustRadius(u.rho, u.step_norm, st.radius), options_.max_radius);
-    u.radius = st.radius;
+    u->accepted = p->finite && u->rho > 0.0;  // Algorithm 4, line 20.
+    st.radius = std::min(UpdateTrustRadius(u->rho, u->step_norm, st.radius), options_.max_radius);
+    u->radius = st.radius;
   }
-  if (u.accepted) {
-    problem_.set_parameters(proposed);
-    st.h_accepted = h;
-    st.factor_objective.swap(trial);
+  const int m = problem_.num_factors();
+  if (u->accepted) {
+    problem_.set_parameters(p->proposed);
+    st.delta = p->h_taken;
+    st.factor_objective.swap(p->trial);
     std::fill(st.factor_valid.begin(), st.factor_valid.end(), 1);
-    objective_ = objective_proposed;
+    objective_ = p->objective;
+    for (int v = 0; v < problem_.num_variables(); ++v) {
+      if (p->moved[v]) st.last_moved[v] = st.updates;
+    }
   } else {
     // Keep the last accepted estimate (new variables at their initial
     // values); only the new factors have no cached objective there yet.
     Timer t_reval;
+    const std::vector<double>& estimate = problem_.parameters();
     double sum = 0.0;
     for (int f = 0; f < m; ++f) {
       if (!st.factor_valid[f]) {
@@ -538,37 +649,157 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
       sum += st.factor_objective[f];
     }
     objective_ = sum;
-    u.evaluate_time_s += t_reval.ElapsedSeconds();
+    u->evaluate_time_s += t_reval.ElapsedSeconds();
   }
-  if (!std::isfinite(objective_)) return fail("the objective is not finite at the estimate");
-  u.objective = objective_;
-  u.time_s = total.ElapsedSeconds();
+  if (!std::isfinite(objective_)) return Status::Numerical("the objective is not finite at the estimate");
+  u->objective = objective_;
+  return Status::Ok();
+}
 
+void IncrementalSolver::Record(const Proposal& p, UpdateSummary* u) {
+  State& st = *state_;
+  const Eigen::VectorXd& g = st.system->gradient();
   IterationRecord rec;
-  rec.iteration = u.update;
+  rec.iteration = u->update;
   rec.cost = 0.5 * objective_;
-  rec.cost_change = u.accepted ? 0.5 * actual : 0.0;
-  rec.gradient_max_norm = n > 0 ? st.g.cwiseAbs().maxCoeff() : 0.0;
-  rec.step_norm = u.step_norm;
-  rec.radius = u.radius;
-  rec.rho = u.rho;
-  rec.accepted = u.accepted;
-  rec.step_kind = u.step_kind;
-  rec.iteration_time_s = u.time_s;
-  summary_.total_time_s += u.time_s;
+  rec.cost_change = u->accepted ? 0.5 * p.actual : 0.0;
+  rec.gradient_max_norm = g.size() > 0 ? g.cwiseAbs().maxCoeff() : 0.0;
+  rec.step_norm = u->step_norm;
+  rec.radius = u->radius;
+  rec.rho = u->rho;
+  rec.accepted = u->accepted;
+  rec.step_kind = u->step_kind;
+  rec.iteration_time_s = u->time_s;
+  summary_.total_time_s += u->time_s;
   rec.cumulative_time_s = summary_.total_time_s;
   if (summary_.iterations == 0) summary_.initial_cost = 0.5 * st.objective_lin;
-  summary_.iterations = u.update;
-  summary_.accepted_steps += u.accepted ? 1 : 0;
+  summary_.iterations = u->update;
+  summary_.accepted_steps += u->accepted ? 1 : 0;
   summary_.linear_solves += 1;
   summary_.final_cost = 0.5 * objective_;
-  summary_.linearize_time_s += u.linearize_time_s;
-  summary_.linear_solve_time_s += u.factor_time_s + u.solve_time_s;
-  summary_.evaluate_time_s += u.evaluate_time_s;
-  summary_.message = std::to_string(u.update) + " updates, last step " + (u.accepted ? "accepted" : "rejected");
+  summary_.linearize_time_s += u->linearize_time_s;
+  summary_.linear_solve_time_s += u->factor_time_s + u->solve_time_s;
+  summary_.evaluate_time_s += u->evaluate_time_s;
+  summary_.message = std::to_string(u->update) + " updates, last step " + (u->accepted ? "accepted" : "rejected");
   summary_.records.push_back(rec);
-  updates_.push_back(u);
-  return u;
+  updates_.push_back(*u);
+}
+
+Summary IncrementalSolver::RefineInBatch(const DogLegOptions& options,
+                                         const std::function<void(const UpdateSummary&)>& progress) {
+  State& st = *state_;
+  if (!failed_ && (problem_.num_variables() > st.known_variables || problem_.num_factors() > st.known_factors)) {
+    // Staged data joins the batch directly; the linear model is rebuilt at
+    // the next update anyway.
+    EnsureSystem();
+    UpdateSummary absorbed;
+    AddNewColumns(&absorbed);
+  }
+  if (failed_) {
+    Summary s;
+    s.method = "dogleg";
+    s.message = "the incremental solver had failed: " + st.failure;
+    return s;
+  }
+  int free = 0;
+  for (int v = 0; v < problem_.num_variables(); ++v) free += problem_.IsConstant(v) ? 0 : 1;
+  DogLegOptions o = options;
+  o.settings.callback = [&](const IterationRecord& r) {
+    UpdateSummary u;
+    u.update = ++st.updates;
+    u.relinearized = true;
+    u.accepted = r.accepted;
+    u.rho = r.rho;
+    u.radius = r.radius;
+    u.step_norm = r.step_norm;
+    u.step_kind = r.step_kind;
+    u.objective = 2.0 * r.cost;
+    u.time_s = r.iteration_time_s;
+    u.variables_relinearized = free;
+    u.factors_linearized = problem_.num_factors();
+    IterationRecord rec = r;
+    rec.iteration = u.update;
+    summary_.total_time_s += r.iteration_time_s;
+    rec.cumulative_time_s = summary_.total_time_s;
+    summary_.iterations = u.update;
+    summary_.accepted_steps += r.accepted ? 1 : 0;
+    summary_.linear_solves += 1;
+    summary_.final_cost = r.cost;
+    summary_.records.push_back(rec);
+    updates_.push_back(u);
+    if (progress) progress(u);
+    return options.settings.callback ? options.settings.callback(r) : true;
+  };
+  Summary batch = SolveDogLeg(o, &problem_);
+  // Everything may have moved: S per factor at the estimate, and a full
+  // relinearization before the next step.
+  const int m = problem_.num_factors();
+  ParallelFor(m, options_.num_threads, [&](int begin, int end, int) {
+    for (int f = begin; f < end; ++f) st.factor_objective[f] = problem_.FactorObjective(f);
+  });
+  objective_ = 0.0;
+  for (int f = 0; f < m; ++f) objective_ += st.factor_objective[f];
+  std::fill(st.factor_valid.begin(), st.factor_valid.end(), 1);
+  for (int v = 0; v < problem_.num_variables(); ++v) st.last_moved[v] = st.updates;
+  st.stale = true;
+  summary_.final_cost = 0.5 * objective_;
+  summary_.linearize_time_s += batch.linearize_time_s;
+  summary_.linear_solve_time_s += batch.linear_solve_time_s;
+  summary_.evaluate_time_s += batch.evaluate_time_s;
+  for (const std::string& w : batch.warnings) summary_.warnings.push_back("final batch dog-leg: " + w);
+  summary_.message = std::to_string(st.updates) + " updates; final batch dog-leg: " + batch.message;
+  return batch;
+}
+
+namespace internal {
+
+const SquareRootInformation& IncrementalInspector::factor() const { return solver_.state_->system->factor(); }
+const Eigen::VectorXd& IncrementalInspector::gradient() const { return solver_.state_->system->gradient(); }
+const std::vector<double>& IncrementalInspector::linearization_point() const { return solver_.state_->x_lin; }
+int IncrementalInspector::column(int variable) const { return solver_.state_->system->column(variable); }
+Eigen::VectorXd IncrementalInspector::Damping() const { return solver_.state_->system->Damping(); }
+const Eigen::VectorXd& IncrementalInspector::last_step() const { return solver_.state_->last_step; }
+const Eigen::VectorXd& IncrementalInspector::last_scale() const { return solver_.state_->last_scale; }
+double IncrementalInspector::last_radius() const { return solver_.state_->last_step_radius; }
+const Eigen::VectorXd& IncrementalInspector::delta() const { return solver_.state_->delta; }
+
+}  // namespace internal
+
+RefinementRounds RefineInRounds(IncrementalSolver* solver, const DogLegOptions& options, int round_iterations,
+                                const std::function<int()>& prepare,
+                                const std::function<void(const UpdateSummary&)>& progress) {
+  RISE_CHECK(round_iterations > 0) << round_iterations;
+  RefinementRounds out;
+  DogLegOptions o = options;
+  const int total = options.settings.stop.max_iterations;
+  bool prepare_left = static_cast<bool>(prepare);
+  while (out.iterations < total && !solver->failed()) {
+    o.settings.stop.max_iterations = std::min(round_iterations, total - out.iterations);
+    out.last = solver->RefineInBatch(o, progress);
+    ++out.rounds;
+    out.iterations += std::max(0, out.last.iterations);
+    if (out.last.termination == TerminationType::kFailure) break;
+    if (!out.last.records.empty()) {
+      // The next round goes on from where this one's trust region ended.
+      const IterationRecord& r = out.last.records.back();
+      o.initial_radius = std::max(std::min(UpdateTrustRadius(r.rho, r.step_norm, r.radius), options.max_radius),
+                                  options.min_radius);
+    }
+    const bool round_converged = out.last.termination == TerminationType::kConverged;
+    if (!prepare_left) {
+      out.converged = round_converged;
+      break;
+    }
+    const int moved = prepare();
+    if (round_converged && moved == 0) {
+      out.converged = true;
+      break;
+    }
+    if (out.last.iterations <= 0) break;  // nothing left to do (e.g. converged at the start).
+    // Nothing left to rescue: the rest runs as one round, without restarts.
+    if (moved == 0) prepare_left = false, round_iterations = total;
+  }
+  return out;
 }
 
 bool RelinearizeUntilConverged(IncrementalSolver* solver, int max_steps, double tolerance,

@@ -9,3 +9,4 @@ rise_add_test(NAME solve/bal_regression_test SRCS bal_regression_test.cc
 # runs "heavy" tests in the Release pass only.
 set_tests_properties(solve/bal_regression_test PROPERTIES LABELS "heavy")
 rise_add_test(NAME solve/incremental_test SRCS incremental_test.cc DEPS rise::rise)
+rise_add_test(NAME solve/incremental_invariants_test SRCS incremental_invariants_test.cc DEPS rise::rise)

@@ -303,7 +303,7 @@ TEST(IncrementalTest, RegularizationMakesAnUnderdeterminedDirectionSolvable) {
 TEST(IncrementalTest, OptionsAreValidated) {
   IncrementalOptions o;
   EXPECT_TRUE(o.Validate().ok());
-  o.relinearize_every = 0;
+  o.relinearize_every = -1;
   EXPECT_NE(o.Validate().message().find("relinearize_every"), std::string::npos);
   o = IncrementalOptions();
   o.initial_radius = -1.0;

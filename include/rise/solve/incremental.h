@@ -10,9 +10,14 @@
 
 #include "rise/core/status.h"
 #include "rise/model/problem.h"
+#include "rise/solve/batch_solvers.h"
 #include "rise/solve/summary.h"
 
 namespace rise {
+
+namespace internal {
+class IncrementalInspector;
+}
 
 // RISE (paper Algorithm 4) or the iSAM baseline: one loop, one data structure;
 // iSAM always takes h = h_gn.
@@ -27,14 +32,52 @@ enum class IncrementalOrdering {
   kNatural,            // variable id order (tests, tiny problems).
 };
 
+// Which square-root factor holds the linear model (rise/linear/).
+enum class IncrementalFactorization {
+  kAuto,       // kSchur when the first update has points to eliminate and no factor touches two; else kRowSparse.
+  kRowSparse,  // SquareRootFactor: Givens rows, full relinearizations only (pose graphs, the paper's iSAM).
+  kSchur,      // SchurSquareRootFactor: points eliminated first, dense root, fluid relinearization (BA).
+};
+const char* IncrementalFactorizationName(IncrementalFactorization factorization);
+
+// A threshold per kind of variable, in the trust-region metric: the largest
+// |step_i| / s_i over a variable's components (s: the Jacobian scaling, so
+// about the change of the whitened residuals it causes).
+struct VariableThresholds {
+  double point = 0.0;  // VariableRole::kPoint.
+  double other = 0.0;  // cameras, poses, intrinsics, the rest.
+};
+
 struct IncrementalOptions {
   IncrementalMethod method = IncrementalMethod::kRise;
   double initial_radius = 1.0;  // Delta_0 (the paper's value).
   double max_radius = 1e16;
-  // Relinearize (and reorder, and factor from scratch) on every N-th update;
-  // 1 relinearizes every time. The paper used 100.
+  // Relinearize everything (and reorder, and factor from scratch) on every
+  // N-th update; 1 relinearizes every time, 0 only when forced or when fluid
+  // relinearization would touch full_relinearization_fraction of the factors.
+  // The paper used 100.
   int relinearize_every = 100;
-  IncrementalOrdering ordering = IncrementalOrdering::kConstrainedColamd;
+  IncrementalOrdering ordering = IncrementalOrdering::kConstrainedColamd;  // kRowSparse only.
+  IncrementalFactorization factorization = IncrementalFactorization::kAuto;
+  // Fluid relinearization (kSchur; iSAM2's relinearizeThreshold): before each
+  // update, a variable whose accumulated step from its linearization point
+  // changes its factors' whitened residuals by more than this, RMS per factor
+  // (the metric above over sqrt(its number of factors)), moves its
+  // linearization point to the estimate, and only its factors are
+  // linearized again. Infinity turns it off; 0 relinearizes every variable
+  // that moved. Measured with kIrls on the BAL ladder (docs/benchmarks.md);
+  // the kSqrtCost model is nonlinear at the kernel's scale and needs far
+  // less staleness.
+  VariableThresholds relinearize_threshold{0.5, 0.5};
+  // Wildfire (kSchur): a proposal moves a variable only where its step
+  // differs from the accepted one by more than this; the rest keep their
+  // estimate, so only the factors of what moved are evaluated again. The
+  // gain ratio uses the exact model reduction of the step taken. 0 moves
+  // every variable whose step changed (kRowSparse always does).
+  VariableThresholds wildfire_threshold{0.1, 0.1};
+  // Fluid relinearization that would touch more than this fraction of the
+  // factors relinearizes everything instead.
+  double full_relinearization_fraction = 0.5;
   // How kernels enter the linear model. kSqrtCost: the residual is sqrt(C)
   // with its exact Jacobian (|d|^2 is the objective itself, as in iSAM).
   Robustification robustification = Robustification::kSqrtCost;
@@ -76,9 +119,18 @@ struct UpdateSummary {
   double objective = 0.0;    // S at the estimate after this update (sum of C, no 1/2).
   bool failed = false;       // iSAM: singular R (early termination); either: non-finite state.
   std::string message;
+  // What the update touched (the cost of what changed).
+  int variables_relinearized = 0;  // linearization points moved (every free variable on a full relinearization).
+  int factors_linearized = 0;      // new factors plus relinearized ones.
+  int points_eliminated = 0;       // kSchur: point blocks eliminated again.
+  int root_refactored = 0;         // kSchur: trailing root columns refactored.
+  int variables_moved = 0;         // variables the proposal moved.
+  int factors_evaluated = 0;       // factors evaluated at the proposal.
   double time_s = 0.0;             // the whole update.
-  double linearize_time_s = 0.0;   // new factors' rows, or every factor on a relinearization.
-  double factor_time_s = 0.0;      // Givens, or ordering + Cholesky on a relinearization.
+  double linearize_time_s = 0.0;   // new and relinearized factors' rows (and J^T J on a row-sparse relinearization).
+  double factor_time_s = 0.0;      // Givens, ordering + Cholesky, or point elimination + root Cholesky.
+  double eliminate_time_s = 0.0;   // kSchur, part of factor_time_s: point blocks and their update of the root.
+  double root_time_s = 0.0;        // kSchur, part of factor_time_s: Cholesky of the reduced camera system.
   double solve_time_s = 0.0;       // back-substitution, R g, the dog-leg step.
   double evaluate_time_s = 0.0;    // the true objective at the proposed estimate.
 };
@@ -120,6 +172,8 @@ class IncrementalSolver {
   Problem* mutable_problem() { return &problem_; }
   const std::vector<double>& estimate() const { return problem_.parameters(); }
   double objective() const { return objective_; }  // S at the estimate.
+  // S of one incorporated factor at the estimate (cached: no evaluation).
+  double factor_objective(int factor) const;
   bool failed() const { return failed_; }
   // The whole run: method, termination (kNoConvergence: usable after every
   // update; kFailure after an early termination), totals; one IterationRecord
@@ -128,16 +182,47 @@ class IncrementalSolver {
   const std::vector<UpdateSummary>& updates() const { return updates_; }
   const IncrementalOptions& options() const { return options_; }
   // Moves an estimated variable (e.g. a re-triangulated point) to `values`;
-  // the objective follows at once, and the next step relinearizes so that R,
-  // d and g describe the moved estimate.
+  // the objective follows at once. The next update relinearizes its factors
+  // at the moved estimate (kSchur), or everything (kRowSparse).
   void SetValues(int variable, const double* values);
   // Takes effect from the next relinearization (and for new columns at once),
   // e.g. weaker regularization for final relinearizations than online.
   void set_regularization(double regularization);
 
+  // Batch dog-leg iterations over every factor from the current estimate
+  // (Schur complement, the batch stopping rules of `options`), e.g. after the
+  // last data: online BA's final relinearizations. Anything staged enters
+  // the batch too. Each iteration counts as one
+  // more update (relinearized) in updates() and summary() and is passed to
+  // `progress`; the next Update relinearizes everything. Returns the batch
+  // solve's Summary (on kFailure the estimate is as before it).
+  Summary RefineInBatch(const DogLegOptions& options,
+                        const std::function<void(const UpdateSummary&)>& progress = nullptr);
+
+  // The update whose accepted step last moved the variable's estimate (its
+  // arrival update for a new one; for SetValues, the number of updates done
+  // then), so callers can visit only what moved since a given update.
+  int last_moved(int variable) const;
+  // The factorization in use (kAuto until the first update).
+  IncrementalFactorization factorization() const;
+
  private:
+  friend class internal::IncrementalInspector;
   struct State;
+  struct Proposal;
   UpdateSummary Step(bool force_relinearize);
+  void EnsureSystem();  // the factorization is chosen at the first update.
+  // The phases of one update, in order; the RISE/iSAM policy lives in
+  // ComputeStep (dog-leg or GN) and Conclude (accept or reject).
+  void AddNewColumns(UpdateSummary* u);
+  bool PlanRelinearization(bool force, std::vector<int>* variables, std::vector<int>* factors);
+  Status RelinearizeAll(UpdateSummary* u);
+  Status FoldAndRelinearize(const std::vector<int>& variables, const std::vector<int>& factors, UpdateSummary* u);
+  Status ComputeStep(Proposal* p, UpdateSummary* u);
+  void EvaluateProposal(Proposal* p, UpdateSummary* u);
+  Status Conclude(Proposal* p, UpdateSummary* u);
+  void Record(const Proposal& p, UpdateSummary* u);
+  UpdateSummary Fail(const std::string& message, UpdateSummary u);
   IncrementalOptions options_;
   Problem problem_;
   std::unique_ptr<State> state_;
@@ -146,6 +231,25 @@ class IncrementalSolver {
   Summary summary_;
   std::vector<UpdateSummary> updates_;
 };
+
+// Final refinement in rounds of batch dog-leg iterations (RefineInBatch):
+// after each round `prepare` runs (e.g. re-triangulation of points that a
+// step flung where the robust cost is flat, which no step brings back) and
+// returns how many variables it moved (the caller runs it before the
+// first). A round takes up to round_iterations
+// of options.settings.stop.max_iterations in all, from the trust radius the
+// last one ended with; once prepare moves nothing, the rest runs as one
+// round. Converged: a round met the batch stopping rules and prepare then
+// moved nothing (or had stopped moving anything before it).
+struct RefinementRounds {
+  bool converged = false;
+  int rounds = 0;
+  int iterations = 0;
+  Summary last;  // the last round's batch summary.
+};
+RefinementRounds RefineInRounds(IncrementalSolver* solver, const DogLegOptions& options, int round_iterations,
+                                const std::function<int()>& prepare,
+                                const std::function<void(const UpdateSummary&)>& progress = nullptr);
 
 // Final relinearizations after the last data: `step` relinearizes once (e.g.
 // after re-triangulating) and returns its summary; it runs up to `max_steps`

@@ -1,0 +1,409 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "incremental_system.h"
+
+#include <algorithm>
+#include <sstream>
+
+#include <Eigen/SparseCore>
+
+#include "../linear/incremental_support.h"
+#include "rise/core/check.h"
+#include "rise/core/parallel.h"
+#include "rise/core/timer.h"
+
+namespace rise::internal {
+namespace {
+
+std::string Format(double v) {
+  std::ostringstream os;
+  os.precision(6);
+  os << v;
+  return os.str();
+}
+
+// SquareRootFactor with Givens rows between full relinearizations, which
+// reorder (CCOLAMD) and factor J^T J from scratch (CHOLMOD): iSAM 1's R.
+class RowSparseSystem final : public IncrementalSystem {
+ public:
+  explicit RowSparseSystem(const SystemSettings& settings) : settings_(settings) {}
+
+  const SquareRootInformation& factor() const override { return R_; }
+  const Eigen::VectorXd& gradient() const override { return g_; }
+  int size() const override { return R_.size(); }
+  int column(int variable) const override { return col_start_[variable]; }
+  bool fluid() const override { return false; }
+  IncrementalFactorization kind() const override { return IncrementalFactorization::kRowSparse; }
+  void set_regularization(double regularization) override { settings_.regularization = regularization; }
+  // Prior rows enter with each column's rows at the time: known only without them.
+  Eigen::VectorXd Damping() const override {
+    return settings_.regularization > 0.0 ? Eigen::VectorXd() : Eigen::VectorXd::Zero(R_.size());
+  }
+
+  void AddVariables(const Problem& problem, int first, int end) override {
+    col_start_.resize(end, -1);
+    int added = 0;
+    for (int v = first; v < end; ++v) {
+      if (problem.IsConstant(v)) continue;
+      col_start_[v] = R_.size() + added;
+      added += problem.dim(v);
+    }
+    R_.Grow(added);
+    g_.conservativeResize(R_.size());
+    g_.tail(added).setZero();
+  }
+
+  Status Rebuild(const Problem& problem, const LinearizedFactors& all, const std::vector<int>& newest,
+                 UpdateSummary* u) override {
+    Timer t_lin;
+    const int n_vars = problem.num_variables();
+    const int m = problem.num_factors();
+    const int n = R_.size();
+    // Order the free variables (block columns).
+    std::vector<int> free_vars, compact(n_vars, -1);
+    for (int v = 0; v < n_vars; ++v) {
+      if (!problem.IsConstant(v)) compact[v] = static_cast<int>(free_vars.size()), free_vars.push_back(v);
+    }
+    std::vector<std::vector<int>> pattern(m);
+    for (int f = 0; f < m; ++f) {
+      for (int v : problem.factor(f).variables()) {
+        if (compact[v] >= 0) pattern[f].push_back(compact[v]);
+      }
+      std::sort(pattern[f].begin(), pattern[f].end());
+      pattern[f].erase(std::unique(pattern[f].begin(), pattern[f].end()), pattern[f].end());
+    }
+    std::vector<int> order(free_vars.size());
+    for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+    if (settings_.ordering != IncrementalOrdering::kNatural) {
+      std::vector<int> group;
+      if (settings_.ordering == IncrementalOrdering::kConstrainedColamd) {
+        group.assign(free_vars.size(), 0);
+        for (int v : newest) {
+          if (compact[v] >= 0) group[compact[v]] = 1;
+        }
+      }
+      order = OrderColumns(static_cast<int>(free_vars.size()), pattern, group);
+    }
+    int col = 0;
+    for (int k : order) {
+      const int v = free_vars[k];
+      col_start_[v] = col;
+      col += problem.dim(v);
+    }
+    RISE_CHECK(col == n);
+
+    // J^T J (upper) and J^T r.
+    Eigen::VectorXd b = Eigen::VectorXd::Zero(n);
+    std::vector<Eigen::Triplet<double>> triplets;
+    for (int i = 0; i < all.size(); ++i) {
+      const Factor& factor = problem.factor(all.ids[i]);
+      const int k = factor.residual_dim();
+      const std::vector<int>& vars = factor.variables();
+      const double* r = all.residual(i);
+      for (size_t a = 0; a < vars.size(); ++a) {
+        const int va = vars[a];
+        if (col_start_[va] < 0 || problem.IsConstant(va)) continue;
+        const int da = problem.dim(va);
+        const double* Ja = all.jacobian(i, static_cast<int>(a));
+        for (int x = 0; x < da; ++x) {
+          double s = 0.0;
+          for (int row = 0; row < k; ++row) s += Ja[row * da + x] * r[row];
+          b[col_start_[va] + x] -= s;
+        }
+        for (size_t c = 0; c < vars.size(); ++c) {
+          const int vc = vars[c];
+          if (problem.IsConstant(vc) || col_start_[vc] < col_start_[va]) continue;
+          const int dc = problem.dim(vc);
+          const double* Jc = all.jacobian(i, static_cast<int>(c));
+          for (int x = 0; x < da; ++x) {
+            for (int y = 0; y < dc; ++y) {
+              const int gi = col_start_[va] + x, gj = col_start_[vc] + y;
+              if (gj < gi) continue;
+              double s = 0.0;
+              for (int row = 0; row < k; ++row) s += Ja[row * da + x] * Jc[row * dc + y];
+              triplets.emplace_back(gi, gj, s);
+            }
+          }
+        }
+      }
+    }
+    Eigen::SparseMatrix<double> A(n, n);
+    A.setFromTriplets(triplets.begin(), triplets.end());
+    A.makeCompressed();
+    if (settings_.regularization > 0.0) {
+      for (int i = 0; i < n; ++i) A.coeffRef(i, i) *= 1.0 + settings_.regularization;
+    }
+    u->linearize_time_s += t_lin.ElapsedSeconds();
+
+    Timer t_factor;
+    Eigen::SparseMatrix<double> L;
+    int failed_column = -1;
+    Status status = FactorLowerCholesky(A, &L, &failed_column);
+    if (!status.ok()) {
+      if (!settings_.damp_on_failure) {
+        return Status::Numerical("relinearization: " + status.message() + ": rank-deficient Jacobian");
+      }
+      double max_diag = 0.0;
+      for (int i = 0; i < n; ++i) max_diag = std::max(max_diag, A.coeff(i, i));
+      for (double mu = settings_.damping_start; !status.ok() && mu <= settings_.damping_max; mu *= 100.0) {
+        Eigen::SparseMatrix<double> D(n, n);
+        D.setIdentity();
+        Eigen::SparseMatrix<double> damped = A + (mu * std::max(max_diag, 1.0)) * D;
+        damped.makeCompressed();
+        status = FactorLowerCholesky(damped, &L, &failed_column);
+        if (status.ok()) {
+          u->damped = true;
+          u->message = "relinearization: J^T J not positive definite; damped with mu = " + Format(mu) + " max diag";
+        }
+      }
+      if (!status.ok()) return Status::Numerical("relinearization: " + status.message() + " even with damping");
+    }
+    const Eigen::VectorXd d = n > 0 ? Eigen::VectorXd(L.triangularView<Eigen::Lower>().solve(b)) : Eigen::VectorXd();
+    R_.AssignFromLowerTriangular(L, d);
+    g_ = -b;  // = -R^T d (eq. 29), exactly so when undamped.
+    u->rows_touched = n;
+    u->factor_time_s += t_factor.ElapsedSeconds();
+    return Status::Ok();
+  }
+
+  Status Fold(const Problem& problem, const LinearizedFactors& rows_in, int first_new_factor, int new_columns,
+              UpdateSummary* u) override {
+    // Fold the new factors' rows W into R and d by Givens rotations and
+    // update the gradient, g_bar = (g; 0) + W^T r_new (eq. 27).
+    Timer t_lin;
+    std::vector<SparseRow> rows;
+    std::vector<double> rhs;
+    for (int e = 0; e < rows_in.size(); ++e) {
+      RISE_CHECK(rows_in.ids[e] >= first_new_factor) << "the row-sparse factor cannot replace factor " << rows_in.ids[e];
+      const Factor& factor = problem.factor(rows_in.ids[e]);
+      const int k = factor.residual_dim();
+      const double* r = rows_in.residual(e);
+      // Blocks sorted by their column in R, so each row's indices increase.
+      std::vector<int> blocks;
+      for (size_t j = 0; j < factor.variables().size(); ++j) {
+        if (!problem.IsConstant(factor.variables()[j])) blocks.push_back(static_cast<int>(j));
+      }
+      std::sort(blocks.begin(), blocks.end(), [&](int a, int b) {
+        return col_start_[factor.variables()[a]] < col_start_[factor.variables()[b]];
+      });
+      for (int row = 0; row < k; ++row) {
+        SparseRow w;
+        for (int j : blocks) {
+          const int v = factor.variables()[j];
+          const int dv = problem.dim(v);
+          const double* J = rows_in.jacobian(e, j);
+          for (int i = 0; i < dv; ++i) {
+            w.cols.push_back(col_start_[v] + i);
+            w.values.push_back(J[row * dv + i]);
+            g_[col_start_[v] + i] += J[row * dv + i] * r[row];
+          }
+        }
+        rows.push_back(std::move(w));
+        rhs.push_back(-r[row]);
+      }
+    }
+    const int n = R_.size();
+    if (settings_.regularization > 0.0 && new_columns > 0) {
+      // Levenberg-style prior rows sqrt(mu J_i.J_i) e_i on the new columns.
+      std::vector<double> column_sq(new_columns, 0.0);
+      const int first_new_col = n - new_columns;
+      for (const SparseRow& w : rows) {
+        for (size_t k = 0; k < w.cols.size(); ++k) {
+          if (w.cols[k] >= first_new_col) column_sq[w.cols[k] - first_new_col] += w.values[k] * w.values[k];
+        }
+      }
+      for (int i = 0; i < new_columns; ++i) {
+        if (column_sq[i] > 0.0) {
+          rows.push_back(SparseRow{{first_new_col + i}, {std::sqrt(settings_.regularization * column_sq[i])}});
+          rhs.push_back(0.0);
+        }
+      }
+    }
+    u->linearize_time_s += t_lin.ElapsedSeconds();
+    Timer t_factor;
+    for (size_t i = 0; i < rows.size(); ++i) u->rows_touched += R_.AddRow(rows[i], rhs[i]);
+    u->factor_time_s += t_factor.ElapsedSeconds();
+    return Status::Ok();
+  }
+
+ private:
+  SystemSettings settings_;
+  SquareRootFactor R_;
+  Eigen::VectorXd g_;
+  std::vector<int> col_start_;  // per variable: first column in R, -1 when constant.
+};
+
+// SchurSquareRootFactor fed with the problem's factors: points eliminated
+// first, the rest in the dense root in arrival order.
+class SchurSystem final : public IncrementalSystem {
+ public:
+  explicit SchurSystem(const SystemSettings& settings) : R_(MakeOptions(settings)) {}
+
+  const SquareRootInformation& factor() const override { return R_; }
+  const Eigen::VectorXd& gradient() const override { return R_.gradient(); }
+  int size() const override { return R_.size(); }
+  int column(int variable) const override { return index_[variable] < 0 ? -1 : R_.column(index_[variable]); }
+  bool fluid() const override { return true; }
+  IncrementalFactorization kind() const override { return IncrementalFactorization::kSchur; }
+  void set_regularization(double regularization) override { R_.set_regularization(regularization); }
+  Eigen::VectorXd Damping() const override { return R_.Damping(); }
+
+  void AddVariables(const Problem& problem, int first, int end) override {
+    index_.resize(end, -1);
+    for (int v = first; v < end; ++v) {
+      if (problem.IsConstant(v)) continue;
+      index_[v] = R_.AddVariable(problem.dim(v), IsEliminated(problem, v));
+      variable_of_.push_back(v);
+    }
+  }
+
+  Status Rebuild(const Problem& problem, const LinearizedFactors& all, const std::vector<int>&,
+                 UpdateSummary* u) override {
+    R_.Rebuild();
+    return Fold(problem, all, 0, 0, u);
+  }
+
+  Status Fold(const Problem& problem, const LinearizedFactors& rows, int, int, UpdateSummary* u) override {
+    Timer t_set;
+    std::vector<int> vars;
+    std::vector<const double*> blocks;
+    for (int e = 0; e < rows.size(); ++e) {
+      const int f = rows.ids[e];
+      const Factor& factor = problem.factor(f);
+      vars.clear();
+      blocks.clear();
+      for (size_t s = 0; s < factor.variables().size(); ++s) {
+        const int v = factor.variables()[s];
+        if (index_[v] < 0) continue;
+        vars.push_back(index_[v]);
+        blocks.push_back(rows.jacobian(e, static_cast<int>(s)));
+      }
+      // Ids stay the problem's: a factor on constant variables only enters with no blocks.
+      Status s = R_.SetFactor(f, factor.residual_dim(), vars, rows.residual(e), blocks.data());
+      if (!s.ok()) return s;
+    }
+    u->linearize_time_s += t_set.ElapsedSeconds();
+    Timer t_factor;
+    SchurFactorizeStats stats;
+    Status status = R_.Factorize(&stats);
+    u->factor_time_s += t_factor.ElapsedSeconds();
+    u->points_eliminated = stats.points_eliminated;
+    u->root_refactored = stats.root_refactored;
+    u->eliminate_time_s = stats.eliminate_time_s;
+    u->root_time_s = stats.root_time_s;
+    u->rows_touched = 0;
+    for (int e = 0; e < rows.size(); ++e) u->rows_touched += problem.factor(rows.ids[e]).residual_dim();
+    if (!status.ok()) {
+      const int v = R_.failed_variable();
+      const std::string who = v >= 0 ? problem.VariableName(variable_of_[v]) + ": " : std::string();
+      return Status::Numerical(who + status.message());
+    }
+    if (stats.damped) {
+      u->damped = true;
+      u->message = stats.message;
+    }
+    return Status::Ok();
+  }
+
+ private:
+  static SchurFactorOptions MakeOptions(const SystemSettings& s) {
+    SchurFactorOptions o;
+    o.regularization = s.regularization;
+    o.damp_on_failure = s.damp_on_failure;
+    o.damping_start = s.damping_start;
+    o.damping_max = s.damping_max;
+    o.num_threads = s.num_threads;
+    return o;
+  }
+  SchurSquareRootFactor R_;
+  std::vector<int> index_;        // per problem variable: index in R_, -1 when constant.
+  std::vector<int> variable_of_;  // per R_ variable: the problem's.
+};
+
+}  // namespace
+
+Status LinearizeFactors(const Problem& problem, const std::vector<int>& ids, const double* x, Robustification how,
+                        bool objective_from_residual, int num_threads, LinearizedFactors* out) {
+  const int n = static_cast<int>(ids.size());
+  out->ids = ids;
+  out->res_begin.resize(n);
+  out->slot_begin.resize(n + 1);
+  out->jac_begin.clear();
+  int res = 0, jac = 0;
+  for (int i = 0; i < n; ++i) {
+    const Factor& factor = problem.factor(ids[i]);
+    out->res_begin[i] = res;
+    out->slot_begin[i] = static_cast<int>(out->jac_begin.size());
+    res += factor.residual_dim();
+    for (int v : factor.variables()) {
+      if (problem.IsConstant(v)) {
+        out->jac_begin.push_back(-1);
+      } else {
+        out->jac_begin.push_back(jac);
+        jac += factor.residual_dim() * problem.dim(v);
+      }
+    }
+  }
+  out->slot_begin[n] = static_cast<int>(out->jac_begin.size());
+  out->residuals.resize(res);
+  out->jacobians.resize(jac);
+  out->objective.resize(n);
+  std::vector<char> ok(n, 1);
+  ParallelFor(n, num_threads, [&](int begin, int end, int) {
+    std::vector<double*> ptrs;
+    for (int i = begin; i < end; ++i) {
+      const int f = ids[i];
+      const int slots = out->slot_begin[i + 1] - out->slot_begin[i];
+      ptrs.assign(slots, nullptr);
+      for (int s = 0; s < slots; ++s) {
+        const int o = out->jac_begin[out->slot_begin[i] + s];
+        if (o >= 0) ptrs[s] = out->jacobians.data() + o;
+      }
+      double* r = out->residuals.data() + out->res_begin[i];
+      ok[i] = problem.Linearize(f, r, ptrs.data(), x, how) ? 1 : 0;
+      if (!ok[i]) continue;
+      // kSqrtCost's residual has |r~|^2 = C: no second evaluation needed.
+      if (how == Robustification::kSqrtCost && objective_from_residual) {
+        double c = 0.0;
+        for (int k = 0; k < problem.factor(f).residual_dim(); ++k) c += r[k] * r[k];
+        out->objective[i] = c;
+      } else {
+        out->objective[i] = problem.FactorObjective(f, x);
+      }
+    }
+  });
+  for (int i = 0; i < n; ++i) {
+    if (!ok[i]) {
+      return Status::Numerical("factor " + std::to_string(ids[i]) +
+                               " is undefined or not finite at the linearization point");
+    }
+  }
+  return Status::Ok();
+}
+
+std::unique_ptr<IncrementalSystem> MakeRowSparseSystem(const SystemSettings& settings) {
+  return std::make_unique<RowSparseSystem>(settings);
+}
+
+std::unique_ptr<IncrementalSystem> MakeSchurSystem(const SystemSettings& settings) {
+  return std::make_unique<SchurSystem>(settings);
+}
+
+bool IsEliminated(const Problem& problem, int variable) {
+  return !problem.IsConstant(variable) && problem.role(variable) == VariableRole::kPoint &&
+         problem.dim(variable) <= SchurSquareRootFactor::kMaxPointDim;
+}
+
+IncrementalFactorization ChooseFactorization(const Problem& problem, IncrementalFactorization requested) {
+  if (requested != IncrementalFactorization::kAuto) return requested;
+  bool any = false;
+  for (int v = 0; v < problem.num_variables() && !any; ++v) any = IsEliminated(problem, v);
+  if (!any) return IncrementalFactorization::kRowSparse;
+  for (int f = 0; f < problem.num_factors(); ++f) {
+    int points = 0;
+    for (int v : problem.factor(f).variables()) points += IsEliminated(problem, v) ? 1 : 0;
+    if (points > 1) return IncrementalFactorization::kRowSparse;
+  }
+  return IncrementalFactorization::kSchur;
+}
+
+}  // namespace rise::internal

@@ -1,0 +1,380 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// After every update of a replayed problem, the incremental solver's linear
+// model must be the batch one at its linearization point (GTSAM's
+// isam_check): R^T R = J^T J + D, -R^T d = J^T r = g, and the step it took
+// is the batch dog-leg step (or GN step) for the same Delta and metric.
+// Checked through the internal inspector on a camera-by-camera BA feed (the
+// Schur-structured factor, with fluid relinearization, wildfire and moved
+// points) and on a pose chain (the row-sparse factor, and the Schur one with
+// an all-root problem).
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <cstdlib>
+#include <set>
+
+#include <Eigen/Dense>
+#include <gtest/gtest.h>
+
+#include "rise/core/camera.h"
+#include "rise/core/se3.h"
+#include "rise/core/so3.h"
+#include "rise/io/bal.h"
+#include "rise/model/bal_reprojection_factor.h"
+#include "rise/model/se3_factors.h"
+#include "rise/solve/incremental.h"
+#include "rise/solve/trust_region.h"
+#include "solve/incremental_inspector.h"
+
+namespace rise {
+namespace {
+
+// Tolerances. Entries of J^T J are compared against sqrt(H_ii H_jj), the
+// gradient against sqrt(H_ii) |r|: scale-free, so BA's mix of radians,
+// pixels of focal length and k2 needs no per-block constants. R is built by
+// eliminations and updates by difference whose rounding is ~1e-16 per
+// operation; 1e-9 leaves room for a few hundred updates. The step solves a
+// system regularized by 1e-4 diag (condition ~1e8 at worst): 1e-6 relative.
+constexpr double kHessianTol = 1e-9;
+constexpr double kGradientTol = 1e-9;
+constexpr double kStepTol = 1e-6;
+
+struct Worst {
+  double hessian = 0.0, gradient = 0.0, rhs = 0.0, step = 0.0;
+  int checks = 0;
+};
+
+// J and r of every factor the solver has taken in, at its linearization
+// point, in the solver's column order.
+void BatchLinearization(const IncrementalSolver& solver, int num_factors, Eigen::MatrixXd* J, Eigen::VectorXd* r) {
+  internal::IncrementalInspector in(solver);
+  const Problem& problem = solver.problem();
+  const std::vector<double>& x = in.linearization_point();
+  int rows = 0;
+  for (int f = 0; f < num_factors; ++f) rows += problem.factor(f).residual_dim();
+  const int n = in.factor().size();
+  *J = Eigen::MatrixXd::Zero(rows, n);
+  *r = Eigen::VectorXd::Zero(rows);
+  int row = 0;
+  for (int f = 0; f < num_factors; ++f) {
+    const Factor& factor = problem.factor(f);
+    const int k = factor.residual_dim();
+    std::vector<std::vector<double>> blocks(factor.variables().size());
+    std::vector<double*> ptrs(factor.variables().size(), nullptr);
+    for (size_t s = 0; s < blocks.size(); ++s) {
+      blocks[s].resize(static_cast<size_t>(k) * problem.dim(factor.variables()[s]));
+      ptrs[s] = blocks[s].data();
+    }
+    std::vector<double> res(k);
+    ASSERT_TRUE(problem.Linearize(f, res.data(), ptrs.data(), x.data(), solver.options().robustification));
+    for (size_t s = 0; s < blocks.size(); ++s) {
+      const int v = factor.variables()[s];
+      const int col = in.column(v);
+      if (col < 0) continue;
+      const int dim = problem.dim(v);
+      for (int i = 0; i < k; ++i) {
+        for (int c = 0; c < dim; ++c) (*J)(row + i, col + c) += blocks[s][i * dim + c];
+      }
+    }
+    for (int i = 0; i < k; ++i) (*r)[row + i] = res[i];
+    row += k;
+  }
+}
+
+void CheckInvariants(const IncrementalSolver& solver, Worst* worst) {
+  SCOPED_TRACE("after update " + std::to_string(solver.updates().size()));
+  internal::IncrementalInspector in(solver);
+  const SquareRootInformation& R = in.factor();
+  const int n = R.size();
+  Eigen::MatrixXd J;
+  Eigen::VectorXd r;
+  BatchLinearization(solver, solver.problem().num_factors(), &J, &r);
+  Eigen::MatrixXd H = J.transpose() * J;
+  const Eigen::VectorXd D = in.Damping();
+  ASSERT_EQ(D.size(), n) << "the factor must tell its regularization";
+  H.diagonal() += D;
+  const Eigen::VectorXd g = J.transpose() * r;
+
+  const Eigen::MatrixXd Rd = R.ToDense();
+  ASSERT_EQ(Rd.cols(), n);
+  const Eigen::MatrixXd RtR = Rd.transpose() * Rd;
+  const Eigen::VectorXd Rtd = Rd.transpose() * R.d();
+  const double r_norm = std::max(r.norm(), 1e-300);
+  double eh = 0.0, eg = 0.0, ed = 0.0;
+  for (int i = 0; i < n; ++i) {
+    ASSERT_GT(H(i, i), 0.0) << "column " << i;
+    for (int j = 0; j < n; ++j) eh = std::max(eh, std::abs(RtR(i, j) - H(i, j)) / std::sqrt(H(i, i) * H(j, j)));
+    eg = std::max(eg, std::abs(in.gradient()[i] - g[i]) / (std::sqrt(H(i, i)) * r_norm));
+    ed = std::max(ed, std::abs(-Rtd[i] - g[i]) / (std::sqrt(H(i, i)) * r_norm));
+  }
+  EXPECT_LE(eh, kHessianTol) << "R^T R vs J^T J + D";
+  EXPECT_LE(eg, kGradientTol) << "the cached g vs J^T r";
+  EXPECT_LE(ed, kGradientTol) << "-R^T d vs J^T r";
+
+  // The step of the same Delta in the same metric, from the batch system.
+  Eigen::VectorXd s = Eigen::VectorXd::Ones(n);
+  if (solver.options().jacobian_scaling) s = (1.0 / (1.0 + H.diagonal().array().sqrt())).matrix();
+  ASSERT_EQ(in.last_scale().size(), n);
+  EXPECT_LE((in.last_scale() - s).cwiseQuotient(s).cwiseAbs().maxCoeff(), 1e-6);
+  const Eigen::VectorXd h_gn = H.llt().solve(-g);
+  Eigen::VectorXd h = h_gn;
+  if (solver.options().method == IncrementalMethod::kRise) {
+    const Eigen::VectorXd q = s.cwiseProduct(s).cwiseProduct(g);
+    const double alpha = SteepestDescentScale(s.cwiseProduct(g).squaredNorm(), q.dot(H * q));
+    const DogLegStep step = ComputeDogLegStep(h_gn.cwiseQuotient(s), -alpha * s.cwiseProduct(g), in.last_radius());
+    h = s.cwiseProduct(step.h);
+  }
+  const double es = (in.last_step() - h).norm() / std::max(h.norm(), 1e-300);
+  EXPECT_LE(es, kStepTol) << "the step vs the batch dog-leg step at Delta = " << in.last_radius();
+  worst->hessian = std::max(worst->hessian, eh);
+  worst->gradient = std::max(worst->gradient, eg);
+  worst->rhs = std::max(worst->rhs, ed);
+  worst->step = std::max(worst->step, es);
+  ++worst->checks;
+}
+
+// Camera-by-camera BA, as the online feed does it: a point enters with its
+// second camera; every observation between entered cameras and points is a factor.
+class BaReplay {
+ public:
+  BaReplay(const BalProblem& bal, IncrementalSolver* solver) : bal_(bal), solver_(solver) {
+    camera_id_.assign(bal_.num_cameras(), -1);
+    point_id_.assign(bal_.num_points(), -1);
+    seen_.assign(bal_.num_points(), 0);
+  }
+  void AddCamera(int c) {
+    camera_id_[c] = solver_->AddVariable(Manifold::kBalCamera, VariableRole::kCamera, bal_.camera(c), 9);
+    for (const BalObservation& ob : bal_.observations) {
+      if (ob.camera == c) ++seen_[ob.point];
+    }
+    for (int p = 0; p < bal_.num_points(); ++p) {
+      if (point_id_[p] < 0 && seen_[p] >= 2) {
+        point_id_[p] = solver_->AddVariable(Manifold::kEuclidean, VariableRole::kPoint, bal_.point(p), 3);
+        for (const BalObservation& ob : bal_.observations) {
+          if (ob.point == p && camera_id_[ob.camera] >= 0) AddObservation(ob);
+        }
+      } else if (point_id_[p] >= 0) {
+        for (const BalObservation& ob : bal_.observations) {
+          if (ob.point == p && ob.camera == c) AddObservation(ob);
+        }
+      }
+    }
+  }
+  int point_id(int p) const { return point_id_[p]; }
+
+ private:
+  void AddObservation(const BalObservation& ob) {
+    solver_->AddFactor(std::make_unique<BalReprojectionFactor>(camera_id_[ob.camera], point_id_[ob.point],
+                                                               Eigen::Vector2d(ob.x, ob.y), 1.0),
+                       RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock});
+  }
+  const BalProblem& bal_;
+  IncrementalSolver* solver_;
+  std::vector<int> camera_id_, point_id_, seen_;
+};
+
+IncrementalOptions BaOptions(IncrementalMethod method) {
+  IncrementalOptions o;
+  o.method = method;
+  o.factorization = IncrementalFactorization::kSchur;
+  o.relinearize_every = 0;
+  o.robustification = Robustification::kSqrtCost;
+  o.jacobian_scaling = true;
+  o.initial_radius = 1e4;
+  o.regularization = 1e-4;
+  // Small thresholds, so that updates relinearize some variables and hold
+  // others back: every path of the factor runs.
+  o.relinearize_threshold = {1.0, 1.0};
+  o.wildfire_threshold = {0.5, 0.5};
+  o.num_threads = 2;
+  return o;
+}
+
+// Cameras along a strip (as a vehicle's), each seeing the points of a
+// window ahead of it: a new camera touches some of the points, not all, so
+// updates re-eliminate some blocks and refactor part of the root.
+BalProblem Strip(int num_cameras, int num_points, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal;
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  BalProblem truth, bal;
+  for (int k = 0; k < num_cameras; ++k) {
+    const Eigen::Vector3d w(0.02 * normal(rng), 0.02 * normal(rng), 0.02 * normal(rng));
+    const Eigen::Vector3d c(k, 0.1 * std::sin(k), 0.0);
+    const Eigen::Vector3d t = -(AngleAxisToRotationMatrix(w) * c);
+    const double cam[9] = {w.x(), w.y(), w.z(), t.x(), t.y(), t.z(), 1000.0, 0.0, 0.0};
+    truth.cameras.insert(truth.cameras.end(), cam, cam + 9);
+  }
+  for (int p = 0; p < num_points; ++p) {
+    const double X[3] = {-1.0 + (num_cameras + 1.0) * uniform(rng), -1.0 + 2.0 * uniform(rng), -6.0 + 2.0 * uniform(rng)};
+    truth.points.insert(truth.points.end(), X, X + 3);
+  }
+  bal = truth;
+  for (int p = 0; p < num_points; ++p) {
+    for (int k = 0; k < num_cameras; ++k) {
+      double uv[2];
+      if (!ProjectBal(truth.camera(k), truth.point(p), uv, nullptr, nullptr)) continue;
+      if (std::abs(uv[0]) > 320.0 || std::abs(uv[1]) > 240.0) continue;
+      // An outlier now and then, so the robust kernel's weights matter.
+      const double noise = uniform(rng) < 0.03 ? 20.0 : 0.5;
+      bal.observations.push_back({k, p, uv[0] + noise * normal(rng), uv[1] + noise * normal(rng)});
+    }
+  }
+  for (int k = 0; k < num_cameras; ++k) {
+    for (int i = 0; i < 3; ++i) bal.camera(k)[i] += 0.001 * normal(rng), bal.camera(k)[3 + i] += 0.005 * normal(rng);
+  }
+  for (int p = 0; p < num_points; ++p) {
+    for (int i = 0; i < 3; ++i) bal.point(p)[i] += 0.01 * normal(rng);
+  }
+  return bal;
+}
+
+TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
+  for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
+    SCOPED_TRACE(IncrementalMethodName(method));
+    const BalProblem bal = Strip(14, 200, 11);
+    IncrementalSolver solver(BaOptions(method));
+    BaReplay feed(bal, &solver);
+    Worst worst;
+    int fluid = 0, held_back = 0, partial = 0;
+    feed.AddCamera(0);
+    for (int c = 1; c < bal.num_cameras(); ++c) {
+      feed.AddCamera(c);
+      const UpdateSummary u = solver.Update();
+      ASSERT_FALSE(u.failed) << u.message;
+      ASSERT_EQ(solver.factorization(), IncrementalFactorization::kSchur);
+      if (std::getenv("RISE_TEST_VERBOSE") != nullptr) {
+        std::printf("update %d: relin %d vars %d factors %d points %d root %d/%d moved %d eval %d acc %d rho %.3g %s\n",
+                    u.update, u.relinearized, u.variables_relinearized, u.factors_linearized, u.points_eliminated,
+                    u.root_refactored, 9 * c, u.variables_moved, u.factors_evaluated, u.accepted, u.rho,
+                    StepKindName(u.step_kind));
+      }
+      CheckInvariants(solver, &worst);
+      if (HasFailure()) return;
+      fluid += u.variables_relinearized > 0 && !u.relinearized ? 1 : 0;
+      held_back += u.variables_moved < solver.problem().num_variables() ? 1 : 0;
+      partial += u.points_eliminated > 0 && u.points_eliminated < solver.problem().num_variables() - c - 1 &&
+                         u.root_refactored < 9 * c
+                     ? 1
+                     : 0;
+    }
+    // More updates with no new data: fluid relinearization converges on its own.
+    for (int i = 0; i < 5; ++i) {
+      const UpdateSummary u = solver.Update();
+      ASSERT_FALSE(u.failed) << u.message;
+      CheckInvariants(solver, &worst);
+      fluid += u.variables_relinearized > 0 && !u.relinearized ? 1 : 0;
+    }
+    std::printf("%s: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e; %d fluid updates, %d held back, "
+                "%d partial\n",
+                IncrementalMethodName(method), worst.checks, worst.hessian, worst.gradient, worst.rhs, worst.step,
+                fluid, held_back, partial);
+    EXPECT_GT(fluid, 0) << "no update relinearized a subset: the test does not cover fluid relinearization";
+    EXPECT_GT(partial, 0) << "no update re-eliminated only some points and refactored only part of the root";
+    EXPECT_GT(held_back, 0) << "no proposal held a variable back";
+  }
+}
+
+TEST(IncrementalInvariantsTest, MovedPointsAreRelinearizedAlone) {
+  const BalProblem bal = Strip(8, 120, 12);
+  IncrementalOptions o = BaOptions(IncrementalMethod::kRise);
+  o.relinearize_threshold = {1e9, 1e9};  // only SetValues relinearizes.
+  IncrementalSolver solver(o);
+  BaReplay feed(bal, &solver);
+  feed.AddCamera(0);
+  feed.AddCamera(1);
+  ASSERT_FALSE(solver.Update().failed);
+  feed.AddCamera(2);
+  ASSERT_FALSE(solver.Update().failed);
+  Worst worst;
+  // Move two points as re-triangulation would.
+  int moved = 0;
+  for (int p = 0; p < bal.num_points() && moved < 2; ++p) {
+    const int v = feed.point_id(p);
+    if (v < 0) continue;
+    Eigen::Vector3d X = Eigen::Map<const Eigen::Vector3d>(solver.problem().values(v));
+    X += Eigen::Vector3d(0.01, -0.02, 0.015);
+    solver.SetValues(v, X.data());
+    EXPECT_EQ(solver.last_moved(v), static_cast<int>(solver.updates().size()));
+    ++moved;
+  }
+  EXPECT_NEAR(solver.objective(), solver.problem().Objective(), 1e-9 * solver.objective());
+  feed.AddCamera(3);
+  const UpdateSummary u = solver.Update();
+  ASSERT_FALSE(u.failed) << u.message;
+  EXPECT_FALSE(u.relinearized);
+  EXPECT_EQ(u.variables_relinearized, 2);
+  CheckInvariants(solver, &worst);
+  EXPECT_NEAR(solver.objective(), solver.problem().Objective(), 1e-9 * solver.objective());
+}
+
+// A noisy 3-D pose chain with loop closures every `loop` poses (no points).
+void FeedChain(int n, int loop, unsigned seed, IncrementalSolver* solver, Worst* worst) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal;
+  Matrix6d sqrt_info = Matrix6d::Zero();
+  sqrt_info.diagonal() << 25, 25, 25, 10, 10, 10;
+  std::vector<Vector6d> truth(n);
+  for (int k = 0; k < n; ++k) {
+    const double a = 2.0 * M_PI * k / loop;
+    truth[k] << 0.0, 0.0, a + M_PI / 2, 5.0 * std::cos(a), 5.0 * std::sin(a), 0.1 * k;
+  }
+  auto noisy = [&](const Vector6d& z) {
+    Vector6d xi;
+    for (int r = 0; r < 6; ++r) xi[r] = normal(rng) / sqrt_info(r, r);
+    return Se3Compose(z, Se3Exp(xi));
+  };
+  for (int k = 0; k < n; ++k) {
+    Vector6d init = truth[k];
+    if (k > 0) {
+      const Vector6d z = noisy(Se3Compose(Se3Inverse(truth[k - 1]), truth[k]));
+      init = Se3Compose(Eigen::Map<const Vector6d>(solver->problem().values(k - 1)), z);
+      solver->AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
+      solver->AddFactor(std::make_unique<Se3BetweenFactor>(k - 1, k, z, sqrt_info));
+      if (k >= loop) {
+        solver->AddFactor(std::make_unique<Se3BetweenFactor>(
+            k - loop, k, noisy(Se3Compose(Se3Inverse(truth[k - loop]), truth[k])), sqrt_info));
+      }
+    } else {
+      solver->AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
+      solver->SetConstant(0, true);
+      continue;
+    }
+    const UpdateSummary u = solver->Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    CheckInvariants(*solver, worst);
+    if (::testing::Test::HasFailure()) return;
+  }
+}
+
+TEST(IncrementalInvariantsTest, RowSparseFactorMatchesBatchAfterEveryPoseUpdate) {
+  for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
+    SCOPED_TRACE(IncrementalMethodName(method));
+    IncrementalOptions o;
+    o.method = method;
+    o.relinearize_every = 5;
+    IncrementalSolver solver(o);
+    Worst worst;
+    FeedChain(30, 8, 5, &solver, &worst);
+    EXPECT_EQ(solver.factorization(), IncrementalFactorization::kRowSparse);
+    std::printf("%s row-sparse: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e\n",
+                IncrementalMethodName(method), worst.checks, worst.hessian, worst.gradient, worst.rhs, worst.step);
+  }
+}
+
+TEST(IncrementalInvariantsTest, SchurFactorWithOnlyRootVariablesMatchesBatch) {
+  IncrementalOptions o;
+  o.factorization = IncrementalFactorization::kSchur;
+  o.relinearize_every = 0;
+  o.relinearize_threshold = {0.02, 0.02};
+  o.wildfire_threshold = {1e-4, 1e-4};
+  IncrementalSolver solver(o);
+  Worst worst;
+  FeedChain(30, 8, 6, &solver, &worst);
+  EXPECT_EQ(solver.factorization(), IncrementalFactorization::kSchur);
+  std::printf("schur, poses only: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e\n", worst.checks,
+              worst.hessian, worst.gradient, worst.rhs, worst.step);
+}
+
+}  // namespace
+}  // namespace rise
