@@ -10,6 +10,7 @@
 #include <Eigen/Dense>
 
 #include "rise/core/check.h"
+#include "rise/core/parallel.h"
 #include "rise/core/se3.h"
 #include "rise/core/so3.h"
 #include "rise/core/timer.h"
@@ -17,24 +18,26 @@
 #include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/euler_pose_factors.h"
 #include "rise/model/se3_factors.h"
+#include "rise/solve/batch_solvers.h"
 #include "rise/solve/refine_alone.h"
 
 namespace rise {
 namespace {
 
-// Runs just before a step; returns the points it moved.
-using PrepareStep = std::function<int()>;
-
 struct Prepared {
   int moved = 0;
+  int visited = 0;
   double time_s = 0.0;
+  double register_time_s = 0.0;  // staging the item (registration against the estimate), timed by the caller.
 };
 
+// Runs just before a step; returns the points it visited and moved.
+using PrepareStep = std::function<Prepared()>;
+
 Prepared RunPrepare(const PrepareStep& prepare) {
-  Prepared out;
-  if (!prepare) return out;
+  if (!prepare) return Prepared();
   Timer timer;
-  out.moved = prepare();
+  Prepared out = prepare();
   out.time_s = timer.ElapsedSeconds();
   return out;
 }
@@ -43,7 +46,9 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
                     bool relinearize, const Prepared& prepared = Prepared()) {
   FeedStep step;
   step.retriangulated = prepared.moved;
+  step.retriangulation_visited = prepared.visited;
   step.retriangulate_time_s = prepared.time_s;
+  step.register_time_s = prepared.register_time_s;
   step.step = static_cast<int>(run->steps.size()) + 1;
   step.item = item;
   step.update = relinearize ? solver->Relinearize() : solver->Update();
@@ -54,10 +59,60 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
   return step;
 }
 
+// The final relinearizations. `prepared`: the prepare step already run for
+// them (e.g. before leftovers were staged); otherwise it runs here.
 void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run,
-            const PrepareStep& prepare = nullptr) {
+            const PrepareStep& prepare = nullptr, const Prepared* prepared = nullptr) {
   if (run->steps.empty()) {  // nothing entered (e.g. no two cameras share a point): nothing to polish.
     run->summary = solver->summary();
+    run->objective = solver->objective();
+    return;
+  }
+  if (options.final_refinement == FinalRefinement::kBatchDogLeg) {
+    run->summary = solver->summary();
+    if (options.final_relinearizations > 0 && !solver->failed()) {
+      Prepared pending = prepared != nullptr ? *prepared : RunPrepare(prepare);
+      DogLegOptions d;
+      d.settings.num_threads = options.incremental.num_threads;
+      d.settings.stop.max_iterations = options.final_relinearizations;
+      d.settings.stop.function_tolerance = options.final_tolerance;
+      if (options.final_regularization >= 0.0) d.settings.regularization = options.final_regularization;
+      const RefinementRounds rounds = RefineInRounds(
+          solver, d, options.final_round_iterations,
+          prepare ? std::function<int()>([&] {
+            pending = RunPrepare(prepare);
+            return pending.moved;
+          })
+                  : std::function<int()>(),
+          [&](const UpdateSummary& u) {
+            FeedStep step;
+            step.step = static_cast<int>(run->steps.size()) + 1;
+            step.item = -1;
+            step.retriangulated = pending.moved;
+            step.retriangulation_visited = pending.visited;
+            step.retriangulate_time_s = pending.time_s;
+            pending = Prepared();
+            step.update = u;
+            step.new_variables = u.new_variables;
+            step.new_factors = u.new_factors;
+            run->steps.push_back(step);
+            if (options.progress) options.progress(step);
+          });
+      if (pending.time_s > 0.0 && !run->steps.empty()) {
+        // The pass after the last round, which found nothing left to move.
+        run->steps.back().retriangulation_visited += pending.visited;
+        run->steps.back().retriangulate_time_s += pending.time_s;
+      }
+      run->summary = solver->summary();
+      if (rounds.converged) {
+        run->summary.termination = TerminationType::kConverged;
+        run->summary.message += " (converged after " + std::to_string(rounds.rounds) + " rounds)";
+      } else if (rounds.last.termination == TerminationType::kFailure) {
+        run->summary.warnings.push_back("final batch dog-leg failed (" + rounds.last.message +
+                                        "); the online estimate is kept");
+      }
+    }
+    run->failed = solver->failed();
     run->objective = solver->objective();
     return;
   }
@@ -198,31 +253,90 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
 
   auto add_factor = [&](int o) {
     const BalObservation& ob = bal.observations[o];
-    solver.AddFactor(std::make_unique<BalReprojectionFactor>(camera_id[ob.camera], point_id[ob.point],
-                                                             Eigen::Vector2d(ob.x, ob.y), 1.0),
-                     options.kernel);
+    return solver.AddFactor(std::make_unique<BalReprojectionFactor>(camera_id[ob.camera], point_id[ob.point],
+                                                                    Eigen::Vector2d(ob.x, ob.y), 1.0),
+                            options.kernel);
+  };
+  // options.register_cameras: a staged variable's initial value refined alone
+  // over `factors` (a new camera against the points already estimated).
+  auto refine_staged = [&](int v, const std::vector<int>& factors) {
+    std::vector<double> params = solver.problem().parameters();
+    const double before = VariableObjective(solver.problem(), v, params.data(), &factors);
+    if (!std::isfinite(before)) return;
+    RefineVariableAlone(solver.problem(), v, before, &params, &factors);
+    std::copy_n(params.data() + solver.problem().parameter_offset(v), solver.problem().dim(v),
+                solver.mutable_problem()->mutable_values(v));
+  };
+  // New points' initial values: their file values, or (register_cameras)
+  // their refined triangulation from the added cameras where that fits them
+  // better. One snapshot for every thread: each writes only its own slots.
+  auto initialize_points = [&](const std::vector<int>& fresh) {
+    if (fresh.empty()) return;
+    std::vector<double> params = solver.problem().parameters();
+    const Problem& problem = solver.problem();
+    std::vector<char> better(fresh.size(), 0);
+    ParallelFor(static_cast<int>(fresh.size()), options.incremental.num_threads, [&](int begin, int end, int) {
+      std::vector<const double*> cams;
+      std::vector<Eigen::Vector2d> pixels;
+      for (int i = begin; i < end; ++i) {
+        const int p = fresh[i];
+        cams.clear(), pixels.clear();
+        for (int o : obs_of_point[p]) {
+          const BalObservation& ob = bal.observations[o];
+          if (!camera_added[ob.camera]) continue;
+          cams.push_back(params.data() + problem.parameter_offset(camera_id[ob.camera]));
+          pixels.emplace_back(ob.x, ob.y);
+        }
+        Eigen::Vector3d X;
+        better[i] = cams.size() >= 2 && TriangulateBal(cams, pixels, &X) &&
+                    ProposeMove(problem, point_id[p], X.data(), &params, 0.0);
+      }
+    });
+    for (size_t i = 0; i < fresh.size(); ++i) {
+      if (!better[i]) continue;
+      const int v = point_id[fresh[i]];
+      std::copy_n(params.data() + problem.parameter_offset(v), 3, solver.mutable_problem()->mutable_values(v));
+    }
   };
   // Adds camera c (and every point that now has two added cameras).
   auto add_camera = [&](int c) {
     camera_added[c] = 1;
     camera_done[c] = 1;
     camera_id[c] = solver.AddVariable(Manifold::kBalCamera, VariableRole::kCamera, bal.camera(c), 9);
-    if (std::find(options.constant_cameras.begin(), options.constant_cameras.end(), c) !=
-        options.constant_cameras.end()) {
-      solver.SetConstant(camera_id[c], true);
-    }
+    const bool constant = std::find(options.constant_cameras.begin(), options.constant_cameras.end(), c) !=
+                          options.constant_cameras.end();
+    if (constant) solver.SetConstant(camera_id[c], true);
+    // Observations of points already estimated first: the camera registers
+    // against them before its new points are triangulated.
+    std::vector<int> known;
     for (int o : obs_of_camera[c]) {
       const int p = bal.observations[o].point;
       ++seen_by[p];
-      if (point_id[p] >= 0) {
-        add_factor(o);
-      } else if (seen_by[p] >= 2) {
+      if (point_id[p] >= 0) known.push_back(add_factor(o));
+    }
+    if (options.register_cameras && !constant && known.size() >= 6) {
+      // A few hundred points pin a camera as well as thousands do for a
+      // starting value (the step refines it over all of them).
+      constexpr size_t kResectionPoints = 300;
+      if (known.size() > kResectionPoints) {
+        std::vector<int> sample;
+        for (size_t i = 0; i < kResectionPoints; ++i) sample.push_back(known[i * known.size() / kResectionPoints]);
+        known.swap(sample);
+      }
+      refine_staged(camera_id[c], known);
+    }
+    std::vector<int> fresh;
+    for (int o : obs_of_camera[c]) {
+      const int p = bal.observations[o].point;
+      if (point_id[p] >= 0) continue;
+      if (seen_by[p] >= 2) {
         point_id[p] = solver.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, bal.point(p), 3);
         for (int q : obs_of_point[p]) {
           const int cam = bal.observations[q].camera;
           if (camera_added[cam]) add_factor(q);
           else ++added_points_seen[cam], --half_points_seen[cam];
         }
+        fresh.push_back(p);
       } else {
         for (int q : obs_of_point[p]) {
           const int cam = bal.observations[q].camera;
@@ -230,29 +344,61 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
         }
       }
     }
+    if (options.register_cameras) initialize_points(fresh);
   };
 
-  // Re-triangulation (options.retriangulate): every estimated point whose
-  // refined triangulation beats its current objective is moved there.
+  // Re-triangulation (options.retriangulate): every estimated point that
+  // moved, or one of whose cameras moved, since the last pass is moved to its
+  // refined triangulation when that beats its current objective.
+  int through = -1;  // updates done at the last pass (-1: none yet).
+  std::vector<char> camera_moved(num_cameras, 0);
   const PrepareStep retriangulate = [&]() {
-    int moved = 0;
-    std::vector<double> params = solver.problem().parameters();
-    std::vector<const double*> cams;
-    std::vector<Eigen::Vector2d> pixels;
+    Prepared out;
+    const Problem& problem = solver.problem();
+    // One snapshot for every thread: each writes only its own point's slots.
+    std::vector<double> params = problem.parameters();
+    for (int c = 0; c < num_cameras; ++c) {
+      camera_moved[c] = camera_id[c] >= 0 && (through < 0 || solver.last_moved(camera_id[c]) > through);
+    }
+    std::vector<int> candidates;
     for (int p = 0; p < num_points; ++p) {
       const int v = point_id[p];
       if (v < 0) continue;  // prepare runs before new variables are staged.
-      cams.clear(), pixels.clear();
-      for (int o : obs_of_point[p]) {
-        const BalObservation& ob = bal.observations[o];
-        if (!camera_added[ob.camera]) continue;
-        cams.push_back(solver.problem().values(camera_id[ob.camera]));
-        pixels.emplace_back(ob.x, ob.y);
-      }
-      Eigen::Vector3d X;
-      if (cams.size() >= 2 && TriangulateBal(cams, pixels, &X) && MoveIfBetter(&solver, v, X.data(), &params)) ++moved;
+      bool visit = through < 0 || solver.last_moved(v) > through;
+      for (int o : obs_of_point[p]) visit = visit || (camera_added[bal.observations[o].camera] && camera_moved[bal.observations[o].camera]);
+      if (!visit) continue;
+      ++out.visited;
+      double objective = 0.0;
+      for (int f : problem.factors_of(v)) objective += solver.factor_objective(f);
+      const double count = static_cast<double>(problem.factors_of(v).size());
+      if (count > 0.0 && objective > options.retriangulate_min_objective * count) candidates.push_back(p);
     }
-    return moved;
+    std::vector<char> move(candidates.size(), 0);
+    ParallelFor(static_cast<int>(candidates.size()), options.incremental.num_threads, [&](int begin, int end, int) {
+      std::vector<const double*> cams;
+      std::vector<Eigen::Vector2d> pixels;
+      for (int i = begin; i < end; ++i) {
+        const int p = candidates[i];
+        cams.clear(), pixels.clear();
+        for (int o : obs_of_point[p]) {
+          const BalObservation& ob = bal.observations[o];
+          if (!camera_added[ob.camera]) continue;
+          cams.push_back(problem.values(camera_id[ob.camera]));
+          pixels.emplace_back(ob.x, ob.y);
+        }
+        Eigen::Vector3d X;
+        move[i] = cams.size() >= 2 && TriangulateBal(cams, pixels, &X) &&
+                  ProposeMove(problem, point_id[p], X.data(), &params, options.retriangulate_min_gain);
+      }
+    });
+    for (size_t i = 0; i < candidates.size(); ++i) {
+      if (!move[i]) continue;
+      const int v = point_id[candidates[i]];
+      solver.SetValues(v, params.data() + problem.parameter_offset(v));
+      ++out.moved;
+    }
+    through = static_cast<int>(solver.updates().size());
+    return out;
   };
   const PrepareStep prepare = options.retriangulate ? retriangulate : PrepareStep();
 
@@ -287,17 +433,22 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
         if (next < 0) break;  // the rest can never connect to what is added.
         // Before the new camera is staged: its points' rays would otherwise
         // come from its initial value, not an estimate.
-        const Prepared prepared = RunPrepare(prepare);
+        Prepared prepared = RunPrepare(prepare);
+        Timer t_register;
         add_camera(next);
+        prepared.register_time_s = t_register.ElapsedSeconds();
         if (RecordStep(&solver, next, options, &run, false, prepared).update.failed) break;
       }
     }
   }
   // What never entered (points seen by one added camera, cameras that see no
-  // added point) joins the first final relinearization, so that the result
-  // covers every observation, as a batch solve does.
+  // added point) joins the final relinearizations, so that the result covers
+  // every observation, as a batch solve does.
+  Prepared before_final;
+  bool prepared_final = false;
   if (options.final_relinearizations > 0 && !solver.failed()) {
-    const Prepared prepared = RunPrepare(prepare);
+    before_final = RunPrepare(prepare);
+    prepared_final = true;
     bool staged = false;
     for (int c = 0; c < num_cameras; ++c) {
       if (!camera_added[c]) add_camera(c), staged = true;
@@ -308,9 +459,14 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
       for (int q : obs_of_point[p]) add_factor(q);
       staged = true;
     }
-    if (staged) RecordStep(&solver, -1, options, &run, true, prepared);
+    // The batch refinement takes staged variables in directly; RISE's own
+    // final steps take them with one relinearization step.
+    if (staged && options.final_refinement == FinalRefinement::kRelinearizations) {
+      RecordStep(&solver, -1, options, &run, true, before_final);
+      prepared_final = false;
+    }
   }
-  Finish(&solver, options, &run, prepare);
+  Finish(&solver, options, &run, prepare, prepared_final ? &before_final : nullptr);
   if (estimate != nullptr) {
     *estimate = bal;
     for (int c = 0; c < num_cameras; ++c) {
@@ -326,19 +482,30 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
 OnlineRunOptions BalOnlineDefaults(IncrementalMethod method) {
   OnlineRunOptions o;
   o.incremental.method = method;
-  // Appended cameras fill R's camera rows across all later points between
-  // relinearizations (measured: 40 s vs 6 s on ladybug-49-shrink, every 5
-  // cameras vs every camera).
-  o.incremental.relinearize_every = 1;
-  o.incremental.robustification = Robustification::kSqrtCost;
+  // Points eliminated first, a dense root of cameras: a camera appended
+  // after its points causes no fill across them (the row-sparse R had to be
+  // relinearized at every camera: 40 s vs 6 s on ladybug-49-shrink, every 5
+  // cameras vs every camera). Relinearization is fluid: only what moved.
+  o.incremental.factorization = IncrementalFactorization::kSchur;
+  o.incremental.relinearize_every = 0;
+  // IRLS: weights frozen at the linearization point still majorize the
+  // concave kernel, so a stale linearization stays a safe model (the sqrt(C)
+  // one turns nonlinear at the kernel's 1 px scale: measured, with fluid
+  // relinearization it let RISE's gain ratio fall to 0.5 on ladybug-49 and
+  // ladybug-73 end at 9x the batch cost).
+  o.incremental.robustification = Robustification::kIrls;
   o.incremental.jacobian_scaling = true;
   o.incremental.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
   // While few views pin each camera a prior of 1e-4 J_i.J_i per column keeps
-  // the steps sane; the final relinearizations use the batch solvers' 1e-8.
+  // the steps sane; the final batch iterations use the batch solvers' 1e-8.
   o.incremental.regularization = 1e-4;
   o.final_regularization = 1e-8;
   o.final_relinearizations = 100;
+  o.final_refinement = FinalRefinement::kBatchDogLeg;
   o.retriangulate = true;
+  o.retriangulate_min_gain = 0.5;
+  o.retriangulate_min_objective = 2.0;
+  o.register_cameras = true;
   o.kernel = RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
   return o;
 }

@@ -2,21 +2,27 @@
 #include "rise/solve/refine_alone.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include <Eigen/Dense>
 
 #include "rise/core/check.h"
 
 namespace rise {
+namespace {
+constexpr int SchurMaxDim = 16;  // ProposeMove's variables: points (3), small Euclidean blocks.
+}  // namespace
 
-double VariableObjective(const Problem& problem, int variable, const double* parameters) {
+double VariableObjective(const Problem& problem, int variable, const double* parameters,
+                         const std::vector<int>* factors) {
   double s = 0.0;
-  for (int f : problem.factors_of(variable)) s += problem.FactorObjective(f, parameters);
+  for (int f : factors != nullptr ? *factors : problem.factors_of(variable)) s += problem.FactorObjective(f, parameters);
   return s;
 }
 
-double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters) {
-  RISE_CHECK(problem.manifold(variable) == Manifold::kEuclidean) << "RefineVariableAlone: " << problem.VariableName(variable);
+double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
+                           const std::vector<int>* factors) {
+  const std::vector<int>& fs = factors != nullptr ? *factors : problem.factors_of(variable);
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
   double* x = parameters->data() + off;
   double lambda = 1e-4;
@@ -25,7 +31,7 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
   for (int it = 0; it < 20; ++it) {
     Eigen::MatrixXd H = Eigen::MatrixXd::Zero(dim, dim);
     Eigen::VectorXd g = Eigen::VectorXd::Zero(dim);
-    for (int f : problem.factors_of(variable)) {
+    for (int f : fs) {
       const Factor& factor = problem.factor(f);
       const int k = factor.residual_dim();
       r.resize(k);
@@ -47,8 +53,8 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
       const Eigen::VectorXd delta = D.ldlt().solve(-g);
       if (!delta.allFinite()) break;
       const Eigen::VectorXd old = Eigen::Map<const Eigen::VectorXd>(x, dim);
-      Eigen::Map<Eigen::VectorXd>(x, dim) = old + delta;
-      const double trial = VariableObjective(problem, variable, parameters->data());
+      Problem::Plus(problem.manifold(variable), dim, old.data(), delta.data(), x);
+      const double trial = VariableObjective(problem, variable, parameters->data(), factors);
       if (trial < objective) {
         improved = true;
         const bool tiny = objective - trial <= 1e-12 * objective;
@@ -65,20 +71,28 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
   return objective;
 }
 
-bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters) {
-  const Problem& problem = solver->problem();
+bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
+                 double min_gain) {
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
   double* x = parameters->data() + off;
+  double before[SchurMaxDim];
+  RISE_CHECK(dim <= SchurMaxDim) << problem.VariableName(variable);
+  std::copy_n(x, dim, before);
   const double current = VariableObjective(problem, variable, parameters->data());
+  const double target = std::isfinite(current) ? current * (1.0 - min_gain) : current;
   std::copy_n(X, dim, x);
   double candidate = VariableObjective(problem, variable, parameters->data());
   if (candidate < current) candidate = RefineVariableAlone(problem, variable, candidate, parameters);
-  if (candidate < current) {
-    solver->SetValues(variable, x);
-    return true;
-  }
-  std::copy_n(problem.values(variable), dim, x);
+  if (candidate < target || (candidate < current && !std::isfinite(current))) return true;
+  std::copy_n(before, dim, x);
   return false;
+}
+
+bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters,
+                  double min_gain) {
+  if (!ProposeMove(solver->problem(), variable, X, parameters, min_gain)) return false;
+  solver->SetValues(variable, parameters->data() + solver->problem().parameter_offset(variable));
+  return true;
 }
 
 }  // namespace rise

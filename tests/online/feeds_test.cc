@@ -149,6 +149,13 @@ TEST(OnlineBalTest, RetriangulationBringsBackPointsFarBehindTheirCameras) {
     for (int k = 0; k < 3; ++k) corrupted.point(p)[k] *= -1e5;
   }
   OnlineRunOptions o = BaOptions(IncrementalMethod::kRise);
+  // New points keep their (corrupted) file values: the pass alone must bring
+  // them back. With IRLS a point that far out has weight ~ b / |r|, so every
+  // step flings the ones just entered and is rejected (RegistrationKeeps...
+  // below is the default feed on the same input); the sqrt(C) model keeps a
+  // gradient there.
+  o.register_cameras = false;
+  o.incremental.robustification = Robustification::kSqrtCost;
   o.retriangulate = false;
   const OnlineRun without = SolveBalOnline(corrupted, o, nullptr);
   ASSERT_FALSE(without.failed) << without.summary.message;
@@ -160,6 +167,36 @@ TEST(OnlineBalTest, RetriangulationBringsBackPointsFarBehindTheirCameras) {
   int moved = 0;
   for (const FeedStep& s : with.steps) moved += s.retriangulated;
   EXPECT_GE(moved, 20);
+}
+
+// The default feed registers each camera against the estimate and
+// triangulates its new points there: initial values far off (here in the
+// file's frame, a similarity away from it, and points flung behind the
+// cameras) never enter as they are.
+TEST(OnlineBalTest, RegistrationKeepsFileValuesOutOfTheOnlineEstimate) {
+  SyntheticBalOptions so;
+  so.num_cameras = 8;
+  so.num_points = 200;
+  so.seed = 3;
+  const SyntheticBal scene = MakeSyntheticBal(so);
+  const double batch = BatchDogLegCost(scene.problem, BaOptions(IncrementalMethod::kRise).kernel);
+  BalProblem corrupted = scene.problem;
+  for (int p = 0; p < 20; ++p) {
+    for (int k = 0; k < 3; ++k) corrupted.point(p)[k] *= -1e5;
+  }
+  // Every camera shifted by 0.5 along its z axis (the scene is 2 units wide):
+  // relative to the first pair's frame the rest start far off.
+  for (int c = 0; c < corrupted.num_cameras(); ++c) corrupted.camera(c)[5] += 0.5;
+  OnlineRunOptions o = BaOptions(IncrementalMethod::kRise);
+  o.register_cameras = false;
+  const OnlineRun plain = SolveBalOnline(corrupted, o, nullptr);
+  o.register_cameras = true;
+  const OnlineRun registered = SolveBalOnline(corrupted, o, nullptr);
+  ASSERT_FALSE(registered.failed) << registered.summary.message;
+  EXPECT_NEAR(0.5 * registered.objective, batch, 0.01 * batch);
+  std::printf("corrupted start: cost %.2f without registration, %.2f with, batch %.2f\n", 0.5 * plain.objective,
+              0.5 * registered.objective, batch);
+  EXPECT_GT(plain.objective, registered.objective);
 }
 
 TEST(OnlineBalTest, ConstantCamerasStayPut) {

@@ -18,7 +18,9 @@ struct FeedStep {
   int new_variables = 0;
   int new_factors = 0;
   int retriangulated = 0;  // points moved to a better triangulation just before this step,
+  int retriangulation_visited = 0;    // out of this many visited (points that or whose cameras moved),
   double retriangulate_time_s = 0.0;  // in this long (not part of update.time_s).
+  double register_time_s = 0.0;       // staging the new camera and points (register_cameras), not part of update.time_s.
   UpdateSummary update;
 };
 using FeedCallback = std::function<void(const FeedStep&)>;
@@ -30,25 +32,47 @@ enum class PoseParametrization {
            // EulerPose3BetweenFactor (rise/model/euler_pose_factors.h). Gimbal lock included.
 };
 
+// What the final relinearizations after the last item are.
+enum class FinalRefinement {
+  kRelinearizations,  // IncrementalSolver::Relinearize(): RISE (or iSAM) steps from fresh linearizations.
+  kBatchDogLeg,       // IncrementalSolver::RefineInBatch(): batch dog-leg iterations (Schur, IRLS, batch stopping rules).
+};
+
 struct OnlineRunOptions {
   IncrementalOptions incremental;
   RobustKernel kernel;
-  // After the last item, up to this many updates that relinearize
-  // everything (each one dog-leg or GN step from a fresh linearization),
+  // After the last item, up to this many relinearizations of everything,
   // stopping early once one lowers S by less than final_tolerance (relative).
   int final_relinearizations = 0;
   double final_tolerance = 1e-6;
+  FinalRefinement final_refinement = FinalRefinement::kRelinearizations;
+  // kBatchDogLeg: re-triangulation (when on) between rounds of this many
+  // batch iterations (IncrementalSolver's RefineInRounds).
+  int final_round_iterations = 5;
   // Regularization for those final steps (< 0: keep incremental.regularization).
   // Online BA wants it strong while few views pin each camera, weak at the end.
   double final_regularization = -1.0;
   PoseParametrization pose_parametrization = PoseParametrization::kSe3;  // SolvePoseGraphOnline only.
   std::vector<int> constant_cameras;  // SolveBalOnline: BAL camera indices held constant.
-  // SolveBalOnline: before every step, each point is re-triangulated from its
-  // cameras' current estimate (linear, then refined alone) and moved there
-  // when that lowers its objective. A two-view point that a step flung far
-  // away (or behind its cameras) sits where the robust cost is flat, and no
-  // later step brings it back. A move forces that step to relinearize.
+  // SolveBalOnline: before every step, each point that moved, or one of whose
+  // cameras moved, since the last pass is re-triangulated from its cameras'
+  // current estimate (linear, then refined alone) and moved there when that
+  // lowers its objective. A two-view point that a step flung far away (or
+  // behind its cameras) sits where the robust cost is flat, and no later step
+  // brings it back. A moved point's factors are relinearized by the next step.
   bool retriangulate = false;
+  // ... and moved only when that lowers its objective by more than this
+  // fraction (0: any decrease); see MoveIfBetter. Only points whose mean
+  // objective per observation exceeds retriangulate_min_objective (cached,
+  // no evaluation) are tried: a point that fits cannot have been flung.
+  double retriangulate_min_gain = 0.0;
+  double retriangulate_min_objective = 0.0;
+  // SolveBalOnline: a new camera is first registered against the points
+  // already estimated (its file value refined alone over them), and its new
+  // points are triangulated from the cameras' estimates, as an online SfM
+  // does: the file's values are in the file's frame, which the online
+  // estimate drifts away from (gauge), and enter far from it.
+  bool register_cameras = false;
   FeedCallback progress;  // called after every step.
 };
 
@@ -82,11 +106,11 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
 // receives the cameras and points (points never added keep their input values).
 OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options, BalProblem* estimate = nullptr);
 
-// What `rise bal --solver rise|isam` runs: relinearize every camera, kSqrtCost,
-// Jacobian-scaled trust region (Delta_0 = 1e4), regularization 1e-4 online
-// and 1e-8 for up to 100 final relinearizations, pseudo-Huber b = 1 px.
-// Measured (cost vs batch dog-leg): ladybug-49 +3.3% (1e-8 online: +47%),
-// trafalgar-21 +0.01% (+23%), ladybug-49-shrink -0.000% (+0.49%).
+// What `rise bal --solver rise|isam` runs: the Schur-structured factor with
+// fluid relinearization (no periodic full one), kSqrtCost, Jacobian-scaled
+// trust region (Delta_0 = 1e4), regularization 1e-4 online, re-triangulation
+// of what moved, pseudo-Huber b = 1 px; then up to 100 batch dog-leg
+// iterations (regularization 1e-8). Measured in docs/benchmarks.md.
 OnlineRunOptions BalOnlineDefaults(IncrementalMethod method);
 
 }  // namespace rise

@@ -9,20 +9,36 @@
 
 namespace rise {
 
-// Sum of C over the factors of `variable` at `parameters` (a full snapshot).
-double VariableObjective(const Problem& problem, int variable, const double* parameters);
+// Sum of C over `factors` (null: every factor of `variable`) at `parameters` (a full snapshot).
+double VariableObjective(const Problem& problem, int variable, const double* parameters,
+                         const std::vector<int>* factors = nullptr);
 
-// Levenberg-Marquardt on one Euclidean variable alone, everything else held
-// at `parameters` (updated in place): re-triangulating a point between
-// solver steps. `objective` is its VariableObjective at the start; returns
-// the final one (never larger).
-double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters);
+// Levenberg-Marquardt on one variable alone (its manifold's update), over
+// `factors` (null: all of its factors), everything else held at
+// `parameters` (updated in place): re-triangulating a point between solver
+// steps, or registering a new camera against the current points.
+// `objective` is its VariableObjective at the start; returns the final one
+// (never larger).
+double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
+                           const std::vector<int>* factors = nullptr);
 
 // Moves an estimated Euclidean variable (a point) to X when, refined alone
-// from there, its objective beats where it is, through SetValues so that the
-// solver's S and next step follow. `parameters` is a snapshot of the
-// estimate, left equal to it. True when the variable moved.
-bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters);
+// from there, its objective beats where it is by more than min_gain of it,
+// through SetValues so that the solver's S and next step follow. A rescue
+// (a point flung where the robust cost is flat) gains most of its
+// objective; min_gain > 0 leaves a point the steps will polish anyway
+// where it is. `parameters` is a snapshot of the estimate, left equal to it.
+// True when the variable moved.
+bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters,
+                  double min_gain = 0.0);
+
+// MoveIfBetter's decision alone: true when X, refined alone, beats the
+// variable's objective at `parameters` by more than min_gain of it; its
+// slots of `parameters` then hold the new value, else they are unchanged.
+// Only those slots are written, so threads may share one snapshot for
+// variables that no common factor touches (the points of a BA problem).
+bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
+                 double min_gain = 0.0);
 
 }  // namespace rise
 
