@@ -72,7 +72,7 @@ struct BalArgs {
   bool quiet = false;
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
-  int relinearize_every = 1;  // as BalOnlineDefaults (rise/online/feeds.h).
+  int relinearize_every = 0;  // as BalOnlineDefaults (rise/online/feeds.h): fluid relinearization only.
   int final_relinearizations = 100;
   bool retriangulate = true;
 };
@@ -129,17 +129,42 @@ Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* b
   o.progress = [&](const FeedStep& s) {
     const UpdateSummary& u = s.update;
     if (!args.quiet) {
-      std::printf("%5d  %s %5d  +%d variables +%d factors  %d retriangulated  cost %.6e  %s rho %9.3g radius %9.3g  %s%.3f s\n",
+      std::printf("%5d  %s %5d  +%d variables +%d factors  %d/%d retriangulated  cost %.6e  %s rho %9.3g radius %9.3g  "
+                  "%s%d relinearized, %d points eliminated, %d moved  %.3f s\n",
                   s.step, s.item < 0 ? "final " : "camera", s.item, u.new_variables, u.new_factors, s.retriangulated,
-                  0.5 * u.objective, u.accepted ? "accepted" : "rejected", u.rho, u.radius,
-                  u.relinearized ? "relinearized " : "", u.time_s + s.retriangulate_time_s);
+                  s.retriangulation_visited, 0.5 * u.objective, u.accepted ? "accepted" : "rejected", u.rho, u.radius,
+                  u.relinearized ? "all " : "", u.relinearized ? u.factors_linearized : u.variables_relinearized,
+                  u.points_eliminated, u.variables_moved, u.time_s + s.retriangulate_time_s);
       std::fflush(stdout);
     }
-    steps->push_back({{"step", s.step}, {"camera", s.item}, {"new_variables", u.new_variables},
-                      {"new_factors", u.new_factors}, {"cost", 0.5 * u.objective}, {"accepted", u.accepted},
-                      {"rho", u.rho}, {"radius", u.radius}, {"relinearized", u.relinearized},
-                      {"rows_touched", u.rows_touched}, {"retriangulated", s.retriangulated},
-                      {"retriangulate_time_s", s.retriangulate_time_s}, {"time_s", u.time_s}, {"failed", u.failed}});
+    steps->push_back({{"step", s.step},
+                      {"camera", s.item},
+                      {"new_variables", u.new_variables},
+                      {"new_factors", u.new_factors},
+                      {"cost", 0.5 * u.objective},
+                      {"accepted", u.accepted},
+                      {"rho", u.rho},
+                      {"radius", u.radius},
+                      {"step_kind", StepKindName(u.step_kind)},
+                      {"relinearized", u.relinearized},
+                      {"variables_relinearized", u.variables_relinearized},
+                      {"factors_linearized", u.factors_linearized},
+                      {"points_eliminated", u.points_eliminated},
+                      {"root_refactored", u.root_refactored},
+                      {"variables_moved", u.variables_moved},
+                      {"factors_evaluated", u.factors_evaluated},
+                      {"rows_touched", u.rows_touched},
+                      {"retriangulated", s.retriangulated},
+                      {"retriangulation_visited", s.retriangulation_visited},
+                      {"retriangulate_time_s", s.retriangulate_time_s},
+                      {"time_s", u.time_s},
+                      {"linearize_time_s", u.linearize_time_s},
+                      {"factor_time_s", u.factor_time_s},
+                      {"eliminate_time_s", u.eliminate_time_s},
+                      {"root_time_s", u.root_time_s},
+                      {"solve_time_s", u.solve_time_s},
+                      {"evaluate_time_s", u.evaluate_time_s},
+                      {"failed", u.failed}});
   };
   // initial_cost over every observation at the input, as the batch solvers
   // report it (the online summary's own starts with the first pair only).
@@ -206,8 +231,10 @@ int RunBal(const BalArgs& args) {
     if (!args.quiet) {
       std::cout << "rise bal: " << args.input << ": " << bal->num_cameras() << " cameras, " << bal->num_points()
                 << " points, " << bal->num_observations() << " observations (read in " << read_time << " s)\n"
-                << "solver " << choice.solver << " (camera by camera, relinearizing every " << args.relinearize_every
-                << " cameras, then up to " << args.final_relinearizations << " final relinearizations), loss "
+                << "solver " << choice.solver << " (camera by camera, relinearizing "
+                << (args.relinearize_every > 0 ? "everything every " + std::to_string(args.relinearize_every) + " cameras"
+                                               : std::string("what moved"))
+                << ", then up to " << args.final_relinearizations << " final batch dog-leg iterations), loss "
                 << args.loss << " (scale " << args.loss_scale << "), threads " << choice.threads << std::endl;
     }
     nlohmann::json steps;
@@ -251,8 +278,9 @@ void RegisterBal(CLI::App* app, int* exit_code) {
                   "dogleg | gn | lm | ceres-lm | ceres-dogleg (batch) | rise | isam (camera by camera)")
       ->check(CLI::IsMember({"dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg", "rise", "isam"}))
       ->capture_default_str();
-  cmd->add_option("--relinearize-every", args->relinearize_every, "rise/isam: relinearize every N cameras")
-      ->check(CLI::Range(1, 1 << 30))
+  cmd->add_option("--relinearize-every", args->relinearize_every,
+                  "rise/isam: relinearize everything every N cameras (0: only what moved)")
+      ->check(CLI::Range(0, 1 << 30))
       ->capture_default_str();
   cmd->add_option("--final-relinearizations", args->final_relinearizations,
                   "rise/isam: at most this many relinearization steps after the last camera")

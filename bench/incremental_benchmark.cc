@@ -2,7 +2,9 @@
 // RISE vs iSAM on one online feed, in one process: per-update time as the
 // problem grows, the total-time ratio, and what re-solving in batch at the
 // same sizes would cost instead (docs/benchmarks.md).
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -117,66 +119,195 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
   return 0;
 }
 
-int BalBench(const std::string& path, int threads, int relinearize_every) {
+// The whole problem in one update, then forced full relinearizations: what
+// each phase of a rebuild costs against a batch dog-leg iteration.
+int RebuildProfile(const std::string& path, int threads) {
+  Result<BalProblem> bal = ReadBal(path);
+  if (!bal.ok()) return 1;
+  OnlineRunOptions o = BalOnlineDefaults(IncrementalMethod::kRise);
+  o.incremental.num_threads = threads;
+  IncrementalSolver solver(o.incremental);
+  Problem& p = *solver.mutable_problem();
+  AddBalToProblem(*bal, o.kernel, &p);
+  Problem batch;
+  AddBalToProblem(*bal, o.kernel, &batch);
+  DogLegOptions d;
+  d.settings.num_threads = threads;
+  d.settings.stop.max_iterations = 5;
+  Timer t;
+  const Summary bs = SolveDogLeg(d, &batch);
+  const double per_iteration = t.ElapsedSeconds() / std::max(1, bs.iterations);
+  for (int i = 0; i < 6; ++i) {
+    const UpdateSummary u = i == 0 ? solver.Update() : solver.Relinearize();
+    std::printf("%s: %.1f ms = linearize %.1f + eliminate %.1f + root %.1f + solve %.1f + evaluate %.1f (batch "
+                "iteration %.1f ms)\n",
+                i == 0 ? "first update" : "relinearize", 1e3 * u.time_s, 1e3 * u.linearize_time_s,
+                1e3 * u.eliminate_time_s, 1e3 * u.root_time_s, 1e3 * u.solve_time_s, 1e3 * u.evaluate_time_s,
+                1e3 * per_iteration);
+  }
+  return 0;
+}
+
+// Knobs for the online BA feed (defaults: BalOnlineDefaults).
+struct BalBenchSettings {
+  int threads = 2;
+  int relinearize_every = -1;  // < 0: the default.
+  std::vector<double> relinearize_threshold, wildfire_threshold;  // {point, other}; empty: the default.
+  int final_iterations = -1;
+  int final_round = -1;
+  bool retriangulate = true;
+  bool register_cameras = true;
+  double retriangulate_min_gain = -1.0;
+  double retriangulate_min_objective = -1.0;
+  bool isam = false;
+  bool irls = false;
+  std::vector<int> constant_cameras;
+  bool steps = false;  // print every step.
+};
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Batch dog-leg and the online feed on one BAL file, in one process: the
+// issue's measures (final cost gap, total time ratio, median camera update
+// against one batch iteration, growth from the first ten cameras to the
+// last ten), and where the online time went.
+int BalBench(const std::string& path, const BalBenchSettings& b) {
   Result<BalProblem> bal = ReadBal(path);
   if (!bal.ok()) {
     std::fprintf(stderr, "%s\n", bal.status().message().c_str());
     return 1;
   }
-  std::printf("%s: %d cameras, %d points, %d observations; camera by camera, relinearize every %d, %d thread(s), "
-              "pseudo-Huber b = 1\n",
-              path.c_str(), bal->num_cameras(), bal->num_points(), bal->num_observations(), relinearize_every, threads);
-  OnlineRun runs[2];
-  const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
-  for (int m = 0; m < 2; ++m) {
-    OnlineRunOptions o = BalOnlineDefaults(methods[m]);
-    o.incremental.relinearize_every = relinearize_every;
-    o.incremental.num_threads = threads;
-    o.final_relinearizations = 0;  // the online estimate after each camera, no polish.
-    runs[m] = SolveBalOnline(*bal, o);
-  }
+  const std::string name = std::filesystem::path(path).filename().string();
+  OnlineRunOptions o = BalOnlineDefaults(b.isam ? IncrementalMethod::kIsam : IncrementalMethod::kRise);
+  o.incremental.num_threads = b.threads;
+  if (b.relinearize_every >= 0) o.incremental.relinearize_every = b.relinearize_every;
+  if (b.relinearize_threshold.size() == 2) o.incremental.relinearize_threshold = {b.relinearize_threshold[0], b.relinearize_threshold[1]};
+  if (b.wildfire_threshold.size() == 2) o.incremental.wildfire_threshold = {b.wildfire_threshold[0], b.wildfire_threshold[1]};
+  if (b.final_iterations >= 0) o.final_relinearizations = b.final_iterations;
+  if (b.final_round > 0) o.final_round_iterations = b.final_round;
+  o.retriangulate = b.retriangulate;
+  if (b.irls) o.incremental.robustification = Robustification::kIrls;
+  o.constant_cameras = b.constant_cameras;
+  o.register_cameras = b.register_cameras;
+  if (b.retriangulate_min_gain >= 0.0) o.retriangulate_min_gain = b.retriangulate_min_gain;
+  if (b.retriangulate_min_objective >= 0.0) o.retriangulate_min_objective = b.retriangulate_min_objective;
+
   Problem batch;
-  AddBalToProblem(*bal, BalOnlineDefaults(IncrementalMethod::kRise).kernel, &batch);
+  AddBalToProblem(*bal, o.kernel, &batch);
   DogLegOptions d;
-  d.settings.num_threads = threads;
-  Timer t;
-  const Summary s = SolveDogLeg(d, &batch);
-  std::printf("batch dog-leg: cost %.6g in %.2f s (%d iterations)\n", s.final_cost, t.ElapsedSeconds(), s.iterations);
-  PrintTotals("rise", runs[0]);
-  PrintTotals("isam", runs[1]);
-  std::printf("\n| step | camera | rise cost | rise update (s) | isam cost | isam update (s) |\n|---:|---:|---:|---:|---:|---:|\n");
-  for (size_t i = 0; i < std::max(runs[0].steps.size(), runs[1].steps.size()); ++i) {
-    auto cell = [&](int m, bool cost) {
-      if (i >= runs[m].steps.size()) return std::string("-");
-      char buf[64];
-      std::snprintf(buf, sizeof buf, cost ? "%.6g" : "%.3f",
-                    cost ? 0.5 * runs[m].steps[i].update.objective : runs[m].steps[i].update.time_s);
-      return std::string(buf);
-    };
-    const int camera = i < runs[0].steps.size() ? runs[0].steps[i].item : runs[1].steps[i].item;
-    std::printf("| %zu | %d | %s | %s | %s | %s |\n", i + 1, camera, cell(0, true).c_str(), cell(0, false).c_str(),
-                cell(1, true).c_str(), cell(1, false).c_str());
+  d.settings.num_threads = b.threads;
+  Timer t_batch;
+  const Summary bs = SolveDogLeg(d, &batch);
+  const double batch_s = t_batch.ElapsedSeconds();
+  const double batch_iteration = batch_s / std::max(1, bs.iterations);
+
+  Timer t_online;
+  const OnlineRun run = SolveBalOnline(*bal, o);
+  const double online_s = t_online.ElapsedSeconds();
+  std::vector<double> camera_updates;
+  double final_s = 0.0, retriangulate_s = 0.0, linearize_s = 0.0, eliminate_s = 0.0, root_s = 0.0, solve_s = 0.0,
+         evaluate_s = 0.0, update_s = 0.0, register_s = 0.0;
+  int finals = 0, full = 0;
+  double last_online_cost = 0.0;
+  for (const FeedStep& st : run.steps) {
+    const UpdateSummary& u = st.update;
+    if (st.item < 0) {
+      final_s += u.time_s + st.retriangulate_time_s;
+      ++finals;
+      continue;
+    }
+    camera_updates.push_back(u.time_s + st.retriangulate_time_s + st.register_time_s);
+    register_s += st.register_time_s;
+    last_online_cost = 0.5 * u.objective;
+    update_s += u.time_s;
+    retriangulate_s += st.retriangulate_time_s;
+    linearize_s += u.linearize_time_s;
+    eliminate_s += u.eliminate_time_s;
+    root_s += u.root_time_s;
+    solve_s += u.solve_time_s;
+    evaluate_s += u.evaluate_time_s;
+    full += u.relinearized ? 1 : 0;
   }
-  return 0;
+  const size_t k = std::min<size_t>(10, camera_updates.size());
+  const double first10 = Median(std::vector<double>(camera_updates.begin(), camera_updates.begin() + k));
+  const double last10 = Median(std::vector<double>(camera_updates.end() - k, camera_updates.end()));
+  const double gap = run.objective / (2.0 * bs.final_cost) - 1.0;
+  std::printf("| %s | %.6g | %.6g | %+.3f%% | %.3f (%d) | %.3f (online %.3f + final %.3f, %d its) | %.2f | %.2f | %.2f | %s |\n",
+              name.c_str(), bs.final_cost, 0.5 * run.objective, 100.0 * gap, batch_s, bs.iterations, online_s,
+              online_s - final_s, final_s, finals, online_s / batch_s, Median(camera_updates) / batch_iteration,
+              first10 > 0.0 ? last10 / first10 : 0.0, run.failed ? "FAILED" : TerminationTypeName(run.summary.termination));
+  std::printf("  online steps: %zu cameras (%d full relinearizations), cost %.6g after the last; update %.3f s = linearize %.3f + eliminate %.3f + "
+              "root %.3f + solve %.3f + evaluate %.3f + rest %.3f; retriangulation %.3f s; registration %.3f s; batch "
+              "iteration %.4f s\n",
+              camera_updates.size(), full, last_online_cost, update_s, linearize_s, eliminate_s, root_s, solve_s, evaluate_s,
+              update_s - linearize_s - eliminate_s - root_s - solve_s - evaluate_s, retriangulate_s, register_s,
+              batch_iteration);
+  if (b.steps) {
+    std::printf("| step | camera | cost | acc | rho | relin vars | factors lin | points elim | root cols | moved | "
+                "evaluated | retri visited/moved | update (ms) | retri (ms) | lin | elim | root | solve | eval (ms) |\n");
+    for (const FeedStep& st : run.steps) {
+      const UpdateSummary& u = st.update;
+      std::printf("| %d | %d | %.6g | %d | %.3g | %s%d | %d | %d | %d | %d | %d | %d/%d | %.2f | %.2f | %.2f | %.2f | %.2f | "
+                  "%.2f | %.2f |\n",
+                  st.step, st.item, 0.5 * u.objective, u.accepted, u.rho, u.relinearized ? "all " : "",
+                  u.variables_relinearized, u.factors_linearized, u.points_eliminated, u.root_refactored,
+                  u.variables_moved, u.factors_evaluated, st.retriangulation_visited, st.retriangulated, 1e3 * u.time_s,
+                  1e3 * st.retriangulate_time_s, 1e3 * u.linearize_time_s, 1e3 * u.eliminate_time_s,
+                  1e3 * u.root_time_s, 1e3 * u.solve_time_s, 1e3 * u.evaluate_time_s);
+    }
+  }
+  return run.failed ? 1 : 0;
 }
 
 }  // namespace
 }  // namespace rise
 
 int main(int argc, char** argv) {
-  CLI::App app{"RISE vs iSAM online, side by side (pose graphs one pose per update, BAL camera by camera)"};
-  std::string posegraph, bal;
-  int threads = 2, relinearize_every = 100, window = 250, batch_every = 500, bal_relinearize_every = 1;
+  CLI::App app{"RISE online, side by side with its alternatives: pose graphs one pose per update (RISE vs iSAM and "
+               "batch re-solves), BAL camera by camera (RISE vs batch dog-leg)"};
+  std::string posegraph;
+  std::vector<std::string> bal;
+  int threads = 2, relinearize_every = 100, window = 250, batch_every = 500;
+  rise::BalBenchSettings b;
   app.add_option("--posegraph", posegraph, "pose-graph file (EDGE3 / g2o)");
-  app.add_option("--bal", bal, "BAL file");
+  app.add_option("--bal", bal, "BAL files");
   app.add_option("--threads", threads)->check(CLI::Range(1, 64))->capture_default_str();
   app.add_option("--relinearize-every", relinearize_every, "pose graph")->check(CLI::PositiveNumber)->capture_default_str();
-  app.add_option("--bal-relinearize-every", bal_relinearize_every)->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--bal-relinearize-every", b.relinearize_every, "BAL: full relinearization period (default: fluid only)");
+  app.add_option("--relinearize-threshold", b.relinearize_threshold, "BAL: fluid relinearization thresholds POINT OTHER")
+      ->expected(2);
+  app.add_option("--wildfire-threshold", b.wildfire_threshold, "BAL: wildfire thresholds POINT OTHER")->expected(2);
+  app.add_option("--final-iterations", b.final_iterations, "BAL: batch dog-leg iterations after the last camera");
+  app.add_option("--final-round", b.final_round, "BAL: batch iterations between re-triangulations after the last camera");
+  app.add_flag("!--no-retriangulate", b.retriangulate, "BAL: no re-triangulation");
+  app.add_option("--retriangulate-min-gain", b.retriangulate_min_gain, "BAL: relative gain a re-triangulation must bring");
+  app.add_option("--retriangulate-min-objective", b.retriangulate_min_objective,
+                 "BAL: mean objective per observation a point needs to be re-triangulated");
+  app.add_flag("!--no-register", b.register_cameras, "BAL: new cameras and points keep their file values");
+  app.add_flag("--irls", b.irls, "BAL: the online model robustified by IRLS instead of sqrt(C)");
+  app.add_option("--constant-cameras", b.constant_cameras, "BAL: cameras held constant")->delimiter(',');
+  app.add_flag("--isam", b.isam, "BAL: iSAM instead of RISE");
+  app.add_flag("--steps", b.steps, "BAL: print every step");
+  bool profile = false;
+  app.add_flag("--rebuild-profile", profile, "BAL: time the phases of full relinearizations of the whole problem");
   app.add_option("--window", window, "updates per row of the per-update table")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--batch-every", batch_every, "poses between batch re-solves")->check(CLI::PositiveNumber)->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  b.threads = threads;
   int rc = 0;
   if (!posegraph.empty()) rc |= rise::PoseGraphBench(posegraph, threads, relinearize_every, window, batch_every);
-  if (!bal.empty()) rc |= rise::BalBench(bal, threads, bal_relinearize_every);
+  if (!bal.empty()) {
+    std::printf("BAL camera by camera, %d thread(s): batch dog-leg vs RISE online (%s), pseudo-Huber b = 1\n\n", threads,
+                b.isam ? "iSAM" : "RISE");
+    std::printf("| problem | batch cost | online cost | gap | batch s (iterations) | online s | online / batch | "
+                "median camera update / batch iteration | last 10 / first 10 | termination |\n");
+    std::printf("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|\n");
+    for (const std::string& path : bal) rc |= profile ? rise::RebuildProfile(path, threads) : rise::BalBench(path, b);
+  }
   return rc;
 }
