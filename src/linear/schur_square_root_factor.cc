@@ -3,8 +3,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
+#include <new>
 #include <sstream>
+
+#include <sys/mman.h>
 
 #include <Eigen/Cholesky>
 
@@ -13,6 +17,23 @@
 #include "rise/core/timer.h"
 
 namespace rise {
+namespace internal {
+
+void* AllocateChunk(std::size_t bytes) {
+  constexpr std::size_t kHuge = std::size_t{2} << 20;
+  const std::size_t rounded = (bytes + kHuge - 1) / kHuge * kHuge;
+  void* p = std::aligned_alloc(kHuge, rounded);
+  if (p == nullptr) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+  madvise(p, rounded, MADV_HUGEPAGE);  // advice only: without THP the pages are ordinary.
+#endif
+  return p;
+}
+
+void FreeChunk(void* p) { std::free(p); }
+
+}  // namespace internal
+
 namespace {
 
 // A pivot this small against its column's norm counts as singular, as
@@ -54,7 +75,9 @@ void AddOuterFixed(double* S, int ld, int rc_a, int rc_b, const double* A, int s
 // Dispatches the common shapes to AddOuterFixed.
 void AddOuterBlock(double* S, int ld, int rc_a, int rc_b, const double* A, int stride_a, const double* B,
                    int stride_b, int rows, int da, int db, double c) {
+  if (rows == 6 && da == 9 && db == 9) return AddOuterFixed<6, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
   if (rows == 3 && da == 9 && db == 9) return AddOuterFixed<3, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
+  if (rows == 6 && da == 6 && db == 6) return AddOuterFixed<6, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
   if (rows == 2 && da == 9 && db == 9) return AddOuterFixed<2, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
   if (rows == 3 && da == 6 && db == 6) return AddOuterFixed<3, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
   if (rows == 2 && da == 6 && db == 6) return AddOuterFixed<2, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
@@ -189,12 +212,13 @@ Status SchurSquareRootFactor::SetFactor(int id, int k, const std::vector<int>& v
       f.point = vars_[vars[s]].point;
       f.point_slot = static_cast<int>(s);
     }
-    f.res = static_cast<int>(res_.size());
-    res_.resize(res_.size() + k);
+    // r, then one k x dim block per variable, in storage that never moves.
+    int size = k;
     for (int v : vars) {
-      f.block.push_back(static_cast<int>(jac_.size()));
-      jac_.resize(jac_.size() + static_cast<size_t>(k) * vars_[v].dim);
+      f.block.push_back(size);
+      size += k * vars_[v].dim;
     }
+    f.data = rows_.Allocate(size);
     if (f.point >= 0) points_[f.point].factors.push_back(id);
     factors_.push_back(std::move(f));
     factor_queued_.push_back(0);
@@ -204,9 +228,9 @@ Status SchurSquareRootFactor::SetFactor(int id, int k, const std::vector<int>& v
     if (!rebuild_ && !factor_queued_[id]) FoldRootRows(id, -1.0, 0, 1);
   }
   FactorRows& f = factors_[id];
-  std::copy_n(r, k, res_.data() + f.res);
+  std::copy_n(r, k, f.data);
   for (size_t s = 0; s < vars.size(); ++s) {
-    std::copy_n(jacobians[s], static_cast<size_t>(k) * vars_[vars[s]].dim, jac_.data() + f.block[s]);
+    std::copy_n(jacobians[s], static_cast<size_t>(k) * vars_[vars[s]].dim, f.data + f.block[s]);
     const Variable& v = vars_[vars[s]];
     if (v.point < 0) root_dirty_from_ = std::min(root_dirty_from_, v.root_col);
   }
@@ -223,13 +247,13 @@ Status SchurSquareRootFactor::SetFactor(int id, int k, const std::vector<int>& v
 
 void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int parts) {
   const FactorRows& f = factors_[id];
-  const double* r = res_.data() + f.res;
+  const double* r = f.data;
   const int ld = static_cast<int>(S_.rows());
   const int slots = static_cast<int>(f.vars.size());
   for (int a = 0; a < slots; ++a) {
     if (a == f.point_slot) continue;
     const Variable& va = vars_[f.vars[a]];
-    const double* Ja = jac_.data() + f.block[a];
+    const double* Ja = f.data + f.block[a];
     if (va.root % parts == part) {
       for (int x = 0; x < va.dim; ++x) {
         double gx = 0.0, sq = 0.0;
@@ -248,7 +272,7 @@ void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int part
       // The lower triangle: each pair of distinct variables once; a variable
       // in two slots gets both orientations of its cross term.
       if (vb.root_col > va.root_col || vb.root % parts != part) continue;
-      AddOuterBlock(S_.data(), ld, va.root_col, vb.root_col, Ja, va.dim, jac_.data() + f.block[b], vb.dim, f.k,
+      AddOuterBlock(S_.data(), ld, va.root_col, vb.root_col, Ja, va.dim, f.data + f.block[b], vb.dim, f.k,
                     va.dim, vb.dim, sign);
     }
   }
@@ -261,17 +285,25 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
   for (int id : P.factors) {
     const FactorRows& f = factors_[id];
     for (size_t s = 0; s < f.vars.size(); ++s) {
-      if (static_cast<int>(s) != f.point_slot) e->roots.push_back(f.vars[s]);
+      if (static_cast<int>(s) == f.point_slot) continue;
+      const Variable& v = vars_[f.vars[s]];
+      RootRef r;
+      r.var = f.vars[s];
+      r.root = v.root;
+      r.root_col = v.root_col;
+      r.dim = v.dim;
+      e->roots.push_back(r);
     }
   }
-  std::sort(e->roots.begin(), e->roots.end(),
-            [&](int a, int b) { return vars_[a].root_col < vars_[b].root_col; });
-  e->roots.erase(std::unique(e->roots.begin(), e->roots.end()), e->roots.end());
-  e->offset.resize(e->roots.size());
+  const auto by_column = [](const RootRef& a, const RootRef& b) { return a.root_col < b.root_col; };
+  std::sort(e->roots.begin(), e->roots.end(), by_column);
+  e->roots.erase(std::unique(e->roots.begin(), e->roots.end(),
+                             [](const RootRef& a, const RootRef& b) { return a.var == b.var; }),
+                 e->roots.end());
   e->width = 0;
-  for (size_t i = 0; i < e->roots.size(); ++i) {
-    e->offset[i] = e->width;
-    e->width += vars_[e->roots[i]].dim;
+  for (RootRef& r : e->roots) {
+    r.offset = e->width;
+    e->width += r.dim;
   }
   const int width = e->width;
   const int stride = dim + width;
@@ -284,8 +316,8 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
   double* W = e->R.data() + dim;  // row i: W[i * stride + offset + x].
   for (int id : P.factors) {
     const FactorRows& f = factors_[id];
-    const double* r = res_.data() + f.res;
-    const double* Jp = jac_.data() + f.block[f.point_slot];
+    const double* r = f.data;
+    const double* Jp = f.data + f.block[f.point_slot];
     for (int row = 0; row < f.k; ++row) {
       const double* jp = Jp + row * dim;
       for (int i = 0; i < dim; ++i) {
@@ -295,11 +327,10 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
     }
     for (size_t s = 0; s < f.vars.size(); ++s) {
       if (static_cast<int>(s) == f.point_slot) continue;
-      const int v = f.vars[s];
-      const int off = e->offset[std::lower_bound(e->roots.begin(), e->roots.end(), v,
-                                                 [&](int a, int b) { return vars_[a].root_col < vars_[b].root_col; }) -
-                                e->roots.begin()];
-      AccumulateCoupling(Jp, jac_.data() + f.block[s], f.k, dim, vars_[v].dim, W + off, stride);
+      RootRef key;
+      key.root_col = vars_[f.vars[s]].root_col;
+      const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, by_column);
+      AccumulateCoupling(Jp, f.data + f.block[s], f.k, dim, ref.dim, W + ref.offset, stride);
     }
   }
   e->g.resize(dim);
@@ -358,28 +389,53 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
   }
 }
 
-void SchurSquareRootFactor::ScatterPoint(const std::vector<int>& roots, const std::vector<int>& offset, int width,
-                                         int dim, const double* R, const double* d, double sign, int part,
-                                         int parts) {
+void SchurSquareRootFactor::ScatterPoint(const RootRef* roots, int num_roots, int width, int dim, const double* R,
+                                         const double* d, double sign, int part, int parts) {
   const int stride = dim + width;
   const int ld = static_cast<int>(S_.rows());
   const double* Rc = R + dim;
-  for (size_t ia = 0; ia < roots.size(); ++ia) {
-    const Variable& va = vars_[roots[ia]];
-    if (va.root % parts == part) {
-      for (int x = 0; x < va.dim; ++x) {
+  for (int ia = 0; ia < num_roots; ++ia) {
+    const RootRef& a = roots[ia];
+    if (a.root % parts == part) {
+      for (int x = 0; x < a.dim; ++x) {
         double s = 0.0;
-        for (int i = 0; i < dim; ++i) s += Rc[i * stride + offset[ia] + x] * d[i];
-        w_[va.root_col + x] += sign * s;
+        for (int i = 0; i < dim; ++i) s += Rc[i * stride + a.offset + x] * d[i];
+        w_[a.root_col + x] += sign * s;
       }
     }
-    for (size_t ib = 0; ib <= ia; ++ib) {
-      const Variable& vb = vars_[roots[ib]];
-      if (vb.root % parts != part) continue;
-      AddOuterBlock(S_.data(), ld, va.root_col, vb.root_col, Rc + offset[ia], stride, Rc + offset[ib], stride, dim,
-                    va.dim, vb.dim, -sign);
+    for (int ib = 0; ib <= ia; ++ib) {
+      const RootRef& b = roots[ib];
+      if (b.root % parts != part) continue;
+      AddOuterBlock(S_.data(), ld, a.root_col, b.root_col, Rc + a.offset, stride, Rc + b.offset, stride, dim, a.dim,
+                    b.dim, -sign);
     }
   }
+}
+
+void SchurSquareRootFactor::Store(int p, const Elimination& e) {
+  Point& P = points_[p];
+  const int dim = P.dim;
+  const int size = dim * (dim + e.width) + dim;
+  const int num_roots = static_cast<int>(e.roots.size());
+  if (P.block == nullptr || size > P.capacity || num_roots > P.ref_capacity) {
+    if (P.block != nullptr) {
+      blocks_.Free(P.block, P.capacity);
+      refs_.Free(P.refs, P.ref_capacity);
+    }
+    // Room for two more cameras: a point's later views usually arrive one
+    // at a time, and each would otherwise move its block.
+    int max_root_dim = 1;
+    for (const RootRef& r : e.roots) max_root_dim = std::max(max_root_dim, r.dim);
+    P.capacity = size + 2 * dim * max_root_dim;
+    P.ref_capacity = num_roots + 2;
+    P.block = blocks_.Allocate(P.capacity);
+    P.refs = refs_.Allocate(P.ref_capacity);
+  }
+  std::copy(e.R.begin(), e.R.end(), P.block);
+  std::copy(e.d.begin(), e.d.end(), P.block + size - dim);
+  std::copy(e.roots.begin(), e.roots.end(), P.refs);
+  P.width = e.width;
+  P.num_roots = num_roots;
 }
 
 Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
@@ -408,9 +464,15 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
     dirty_points_.clear();
     for (int p = 0; p < num_points(); ++p) {
       points_[p].in_root = false;
+      points_[p].block = nullptr;
+      points_[p].refs = nullptr;
+      points_[p].capacity = points_[p].ref_capacity = 0;
       point_dirty_[p] = 1;
       dirty_points_.push_back(p);
     }
+    // The arenas are refilled in point order.
+    blocks_.Clear();
+    refs_.Clear();
     root_dirty_from_ = 0;
   } else {
     ParallelFor(parts, parts, [&](int begin, int end, int) {
@@ -445,30 +507,30 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
   }
   for (int i = 0; i < np; ++i) {
     const Point& P = points_[dirty_points_[i]];
-    for (int v : fresh[i].roots) root_dirty_from_ = std::min(root_dirty_from_, vars_[v].root_col);
+    for (const RootRef& r : fresh[i].roots) root_dirty_from_ = std::min(root_dirty_from_, r.root_col);
     if (P.in_root) {
-      for (int v : P.roots) root_dirty_from_ = std::min(root_dirty_from_, vars_[v].root_col);
+      for (int a = 0; a < P.num_roots; ++a) root_dirty_from_ = std::min(root_dirty_from_, RefsOf(P)[a].root_col);
     }
   }
   ParallelFor(parts, parts, [&](int begin, int end, int) {
     for (int part = begin; part < end; ++part) {
       for (int i = 0; i < np; ++i) {
         const Point& P = points_[dirty_points_[i]];
-        if (P.in_root) ScatterPoint(P.roots, P.offset, P.width, P.dim, P.R.data(), P.d.data(), -1.0, part, parts);
+        if (P.in_root) {
+          const double* B = BlockOf(P);
+          ScatterPoint(RefsOf(P), P.num_roots, P.width, P.dim, B, B + P.dim * (P.dim + P.width), -1.0, part, parts);
+        }
         const Elimination& e = fresh[i];
-        ScatterPoint(e.roots, e.offset, e.width, P.dim, e.R.data(), e.d.data(), 1.0, part, parts);
+        ScatterPoint(e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0,
+                     part, parts);
       }
     }
   });
   int damped_points = 0;
   for (int i = 0; i < np; ++i) {
     Point& P = points_[dirty_points_[i]];
-    Elimination& e = fresh[i];
-    P.roots.swap(e.roots);
-    P.offset.swap(e.offset);
-    P.width = e.width;
-    P.R.swap(e.R);
-    P.d.swap(e.d);
+    const Elimination& e = fresh[i];
+    Store(dirty_points_[i], e);
     P.damping = e.damping;
     P.in_root = true;
     point_dirty_[dirty_points_[i]] = 0;
@@ -563,7 +625,8 @@ Status SchurSquareRootFactor::FactorRoot(SchurFactorizeStats* stats) {
 void SchurSquareRootFactor::ComputeD() {
   d_.resize(point_rows_ + n_root_);
   for (const Point& P : points_) {
-    for (int x = 0; x < P.dim; ++x) d_[P.row + x] = P.in_root ? P.d[x] : 0.0;
+    const double* dp = P.in_root ? BlockOf(P) + P.dim * (P.dim + P.width) : nullptr;
+    for (int x = 0; x < P.dim; ++x) d_[P.row + x] = dp != nullptr ? dp[x] : 0.0;
   }
   Eigen::VectorXd v(n_root_);
   for (int var : root_vars_) {
@@ -587,72 +650,96 @@ Eigen::VectorXd SchurSquareRootFactor::Damping() const {
 }
 
 Eigen::VectorXd SchurSquareRootFactor::Solve() const {
-  Eigen::VectorXd h(n_cols_);
-  Eigen::VectorXd hc = d_.tail(n_root_);
-  if (n_root_ > 0) L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>().transpose().solveInPlace(hc);
-  for (int var : root_vars_) {
-    const Variable& rv = vars_[var];
-    h.segment(rv.col, rv.dim) = hc.segment(rv.root_col, rv.dim);
-  }
-  ParallelFor(num_points(), options_.num_threads, [&](int begin, int end, int) {
-    for (int p = begin; p < end; ++p) {
-      const Point& P = points_[p];
-      const int col = vars_[P.var].col;
-      if (!P.in_root) {
-        h.segment(col, P.dim).setConstant(std::numeric_limits<double>::quiet_NaN());
-        continue;
-      }
-      const int stride = P.dim + P.width;
-      double rhs[kMaxPointDim];
-      for (int i = 0; i < P.dim; ++i) rhs[i] = P.d[i];
-      for (size_t a = 0; a < P.roots.size(); ++a) {
-        const Variable& rv = vars_[P.roots[a]];
-        AccumulateBlock(P.R.data() + P.dim + P.offset[a], stride, P.dim, rv.dim, hc.data() + rv.root_col, -1.0, rhs);
-      }
-      for (int i = P.dim - 1; i >= 0; --i) {
-        const double* row = P.R.data() + i * stride;
-        double s = rhs[i];
-        for (int j = i + 1; j < P.dim; ++j) s -= row[j] * h[col + j];
-        h[col + i] = s / row[i];
-      }
-    }
-  });
+  Eigen::VectorXd h;
+  PointPass(nullptr, &h, nullptr);
   return h;
 }
 
-Eigen::VectorXd SchurSquareRootFactor::Multiply(const Eigen::VectorXd& v) const {
-  RISE_CHECK(v.size() == n_cols_) << v.size() << " vs " << n_cols_;
-  Eigen::VectorXd out(point_rows_ + n_root_);
-  Eigen::VectorXd vc(n_root_);
-  for (int var : root_vars_) {
-    const Variable& rv = vars_[var];
-    vc.segment(rv.root_col, rv.dim) = v.segment(rv.col, rv.dim);
+void SchurSquareRootFactor::SolveAndMultiply(const Eigen::VectorXd& v, Eigen::VectorXd* h, Eigen::VectorXd* Rv) const {
+  PointPass(&v, h, Rv);
+}
+
+void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd* h, Eigen::VectorXd* Rv) const {
+  // The root first: h_c = L^-T d_c, (R v)_c = L^T v_c; then every point's
+  // rows in one parallel pass (its block is read once for both).
+  Eigen::VectorXd hc, vc;
+  if (h != nullptr) {
+    h->resize(n_cols_);
+    hc = d_.tail(n_root_);
+    if (n_root_ > 0) L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>().transpose().solveInPlace(hc);
+    for (int var : root_vars_) {
+      const Variable& rv = vars_[var];
+      h->segment(rv.col, rv.dim) = hc.segment(rv.root_col, rv.dim);
+    }
+  }
+  if (Rv != nullptr) {
+    RISE_CHECK(v != nullptr && v->size() == n_cols_) << "R v needs v of " << n_cols_;
+    Rv->resize(point_rows_ + n_root_);
+    vc.resize(n_root_);
+    for (int var : root_vars_) {
+      const Variable& rv = vars_[var];
+      vc.segment(rv.root_col, rv.dim) = v->segment(rv.col, rv.dim);
+    }
+    if (n_root_ > 0) {
+      Rv->tail(n_root_).noalias() = L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>().transpose() * vc;
+    }
   }
   ParallelFor(num_points(), options_.num_threads, [&](int begin, int end, int) {
     for (int p = begin; p < end; ++p) {
       const Point& P = points_[p];
       const int col = vars_[P.var].col;
-      const int stride = P.dim + P.width;
-      double* o = out.data() + P.row;
+      const int dim = P.dim;
       if (!P.in_root) {
-        for (int i = 0; i < P.dim; ++i) o[i] = 0.0;
+        if (h != nullptr) h->segment(col, dim).setConstant(std::numeric_limits<double>::quiet_NaN());
+        if (Rv != nullptr) Rv->segment(P.row, dim).setZero();
         continue;
       }
-      for (int i = 0; i < P.dim; ++i) {
-        const double* row = P.R.data() + i * stride;
-        double s = 0.0;
-        for (int j = i; j < P.dim; ++j) s += row[j] * v[col + j];
-        o[i] = s;
+      const int stride = dim + P.width;
+      const double* B = BlockOf(P);
+      const RootRef* refs = RefsOf(P);
+      if (h != nullptr) {
+        double rhs[kMaxPointDim];
+        const double* dp = B + dim * stride;
+        for (int i = 0; i < dim; ++i) rhs[i] = dp[i];
+        for (int a = 0; a < P.num_roots; ++a) {
+          if (dim == 3 && refs[a].dim == 9) {
+            AccumulateRows<9>(B + dim + refs[a].offset, stride, 3, hc.data() + refs[a].root_col, -1.0, rhs);
+          } else {
+            AccumulateBlock(B + dim + refs[a].offset, stride, dim, refs[a].dim, hc.data() + refs[a].root_col, -1.0, rhs);
+          }
+        }
+        double* x = h->data() + col;
+        for (int i = dim - 1; i >= 0; --i) {
+          const double* row = B + i * stride;
+          double s = rhs[i];
+          for (int j = i + 1; j < dim; ++j) s -= row[j] * x[j];
+          x[i] = s / row[i];
+        }
       }
-      for (size_t a = 0; a < P.roots.size(); ++a) {
-        const Variable& rv = vars_[P.roots[a]];
-        AccumulateBlock(P.R.data() + P.dim + P.offset[a], stride, P.dim, rv.dim, vc.data() + rv.root_col, 1.0, o);
+      if (Rv != nullptr) {
+        double* o = Rv->data() + P.row;
+        const double* x = v->data() + col;
+        for (int i = 0; i < dim; ++i) {
+          const double* row = B + i * stride;
+          double s = 0.0;
+          for (int j = i; j < dim; ++j) s += row[j] * x[j];
+          o[i] = s;
+        }
+        for (int a = 0; a < P.num_roots; ++a) {
+          if (dim == 3 && refs[a].dim == 9) {
+            AccumulateRows<9>(B + dim + refs[a].offset, stride, 3, vc.data() + refs[a].root_col, 1.0, o);
+          } else {
+            AccumulateBlock(B + dim + refs[a].offset, stride, dim, refs[a].dim, vc.data() + refs[a].root_col, 1.0, o);
+          }
+        }
       }
     }
   });
-  if (n_root_ > 0) {
-    out.tail(n_root_).noalias() = L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>().transpose() * vc;
-  }
+}
+
+Eigen::VectorXd SchurSquareRootFactor::Multiply(const Eigen::VectorXd& v) const {
+  Eigen::VectorXd out;
+  PointPass(&v, nullptr, &out);
   return out;
 }
 
@@ -664,7 +751,7 @@ double SchurSquareRootFactor::DiagonalRatio() const {
     for (int i = 0; i < P.dim; ++i) {
       const double c = colsq_[col + i];
       if (!P.in_root || !(c > 0.0) || !std::isfinite(c)) return 0.0;
-      ratio = std::min(ratio, std::abs(P.R[i * (P.dim + P.width) + i]) / std::sqrt(c));
+      ratio = std::min(ratio, std::abs(BlockOf(P)[i * (P.dim + P.width) + i]) / std::sqrt(c));
     }
   }
   for (int var : root_vars_) {
@@ -686,7 +773,7 @@ int SchurSquareRootFactor::FirstZeroDiagonal() const {
   };
   for (const Point& P : points_) {
     for (int i = 0; i < P.dim; ++i) {
-      if (!P.in_root || P.R[i * (P.dim + P.width) + i] == 0.0) note(vars_[P.var].col + i);
+      if (!P.in_root || BlockOf(P)[i * (P.dim + P.width) + i] == 0.0) note(vars_[P.var].col + i);
     }
   }
   for (int var : root_vars_) {
@@ -710,11 +797,13 @@ Eigen::MatrixXd SchurSquareRootFactor::ToDense() const {
     if (!P.in_root) continue;
     const int col = vars_[P.var].col;
     const int stride = P.dim + P.width;
+    const double* B = BlockOf(P);
     for (int i = 0; i < P.dim; ++i) {
-      for (int j = 0; j < P.dim; ++j) R(P.row + i, col + j) = P.R[i * stride + j];
-      for (size_t a = 0; a < P.roots.size(); ++a) {
-        const Variable& rv = vars_[P.roots[a]];
-        for (int c = 0; c < rv.dim; ++c) R(P.row + i, rv.col + c) = P.R[i * stride + P.dim + P.offset[a] + c];
+      for (int j = 0; j < P.dim; ++j) R(P.row + i, col + j) = B[i * stride + j];
+      for (int a = 0; a < P.num_roots; ++a) {
+        const RootRef& ref = RefsOf(P)[a];
+        const Variable& rv = vars_[ref.var];
+        for (int c = 0; c < rv.dim; ++c) R(P.row + i, rv.col + c) = B[i * stride + P.dim + ref.offset + c];
       }
     }
   }

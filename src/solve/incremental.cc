@@ -89,6 +89,7 @@ Status IncrementalOptions::Validate() const {
 // One update's step and what it led to.
 struct IncrementalSolver::Proposal {
   Eigen::VectorXd h;         // the dog-leg (or GN) step from x_lin, unscaled.
+  Eigen::VectorXd q, h_gn, Rq;  // ComputeStep's s.*s.*g, R^-1 d and R q.
   Eigen::VectorXd h_taken;   // the step the proposal takes (h where a variable moved, delta elsewhere).
   Eigen::VectorXd scale;
   double predicted = 0.0;    // L(0) - L(h_taken), exactly.
@@ -439,15 +440,19 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   const Eigen::VectorXd& g = st.system->gradient();
   const int n = R.size();
   // The trust-region metric: h = s .* h~ (s = 1 without Jacobian scaling).
-  Eigen::VectorXd scale = Eigen::VectorXd::Ones(n);
+  // Vectors over the columns live in the Proposal, kept across updates.
+  Eigen::VectorXd& scale = p->scale;
+  scale.setOnes(n);
   if (options_.jacobian_scaling) {
     const std::vector<double>& column_sq = R.column_squared_norms();
     for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
   }
   // Steepest descent in the scaled variables: h~_sd = -alpha s.*g, i.e.
   // h_sd = -alpha q with q = s.*s.*g, alpha = |s.*g|^2 / |R q|^2 (eq. 30).
-  const Eigen::VectorXd q = scale.cwiseProduct(scale).cwiseProduct(g);
-  Eigen::VectorXd h_gn, Rq;
+  Eigen::VectorXd& q = p->q;
+  q = scale.cwiseProduct(scale).cwiseProduct(g);
+  Eigen::VectorXd& h_gn = p->h_gn;
+  Eigen::VectorXd& Rq = p->Rq;
   if (st.system->kind() == IncrementalFactorization::kRowSparse) {
     // The two passes over R are independent: with two threads R q (RISE
     // only) runs beside the back-substitution.
@@ -458,13 +463,17 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
       }
     });
   } else {
-    // The Schur factor's passes are parallel over points themselves.
-    h_gn = R.Solve();
-    if (policy.dog_leg) Rq = R.Multiply(q);
+    // The Schur factor's passes are parallel over points themselves, and
+    // read each point's block once for both.
+    if (policy.dog_leg) {
+      R.SolveAndMultiply(q, &h_gn, &Rq);
+    } else {
+      h_gn = R.Solve();
+    }
   }
   const double ratio = R.DiagonalRatio();
   const bool singular = !(ratio > options_.singular_tolerance) || !AllFinite(h_gn);
-  Eigen::VectorXd h;
+  Eigen::VectorXd& h = p->h;
   // h = a h_sd + b h_gn, so R h = -a alpha R q + b d needs no third pass.
   double a = 0.0, b = 1.0, alpha = 0.0;
   if (!policy.dog_leg) {
@@ -512,8 +521,6 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   st.last_step = h;
   st.last_scale = scale;
   st.last_step_radius = st.radius;
-  p->h = std::move(h);
-  p->scale = std::move(scale);
   u->solve_time_s = t_solve.ElapsedSeconds();
   return Status::Ok();
 }

@@ -72,7 +72,7 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
 }
 
 bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
-                 double min_gain) {
+                 double min_gain, bool refine) {
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
   double* x = parameters->data() + off;
   double before[SchurMaxDim];
@@ -82,7 +82,7 @@ bool ProposeMove(const Problem& problem, int variable, const double* X, std::vec
   const double target = std::isfinite(current) ? current * (1.0 - min_gain) : current;
   std::copy_n(X, dim, x);
   double candidate = VariableObjective(problem, variable, parameters->data());
-  if (candidate < current) candidate = RefineVariableAlone(problem, variable, candidate, parameters);
+  if (refine && candidate < current) candidate = RefineVariableAlone(problem, variable, candidate, parameters);
   if (candidate < target || (candidate < current && !std::isfinite(current))) return true;
   std::copy_n(before, dim, x);
   return false;

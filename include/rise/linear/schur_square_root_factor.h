@@ -2,6 +2,9 @@
 #ifndef RISE_LINEAR_SCHUR_SQUARE_ROOT_FACTOR_H_
 #define RISE_LINEAR_SCHUR_SQUARE_ROOT_FACTOR_H_
 
+#include <cstddef>
+#include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -11,6 +14,13 @@
 #include "rise/linear/square_root_factor.h"
 
 namespace rise {
+namespace internal {
+// Memory for SchurSquareRootFactor's arenas: 2 MB aligned and, on Linux,
+// backed by transparent huge pages where the kernel allows it (first touch
+// of a fresh page is expensive on VMs; one fault per chunk instead of 512).
+void* AllocateChunk(std::size_t bytes);
+void FreeChunk(void* p);
+}  // namespace internal
 
 struct SchurFactorOptions {
   // D = regularization * diag(J^T J) on every column (the batch solvers' mu).
@@ -101,6 +111,8 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   int size() const override { return n_cols_; }
   Eigen::VectorXd Solve() const override;
   Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const override;
+  // One pass over the points for both.
+  void SolveAndMultiply(const Eigen::VectorXd& v, Eigen::VectorXd* h, Eigen::VectorXd* Rv) const override;
   const Eigen::VectorXd& d() const override { return d_; }
   double DiagonalRatio() const override;
   int FirstZeroDiagonal() const override;
@@ -116,17 +128,79 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     int root = -1;       // index in root_vars_, or -1.
     int root_col = -1;   // first column within the root.
   };
-  // One eliminated variable's block row [R_pp | R_pc | d_p].
+  // Storage for point blocks: chunks that never move (so a growing map costs
+  // no copies) and freed blocks kept by size for the next block of that size
+  // (a point seen by one more camera frees a block another point grows into).
+  template <typename T>
+  class Arena {
+   public:
+    T* Allocate(int n) {
+      auto it = free_.find(n);
+      if (it != free_.end() && !it->second.empty()) {
+        T* p = it->second.back();
+        it->second.pop_back();
+        return p;
+      }
+      if (chunks_.empty() || used_ + n > sizes_[current_]) {
+        if (chunks_.size() > current_ + 1) {  // a chunk kept by Clear().
+          ++current_;
+        } else {
+          const int size = std::max(n, kChunk);
+          T* chunk = static_cast<T*>(internal::AllocateChunk(sizeof(T) * static_cast<std::size_t>(size)));
+          std::uninitialized_value_construct_n(chunk, size);
+          chunks_.emplace_back(chunk);
+          sizes_.push_back(size);
+          current_ = chunks_.size() - 1;
+        }
+        used_ = 0;
+        if (sizes_[current_] < n) return Allocate(n);
+      }
+      T* p = chunks_[current_].get() + used_;
+      used_ += n;
+      return p;
+    }
+    void Free(T* p, int n) { free_[n].push_back(p); }
+    // Forgets every block but keeps the memory (no page faults on refill).
+    void Clear() {
+      free_.clear();
+      current_ = 0;
+      used_ = 0;
+    }
+
+   private:
+    struct Release {
+      void operator()(T* p) const { internal::FreeChunk(p); }  // T is trivially destructible.
+    };
+    static constexpr int kChunk = static_cast<int>((std::size_t{2} << 20) / sizeof(T));  // 2 MB.
+    std::vector<std::unique_ptr<T, Release>> chunks_;
+    std::vector<int> sizes_;
+    std::size_t current_ = 0;
+    int used_ = 0;
+    std::map<int, std::vector<T*>> free_;
+  };
+
+  // A root variable of a point's R_pc, with what the passes over points need.
+  struct RootRef {
+    int var = -1;
+    int root = -1;      // index in root_vars_ (ownership in parallel scatters).
+    int root_col = -1;  // first column within the root.
+    int dim = 0;
+    int offset = 0;     // first column within R_pc.
+  };
+  // One eliminated variable's block row [R_pp | R_pc | d_p]. The numbers
+  // live in arenas (blocks_, refs_) in point order, so that the passes over
+  // every point (Solve, Multiply) stream through memory.
   struct Point {
     int var = -1;
     int dim = 0;
     int row = 0;                  // first row of R (row order).
     std::vector<int> factors;     // its factors, in arrival order.
-    std::vector<int> roots;       // root variables of R_pc, by increasing root column.
-    std::vector<int> offset;      // column of each root within R_pc.
     int width = 0;                // columns of R_pc.
-    std::vector<double> R;        // dim x (dim + width), row-major.
-    std::vector<double> d;        // dim.
+    int num_roots = 0;
+    double* block = nullptr;      // [R_pp | R_pc] (dim x (dim + width), row-major), then d_p.
+    RootRef* refs = nullptr;      // its num_roots RootRefs by increasing root column.
+    int capacity = 0;             // doubles reserved at block (room to grow without moving).
+    int ref_capacity = 0;         // RootRefs reserved at refs.
     double damping = 0.0;         // added to the block's diagonal.
     bool in_root = false;         // its -R_pc^T R_pc and R_pc^T d_p are in S and w_.
   };
@@ -135,12 +209,12 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     int point = -1;          // index in points_, or -1.
     int point_slot = -1;     // slot of the point in vars.
     std::vector<int> vars;
-    std::vector<int> block;  // per slot: offset of its k x dim block in jac_.
-    int res = 0;             // offset of r in res_.
+    std::vector<int> block;  // per slot: offset of its k x dim block in data.
+    double* data = nullptr;  // r (k), then the blocks.
   };
   // A point's new block, computed before it replaces the old one.
   struct Elimination {
-    std::vector<int> roots, offset;
+    std::vector<RootRef> roots;
     int width = 0;
     std::vector<double> R, d, g, diag;
     double damping = 0.0;
@@ -153,11 +227,17 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // root variables that thread `part` of `parts` owns.
   void FoldRootRows(int f, double sign, int part, int parts);
   void EliminatePoint(int p, Elimination* e) const;
-  // Subtracts R_pc^T R_pc and R_pc^T d of one block from S and w_ (sign = +1
-  // removes an old block's contribution, -1 adds a new one), owned pairs only.
-  void ScatterPoint(const std::vector<int>& roots, const std::vector<int>& offset, int width, int dim,
-                    const double* R, const double* d, double sign, int part, int parts);
+  // Adds sign * (-R_pc^T R_pc) to S and sign * R_pc^T d to w_ for one block
+  // (+1: a new block enters, -1: an old one leaves), owned pairs only.
+  void ScatterPoint(const RootRef* roots, int num_roots, int width, int dim, const double* R, const double* d,
+                    double sign, int part, int parts);
+  const double* BlockOf(const Point& P) const { return P.block; }
+  const RootRef* RefsOf(const Point& P) const { return P.refs; }
+  // Writes a point's new block into the arenas (in place when it fits).
+  void Store(int p, const Elimination& e);
   Status FactorRoot(SchurFactorizeStats* stats);
+  // The passes over every point: h = R^-1 d and/or R v (null to skip).
+  void PointPass(const Eigen::VectorXd* v, Eigen::VectorXd* h, Eigen::VectorXd* Rv) const;
   void ComputeD();
 
   SchurFactorOptions options_;
@@ -165,7 +245,9 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   std::vector<Point> points_;
   std::vector<int> root_vars_;
   std::vector<FactorRows> factors_;
-  std::vector<double> res_, jac_;
+  Arena<double> rows_;  // the factors' r and J: never moved, so a growing problem copies nothing.
+  Arena<double> blocks_;
+  Arena<RootRef> refs_;
   std::vector<int> queued_;          // factors whose new rows are not yet folded.
   std::vector<char> factor_queued_;
   std::vector<char> point_dirty_;

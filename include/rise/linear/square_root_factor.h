@@ -27,6 +27,11 @@ class SquareRootInformation {
   // h with R h = d (the Gauss-Newton step, eq. 22); non-finite where R is singular.
   virtual Eigen::VectorXd Solve() const = 0;
   virtual Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const = 0;  // R v
+  // h = Solve() and Rv = Multiply(v), in one pass where the structure allows.
+  virtual void SolveAndMultiply(const Eigen::VectorXd& v, Eigen::VectorXd* h, Eigen::VectorXd* Rv) const {
+    *h = Solve();
+    *Rv = Multiply(v);
+  }
   virtual const Eigen::VectorXd& d() const = 0;
   // min_i |R_ii| / |R e_i| (scale-free per column); 0 with an empty row or a
   // non-finite entry, 1 when size() == 0.

@@ -32,13 +32,14 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
 bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters,
                   double min_gain = 0.0);
 
-// MoveIfBetter's decision alone: true when X, refined alone, beats the
+// MoveIfBetter's decision alone: true when X, refined alone (unless
+// !refine: a starting value the solver's next step refines anyway), beats the
 // variable's objective at `parameters` by more than min_gain of it; its
 // slots of `parameters` then hold the new value, else they are unchanged.
 // Only those slots are written, so threads may share one snapshot for
 // variables that no common factor touches (the points of a BA problem).
 bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
-                 double min_gain = 0.0);
+                 double min_gain = 0.0, bool refine = true);
 
 }  // namespace rise
 
