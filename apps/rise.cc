@@ -1,10 +1,18 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The rise command: subcommands bal, bench, generate-bal, spheres, posegraph, sfm.
+#include <malloc.h>
+
 #include <cstdio>
 
 #include "commands.h"
 
 int main(int argc, char** argv) {
+  // An incremental update allocates and frees tangent-sized vectors (0.5 MB
+  // at 60k variables); glibc returns such blocks to the kernel each time and
+  // page-faults them back in, measured at ~8% of an online BA run on this
+  // kind of VM. Keep them in the heap (32 MB is glibc's largest threshold).
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   CLI::App app{"rise: robust incremental least squares (RISE, Rosen/Kaess/Leonard ICRA 2012) for bundle adjustment"};
   app.require_subcommand(1);
   int exit_code = 0;

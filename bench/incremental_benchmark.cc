@@ -2,6 +2,8 @@
 // RISE vs iSAM on one online feed, in one process: per-update time as the
 // problem grows, the total-time ratio, and what re-solving in batch at the
 // same sizes would cost instead (docs/benchmarks.md).
+#include <malloc.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -268,6 +270,9 @@ int BalBench(const std::string& path, const BalBenchSettings& b) {
 }  // namespace rise
 
 int main(int argc, char** argv) {
+  // As the rise command does (apps/rise.cc): large blocks stay in the heap.
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   CLI::App app{"RISE online, side by side with its alternatives: pose graphs one pose per update (RISE vs iSAM and "
                "batch re-solves), BAL camera by camera (RISE vs batch dog-leg)"};
   std::string posegraph;

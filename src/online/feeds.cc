@@ -251,6 +251,8 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
   std::vector<int> seen_by(num_points, 0);       // added cameras that observe the point.
   std::vector<int> added_points_seen(num_cameras, 0), half_points_seen(num_cameras, 0);
 
+  // A parameter snapshot reused by every pass (no allocation per camera).
+  std::vector<double> snapshot;
   auto add_factor = [&](int o) {
     const BalObservation& ob = bal.observations[o];
     return solver.AddFactor(std::make_unique<BalReprojectionFactor>(camera_id[ob.camera], point_id[ob.point],
@@ -260,7 +262,8 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
   // options.register_cameras: a staged variable's initial value refined alone
   // over `factors` (a new camera against the points already estimated).
   auto refine_staged = [&](int v, const std::vector<int>& factors) {
-    std::vector<double> params = solver.problem().parameters();
+    std::vector<double>& params = snapshot;
+    params.assign(solver.problem().parameters().begin(), solver.problem().parameters().end());
     const double before = VariableObjective(solver.problem(), v, params.data(), &factors);
     if (!std::isfinite(before)) return;
     RefineVariableAlone(solver.problem(), v, before, &params, &factors);
@@ -272,7 +275,8 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
   // better. One snapshot for every thread: each writes only its own slots.
   auto initialize_points = [&](const std::vector<int>& fresh) {
     if (fresh.empty()) return;
-    std::vector<double> params = solver.problem().parameters();
+    std::vector<double>& params = snapshot;
+    params.assign(solver.problem().parameters().begin(), solver.problem().parameters().end());
     const Problem& problem = solver.problem();
     std::vector<char> better(fresh.size(), 0);
     ParallelFor(static_cast<int>(fresh.size()), options.incremental.num_threads, [&](int begin, int end, int) {
@@ -289,7 +293,7 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
         }
         Eigen::Vector3d X;
         better[i] = cams.size() >= 2 && TriangulateBal(cams, pixels, &X) &&
-                    ProposeMove(problem, point_id[p], X.data(), &params, 0.0);
+                    ProposeMove(problem, point_id[p], X.data(), &params, 0.0, /*refine=*/false);
       }
     });
     for (size_t i = 0; i < fresh.size(); ++i) {
@@ -356,7 +360,8 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
     Prepared out;
     const Problem& problem = solver.problem();
     // One snapshot for every thread: each writes only its own point's slots.
-    std::vector<double> params = problem.parameters();
+    std::vector<double>& params = snapshot;
+    params.assign(problem.parameters().begin(), problem.parameters().end());
     for (int c = 0; c < num_cameras; ++c) {
       camera_moved[c] = camera_id[c] >= 0 && (through < 0 || solver.last_moved(camera_id[c]) > through);
     }
