@@ -486,24 +486,8 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
 
 OnlineRunOptions BalOnlineDefaults(IncrementalMethod method) {
   OnlineRunOptions o;
+  o.incremental = IncrementalOptions::OnlineBundleAdjustment();
   o.incremental.method = method;
-  // Points eliminated first, a dense root of cameras: a camera appended
-  // after its points causes no fill across them (the row-sparse R had to be
-  // relinearized at every camera: 40 s vs 6 s on ladybug-49-shrink, every 5
-  // cameras vs every camera). Relinearization is fluid: only what moved.
-  o.incremental.factorization = IncrementalFactorization::kSchur;
-  o.incremental.relinearize_every = 0;
-  // IRLS: weights frozen at the linearization point still majorize the
-  // concave kernel, so a stale linearization stays a safe model (the sqrt(C)
-  // one turns nonlinear at the kernel's 1 px scale: measured, with fluid
-  // relinearization it let RISE's gain ratio fall to 0.5 on ladybug-49 and
-  // ladybug-73 end at 9x the batch cost).
-  o.incremental.robustification = Robustification::kIrls;
-  o.incremental.jacobian_scaling = true;
-  o.incremental.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
-  // While few views pin each camera a prior of 1e-4 J_i.J_i per column keeps
-  // the steps sane; the final batch iterations use the batch solvers' 1e-8.
-  o.incremental.regularization = 1e-4;
   o.final_regularization = 1e-8;
   o.final_relinearizations = 100;
   o.final_refinement = FinalRefinement::kBatchDogLeg;

@@ -11,6 +11,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "rise/core/check.h"
+#include "rise/core/parallel.h"
 #include "rise/core/so3.h"
 #include "rise/core/timer.h"
 #include "rise/core/triangulation.h"
@@ -117,12 +118,7 @@ Result<IntrinsicsRefinement> ParseIntrinsicsRefinement(const std::string& name) 
 
 SfmOptions SfmOptions::Defaults() {
   SfmOptions o;
-  o.incremental.method = IncrementalMethod::kRise;
-  o.incremental.relinearize_every = 1;
-  o.incremental.robustification = Robustification::kSqrtCost;
-  o.incremental.jacobian_scaling = true;
-  o.incremental.initial_radius = 1e4;
-  o.incremental.regularization = 1e-4;
+  o.incremental = IncrementalOptions::OnlineBundleAdjustment();
   return o;
 }
 
@@ -190,6 +186,8 @@ struct IncrementalSfm::State {
   bool failed = false;
   bool polished = false;
   SfmReconstruction polished_result;
+  int retriangulated_through = -1;  // updates done at the last re-triangulation pass (-1: none yet).
+  std::vector<double> snapshot;     // the pass's parameter snapshot, kept (no allocation per view).
 
   const double* PoseOf(int view) const { return solver.problem().values(views[view].pose_var); }
   // The camera's current intrinsics (the estimate where refined).
@@ -644,18 +642,54 @@ struct IncrementalSfm::State {
     return true;
   }
 
-  // Moves every estimated point to a better triangulation (see
-  // OnlineRunOptions::retriangulate); only before new variables are staged.
+  // Moves each estimated point that, or one of whose views, moved since the
+  // last pass, and that fits badly, to its refined triangulation where that
+  // halves its objective (see OnlineRunOptions::retriangulate); only before
+  // new variables are staged. Returns how many moved.
   int Retriangulate() {
-    int moved = 0;
-    std::vector<double> params = solver.problem().parameters();
-    for (const Point& p : points) {
+    const Problem& problem = solver.problem();
+    for (size_t v = 0; v < views.size(); ++v) {
+      if (views[v].registered) RaysOf(static_cast<int>(v));  // fill the cache: the pass below only reads it.
+    }
+    std::vector<int> candidates;
+    for (size_t i = 0; i < points.size(); ++i) {
+      const Point& p = points[i];
+      bool visit = retriangulated_through < 0 || solver.last_moved(p.var) > retriangulated_through;
+      for (const FeatureRef& f : p.observations) {
+        visit = visit || solver.last_moved(views[f.image].pose_var) > retriangulated_through;
+      }
+      if (!visit) continue;
+      double objective = 0.0;
+      for (int f : problem.factors_of(p.var)) objective += solver.factor_objective(f);
+      const double count = static_cast<double>(problem.factors_of(p.var).size());
+      if (count > 0.0 && objective > o.retriangulate_min_objective * count) candidates.push_back(static_cast<int>(i));
+    }
+    // One snapshot for every thread: each writes only its own point's slots.
+    snapshot.assign(problem.parameters().begin(), problem.parameters().end());
+    std::vector<char> move(candidates.size(), 0);
+    ParallelFor(static_cast<int>(candidates.size()), o.incremental.num_threads, [&](int begin, int end, int) {
       std::vector<const double*> poses;
       std::vector<Eigen::Vector2d> rays;
-      for (const FeatureRef& f : p.observations) poses.push_back(PoseOf(f.image)), rays.push_back(RaysOf(f.image)[f.feature]);
-      Eigen::Vector3d X;
-      if (TriangulateLinear(poses, rays, &X) && MoveIfBetter(&solver, p.var, X.data(), &params)) ++moved;
+      for (int c = begin; c < end; ++c) {
+        const Point& p = points[candidates[c]];
+        poses.clear(), rays.clear();
+        for (const FeatureRef& f : p.observations) {
+          poses.push_back(PoseOf(f.image));
+          rays.push_back(views[f.image].rays[f.feature]);
+        }
+        Eigen::Vector3d X;
+        move[c] = TriangulateLinear(poses, rays, &X) &&
+                  ProposeMove(problem, p.var, X.data(), &snapshot, o.retriangulate_min_gain);
+      }
+    });
+    int moved = 0;
+    for (size_t c = 0; c < candidates.size(); ++c) {
+      if (!move[c]) continue;
+      const int var = points[candidates[c]].var;
+      solver.SetValues(var, snapshot.data() + problem.parameter_offset(var));
+      ++moved;
     }
+    retriangulated_through = static_cast<int>(solver.updates().size());
     return moved;
   }
 
@@ -819,13 +853,19 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name, Result<ViewFeatur
 Summary IncrementalSfm::Finish() {
   State& st = *state_;
   if (!st.initialized || st.solver.failed()) return st.solver.summary();
-  st.solver.set_regularization(1e-8);
-  const bool converged = RelinearizeUntilConverged(&st.solver, st.o.final_relinearizations, 1e-6, [&st] {
-    if (st.o.retriangulate) st.Retriangulate();
-    return st.solver.Relinearize();
-  });
+  // Rounds of batch dog-leg iterations (Schur, the batch stopping rules),
+  // re-triangulating between rounds until that moves nothing.
+  DogLegOptions final_options;
+  final_options.settings.num_threads = st.o.incremental.num_threads;
+  final_options.settings.stop.max_iterations = st.o.final_relinearizations;
+  final_options.settings.stop.function_tolerance = 1e-6;
+  final_options.settings.regularization = 1e-8;
+  if (st.o.retriangulate) st.Retriangulate();
+  const RefinementRounds rounds =
+      RefineInRounds(&st.solver, final_options, 5,
+                     st.o.retriangulate ? std::function<int()>([&st] { return st.Retriangulate(); }) : nullptr);
   Summary summary = st.solver.summary();
-  if (converged) summary.termination = TerminationType::kConverged;
+  if (rounds.converged) summary.termination = TerminationType::kConverged;
   if (st.o.final_batch) {
     SfmReconstruction rec = Reconstruction();
     Problem problem;

@@ -51,12 +51,18 @@ struct SfmOptions {
   double min_angle_deg = 1.0;        // a new point needs rays this far apart.
   double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
   IncrementalOptions incremental;    // RISE (see SfmOptions::Defaults()).
-  int final_relinearizations = 100;  // after the last view, stopping once S decreases by < 1e-6 relative.
+  // After the last view, at most this many batch dog-leg iterations in rounds
+  // of 5 with re-triangulation between them (IncrementalSolver's
+  // RefineInRounds), stopping by the batch rules (relative decrease < 1e-6).
+  int final_relinearizations = 100;
   bool final_batch = false;          // then a batch dog-leg polish over the filtered observations.
-  bool retriangulate = true;         // before every update, as SolveBalOnline does (rise/online/feeds.h).
-  // The RISE settings measured on BA (BalOnlineDefaults): relinearize every
-  // view, Jacobian-scaled trust region from 1e4, regularization 1e-4 online
-  // and 1e-8 for the final relinearizations.
+  bool retriangulate = true;         // before every update, as SolveBalOnline does (rise/online/feeds.h):
+  double retriangulate_min_gain = 0.5;       // a point moves only where that halves its objective,
+  double retriangulate_min_objective = 2.0;  // and is tried only above this mean objective per observation.
+  // The RISE settings measured on BA (IncrementalOptions::OnlineBundleAdjustment,
+  // as BalOnlineDefaults): the Schur-structured factor, fluid relinearization,
+  // IRLS, Jacobian-scaled trust region from 1e4, regularization 1e-4 online
+  // and 1e-8 for the final batch iterations.
   static SfmOptions Defaults();
   Status Validate() const;
 };

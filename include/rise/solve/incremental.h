@@ -100,6 +100,11 @@ struct IncrementalOptions {
   double damping_max = 1e-2;
   int num_threads = 1;  // objective and relinearization; deterministic per count.
   Status Validate() const;
+  // Online bundle adjustment (a camera or view per update; what `rise bal
+  // --solver rise` and `rise sfm` run): the Schur-structured factor with
+  // fluid relinearization only, IRLS, a Jacobian-scaled trust region from
+  // 1e4, regularization 1e-4. Measured in docs/benchmarks.md.
+  static IncrementalOptions OnlineBundleAdjustment();
 };
 
 // What one Update did.
