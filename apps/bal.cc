@@ -150,6 +150,7 @@ Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* b
                       {"variables_relinearized", u.variables_relinearized},
                       {"factors_linearized", u.factors_linearized},
                       {"points_eliminated", u.points_eliminated},
+                      {"points_folded", u.points_folded},
                       {"root_refactored", u.root_refactored},
                       {"variables_moved", u.variables_moved},
                       {"factors_evaluated", u.factors_evaluated},

@@ -219,13 +219,17 @@ Status SchurSquareRootFactor::SetFactor(int id, int k, const std::vector<int>& v
       size += k * vars_[v].dim;
     }
     f.data = rows_.Allocate(size);
-    if (f.point >= 0) points_[f.point].factors.push_back(id);
+    if (f.point >= 0) {
+      points_[f.point].factors.push_back(id);
+      points_[f.point].pending.push_back(id);
+    }
     factors_.push_back(std::move(f));
     factor_queued_.push_back(0);
   } else {
     RISE_CHECK(factors_[id].vars == vars && factors_[id].k == k) << "factor " << id << " changed its variables";
     // Its old rows leave the root now; the new ones enter at Factorize.
     if (!rebuild_ && !factor_queued_[id]) FoldRootRows(id, -1.0, 0, 1);
+    if (factors_[id].point >= 0) points_[factors_[id].point].replaced = true;
   }
   FactorRows& f = factors_[id];
   std::copy_n(r, k, f.data);
@@ -336,10 +340,12 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
   e->g.resize(dim);
   e->diag.resize(dim);
   double max_diag = 0.0;
+  e->givens = false;
   for (int i = 0; i < dim; ++i) {
     e->g[i] = -e->d[i];
     e->diag[i] = C[i * dim + i];
-    C[i * dim + i] *= 1.0 + options_.regularization;
+    e->prior[i] = options_.regularization * C[i * dim + i];
+    C[i * dim + i] += e->prior[i];
     max_diag = std::max(max_diag, C[i * dim + i]);
   }
   // Cholesky C = L L^T, retried with damping (RISE) when not positive definite.
@@ -386,6 +392,169 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
     for (int x = 0; x < width; ++x) row[dim + x] *= inv;
     e->d[i] *= inv;
     for (int j = 0; j < dim; ++j) row[j] = j >= i ? L[j * dim + i] : 0.0;
+  }
+}
+
+bool SchurSquareRootFactor::FoldPointRows(int p, Elimination* e) const {
+  const Point& P = points_[p];
+  const int dim = P.dim;
+  const RootRef* old_refs = RefsOf(P);
+  // Roots: the block's, and the new factors' (usually one new camera).
+  e->roots.assign(old_refs, old_refs + P.num_roots);
+  for (int id : P.pending) {
+    const FactorRows& f = factors_[id];
+    for (size_t s = 0; s < f.vars.size(); ++s) {
+      if (static_cast<int>(s) == f.point_slot) continue;
+      const Variable& v = vars_[f.vars[s]];
+      RootRef r;
+      r.var = f.vars[s];
+      r.root = v.root;
+      r.root_col = v.root_col;
+      r.dim = v.dim;
+      e->roots.push_back(r);
+    }
+  }
+  const auto by_column = [](const RootRef& a, const RootRef& b) { return a.root_col < b.root_col; };
+  std::sort(e->roots.begin(), e->roots.end(), by_column);
+  e->roots.erase(std::unique(e->roots.begin(), e->roots.end(),
+                             [](const RootRef& a, const RootRef& b) { return a.var == b.var; }),
+                 e->roots.end());
+  e->width = 0;
+  for (RootRef& r : e->roots) {
+    r.offset = e->width;
+    e->width += r.dim;
+  }
+  const int width = e->width;
+  const int stride = dim + width;
+  // The stored block in the new column layout.
+  e->R.assign(static_cast<size_t>(dim) * stride, 0.0);
+  e->d.resize(dim);
+  const double* B = BlockOf(P);
+  const int old_stride = dim + P.width;
+  for (int i = 0; i < dim; ++i) {
+    std::copy_n(B + i * old_stride, dim, e->R.data() + i * stride);
+    e->d[i] = B[dim * old_stride + i];
+  }
+  for (int a = 0, u = 0; a < P.num_roots; ++a) {
+    while (e->roots[u].var != old_refs[a].var) ++u;
+    for (int i = 0; i < dim; ++i) {
+      std::copy_n(B + i * old_stride + dim + old_refs[a].offset, old_refs[a].dim,
+                  e->R.data() + i * stride + dim + e->roots[u].offset);
+    }
+  }
+  const int col = vars_[P.var].col;
+  e->g.resize(dim);
+  e->diag.resize(dim);
+  for (int i = 0; i < dim; ++i) {
+    e->g[i] = g_[col + i];
+    e->diag[i] = diag_[col + i];
+    e->prior[i] = P.prior[i];
+  }
+  e->damping = P.damping;
+  // Each new row [J_p | J_c | -r] is rotated into R's rows; what is left of it
+  // lies on the roots alone and joins L.
+  int rows = 0;
+  for (int id : P.pending) rows += factors_[id].k;
+  e->leftover_rows = rows;
+  e->L.assign(static_cast<size_t>(rows) * (width + 1), 0.0);
+  e->row.resize(stride + 1);
+  int next = 0;
+  for (int id : P.pending) {
+    const FactorRows& f = factors_[id];
+    const double* r = f.data;
+    const double* Jp = f.data + f.block[f.point_slot];
+    for (int t = 0; t < f.k; ++t) {
+      double* w = e->row.data();
+      std::fill(w, w + stride + 1, 0.0);
+      for (int i = 0; i < dim; ++i) {
+        w[i] = Jp[t * dim + i];
+        e->g[i] += w[i] * r[t];
+        e->diag[i] += w[i] * w[i];
+      }
+      for (size_t s = 0; s < f.vars.size(); ++s) {
+        if (static_cast<int>(s) == f.point_slot) continue;
+        RootRef key;
+        key.root_col = vars_[f.vars[s]].root_col;
+        const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, by_column);
+        const double* J = f.data + f.block[s] + t * ref.dim;
+        for (int x = 0; x < ref.dim; ++x) w[dim + ref.offset + x] += J[x];
+      }
+      w[stride] = -r[t];
+      for (int i = 0; i < dim; ++i) {
+        const double b = w[i];
+        if (b == 0.0) continue;
+        double* Ri = e->R.data() + i * stride;
+        const double a = Ri[i];
+        const double h = std::hypot(a, b);
+        const double c = a / h, sn = b / h;
+        for (int j = i; j < stride; ++j) {
+          const double x = Ri[j], y = w[j];
+          Ri[j] = c * x + sn * y;
+          w[j] = -sn * x + c * y;
+        }
+        const double x = e->d[i], y = w[stride];
+        e->d[i] = c * x + sn * y;
+        w[stride] = -sn * x + c * y;
+      }
+      std::copy_n(w + dim, width + 1, e->L.data() + static_cast<size_t>(next++) * (width + 1));
+    }
+  }
+  // The same pivot test as a full elimination, against the new column norms.
+  for (int i = 0; i < dim; ++i) {
+    const double scale = e->diag[i] + e->prior[i] + e->damping;
+    const double l = e->R[i * stride + i];
+    if (!(l > 0.0) || !std::isfinite(l) || !(l * l > kSingularPivot * kSingularPivot * scale)) return false;
+  }
+  e->givens = true;
+  e->ok = true;
+  return true;
+}
+
+void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e, int part, int parts) {
+  const int ld = static_cast<int>(S_.rows());
+  const int lw = e.width + 1;
+  const int n = static_cast<int>(e.roots.size());
+  for (int ia = 0; ia < n; ++ia) {
+    const RootRef& a = e.roots[ia];
+    if (a.root % parts == part) {
+      for (int x = 0; x < a.dim; ++x) {
+        double s = 0.0;
+        for (int t = 0; t < e.leftover_rows; ++t) s += e.L[t * lw + a.offset + x] * e.L[t * lw + e.width];
+        w_[a.root_col + x] -= s;
+      }
+    }
+    for (int ib = 0; ib <= ia; ++ib) {
+      const RootRef& b = e.roots[ib];
+      if (b.root % parts != part) continue;
+      AddOuterBlock(S_.data(), ld, a.root_col, b.root_col, e.L.data() + a.offset, lw, e.L.data() + b.offset, lw,
+                    e.leftover_rows, a.dim, b.dim, 1.0);
+    }
+  }
+  // The new factors' own J_c^T J_c (FoldRootRows added it; the point's
+  // change cancels it) and their -J_c^T r.
+  for (int id : points_[p].pending) {
+    const FactorRows& f = factors_[id];
+    const double* r = f.data;
+    const int slots = static_cast<int>(f.vars.size());
+    for (int sa = 0; sa < slots; ++sa) {
+      if (sa == f.point_slot) continue;
+      const Variable& va = vars_[f.vars[sa]];
+      const double* Ja = f.data + f.block[sa];
+      if (va.root % parts == part) {
+        for (int x = 0; x < va.dim; ++x) {
+          double s = 0.0;
+          for (int t = 0; t < f.k; ++t) s += Ja[t * va.dim + x] * r[t];
+          w_[va.root_col + x] -= s;
+        }
+      }
+      for (int sb = 0; sb < slots; ++sb) {
+        if (sb == f.point_slot) continue;
+        const Variable& vb = vars_[f.vars[sb]];
+        if (vb.root_col > va.root_col || vb.root % parts != part) continue;
+        AddOuterBlock(S_.data(), ld, va.root_col, vb.root_col, Ja, va.dim, f.data + f.block[sb], vb.dim, f.k, va.dim,
+                      vb.dim, -1.0);
+      }
+    }
   }
 }
 
@@ -467,6 +636,8 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
       points_[p].block = nullptr;
       points_[p].refs = nullptr;
       points_[p].capacity = points_[p].ref_capacity = 0;
+      points_[p].pending.clear();
+      points_[p].replaced = false;
       point_dirty_[p] = 1;
       dirty_points_.push_back(p);
     }
@@ -490,8 +661,16 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
   const int np = static_cast<int>(dirty_points_.size());
   if (static_cast<int>(fresh_.size()) < np) fresh_.resize(np);
   std::vector<Elimination>& fresh = fresh_;
+  // A point that only gained factors takes them by Givens rotations; one
+  // whose factors were relinearized (or that has no block yet) is
+  // eliminated again from all of its factors.
   ParallelFor(np, threads, [&](int begin, int end, int) {
-    for (int i = begin; i < end; ++i) EliminatePoint(dirty_points_[i], &fresh[i]);
+    for (int i = begin; i < end; ++i) {
+      const int p = dirty_points_[i];
+      const Point& P = points_[p];
+      if (!rebuild && P.in_root && !P.replaced && !P.pending.empty() && FoldPointRows(p, &fresh[i])) continue;
+      EliminatePoint(p, &fresh[i]);
+    }
   });
   for (int i = 0; i < np; ++i) {
     if (fresh[i].ok) continue;
@@ -516,11 +695,15 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
     for (int part = begin; part < end; ++part) {
       for (int i = 0; i < np; ++i) {
         const Point& P = points_[dirty_points_[i]];
+        const Elimination& e = fresh[i];
+        if (e.givens) {
+          ScatterFolded(dirty_points_[i], e, part, parts);
+          continue;
+        }
         if (P.in_root) {
           const double* B = BlockOf(P);
           ScatterPoint(RefsOf(P), P.num_roots, P.width, P.dim, B, B + P.dim * (P.dim + P.width), -1.0, part, parts);
         }
-        const Elimination& e = fresh[i];
         ScatterPoint(e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0,
                      part, parts);
       }
@@ -533,16 +716,20 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
     Store(dirty_points_[i], e);
     P.damping = e.damping;
     P.in_root = true;
+    P.pending.clear();
+    P.replaced = false;
     point_dirty_[dirty_points_[i]] = 0;
     const int col = vars_[P.var].col;
     for (int x = 0; x < P.dim; ++x) {
+      P.prior[x] = e.prior[x];
       g_[col + x] = e.g[x];
       diag_[col + x] = e.diag[x];
-      colsq_[col + x] = e.diag[x] * (1.0 + options_.regularization) + P.damping;
+      colsq_[col + x] = e.diag[x] + P.prior[x] + P.damping;
     }
     if (P.damping > 0.0) ++damped_points;
   }
   st.points_eliminated = np;
+  for (int i = 0; i < np; ++i) st.points_folded += fresh[i].givens ? 1 : 0;
   dirty_points_.clear();
   if (damped_points > 0) {
     st.damped = true;
@@ -643,8 +830,10 @@ void SchurSquareRootFactor::ComputeD() {
 Eigen::VectorXd SchurSquareRootFactor::Damping() const {
   Eigen::VectorXd D(n_cols_);
   for (const Variable& v : vars_) {
-    const double extra = v.point >= 0 ? points_[v.point].damping : root_damping_;
-    for (int x = 0; x < v.dim; ++x) D[v.col + x] = options_.regularization * diag_[v.col + x] + extra;
+    for (int x = 0; x < v.dim; ++x) {
+      D[v.col + x] = v.point >= 0 ? points_[v.point].prior[x] + points_[v.point].damping
+                                  : options_.regularization * diag_[v.col + x] + root_damping_;
+    }
   }
   return D;
 }

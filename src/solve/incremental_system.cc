@@ -287,6 +287,7 @@ class SchurSystem final : public IncrementalSystem {
     Status status = R_.Factorize(&stats);
     u->factor_time_s += t_factor.ElapsedSeconds();
     u->points_eliminated = stats.points_eliminated;
+    u->points_folded = stats.points_folded;
     u->root_refactored = stats.root_refactored;
     u->eliminate_time_s = stats.eliminate_time_s;
     u->root_time_s = stats.root_time_s;

@@ -184,7 +184,7 @@ IncrementalOptions BaOptions(IncrementalMethod method) {
   o.regularization = 1e-4;
   // Small thresholds, so that updates relinearize some variables and hold
   // others back: every path of the factor runs.
-  o.relinearize_threshold = {1.0, 1.0};
+  o.relinearize_threshold = {1.0, 3.0};
   o.wildfire_threshold = {0.5, 0.5};
   o.num_threads = 2;
   return o;
@@ -236,7 +236,7 @@ TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
     IncrementalSolver solver(BaOptions(method));
     BaReplay feed(bal, &solver);
     Worst worst;
-    int fluid = 0, held_back = 0, partial = 0;
+    int fluid = 0, held_back = 0, partial = 0, folded = 0;
     feed.AddCamera(0);
     for (int c = 1; c < bal.num_cameras(); ++c) {
       feed.AddCamera(c);
@@ -244,8 +244,9 @@ TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
       ASSERT_FALSE(u.failed) << u.message;
       ASSERT_EQ(solver.factorization(), IncrementalFactorization::kSchur);
       if (std::getenv("RISE_TEST_VERBOSE") != nullptr) {
-        std::printf("update %d: relin %d vars %d factors %d points %d root %d/%d moved %d eval %d acc %d rho %.3g %s\n",
+        std::printf("update %d: relin %d vars %d factors %d points %d (%d folded) root %d/%d moved %d eval %d acc %d rho %.3g %s\n",
                     u.update, u.relinearized, u.variables_relinearized, u.factors_linearized, u.points_eliminated,
+                    u.points_folded,
                     u.root_refactored, 9 * c, u.variables_moved, u.factors_evaluated, u.accepted, u.rho,
                     StepKindName(u.step_kind));
       }
@@ -253,6 +254,7 @@ TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
       if (HasFailure()) return;
       fluid += u.variables_relinearized > 0 && !u.relinearized ? 1 : 0;
       held_back += u.variables_moved < solver.problem().num_variables() ? 1 : 0;
+      folded += u.points_folded;
       partial += u.points_eliminated > 0 && u.points_eliminated < solver.problem().num_variables() - c - 1 &&
                          u.root_refactored < 9 * c
                      ? 1
@@ -266,12 +268,13 @@ TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
       fluid += u.variables_relinearized > 0 && !u.relinearized ? 1 : 0;
     }
     std::printf("%s: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e; %d fluid updates, %d held back, "
-                "%d partial\n",
+                "%d partial, %d points folded\n",
                 IncrementalMethodName(method), worst.checks, worst.hessian, worst.gradient, worst.rhs, worst.step,
-                fluid, held_back, partial);
+                fluid, held_back, partial, folded);
     EXPECT_GT(fluid, 0) << "no update relinearized a subset: the test does not cover fluid relinearization";
     EXPECT_GT(partial, 0) << "no update re-eliminated only some points and refactored only part of the root";
     EXPECT_GT(held_back, 0) << "no proposal held a variable back";
+    EXPECT_GT(folded, 0) << "no point took new rows by Givens rotations";
   }
 }
 

@@ -39,7 +39,8 @@ struct SchurFactorOptions {
 
 // What one Factorize did.
 struct SchurFactorizeStats {
-  int points_eliminated = 0;  // point blocks eliminated again.
+  int points_eliminated = 0;  // point blocks updated (eliminated again, or folded),
+  int points_folded = 0;      // of which new rows were folded in by Givens rotations.
   int factors_folded = 0;     // factors whose rows entered since the last Factorize.
   bool rebuilt = false;       // the reduced system was recomputed from scratch.
   int root_size = 0;          // scalar columns of the root (the reduced camera system).
@@ -202,7 +203,10 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     int capacity = 0;             // doubles reserved at block (room to grow without moving).
     int ref_capacity = 0;         // RootRefs reserved at refs.
     double damping = 0.0;         // added to the block's diagonal.
+    double prior[kMaxPointDim] = {};  // its regularization D_p (mu diag(J^T J) when last eliminated in full).
     bool in_root = false;         // its -R_pc^T R_pc and R_pc^T d_p are in S and w_.
+    std::vector<int> pending;     // factors new since the last Factorize (their rows are not in the block).
+    bool replaced = false;        // one of its factors was set again (relinearized) since then.
   };
   struct FactorRows {
     int k = 0;
@@ -218,7 +222,13 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     int width = 0;
     std::vector<double> R, d, g, diag;
     double damping = 0.0;
+    double prior[kMaxPointDim] = {};
     bool ok = true;
+    // Folded by Givens rotations (new factors only): the rows they leave on
+    // the roots, [L | e] (leftover_rows x (width + 1)), update S by L^T L.
+    bool givens = false;
+    int leftover_rows = 0;
+    std::vector<double> L, row;
   };
 
   void GrowRoot(int new_size);
@@ -227,6 +237,13 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // root variables that thread `part` of `parts` owns.
   void FoldRootRows(int f, double sign, int part, int parts);
   void EliminatePoint(int p, Elimination* e) const;
+  // Folds a point's pending (new) factors into its stored block by Givens
+  // rotations (paper eqs. 14-21 on one block); false when the result is
+  // not safely positive definite (the caller eliminates it in full).
+  bool FoldPointRows(int p, Elimination* e) const;
+  // S += L^T L - J_c^T J_c (the new factors' own root part, which
+  // FoldRootRows added), w_ += -J_c^T r - L^T e, owned pairs only.
+  void ScatterFolded(int p, const Elimination& e, int part, int parts);
   // Adds sign * (-R_pc^T R_pc) to S and sign * R_pc^T d to w_ for one block
   // (+1: a new block enters, -1: an old one leaves), owned pairs only.
   void ScatterPoint(const RootRef* roots, int num_roots, int width, int dim, const double* R, const double* d,

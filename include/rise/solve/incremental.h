@@ -127,7 +127,8 @@ struct UpdateSummary {
   // What the update touched (the cost of what changed).
   int variables_relinearized = 0;  // linearization points moved (every free variable on a full relinearization).
   int factors_linearized = 0;      // new factors plus relinearized ones.
-  int points_eliminated = 0;       // kSchur: point blocks eliminated again.
+  int points_eliminated = 0;       // kSchur: point blocks updated (eliminated again, or folded),
+  int points_folded = 0;           // kSchur: of which new rows entered by Givens rotations alone.
   int root_refactored = 0;         // kSchur: trailing root columns refactored.
   int variables_moved = 0;         // variables the proposal moved.
   int factors_evaluated = 0;       // factors evaluated at the proposal.
