@@ -82,7 +82,12 @@ bool ProposeMove(const Problem& problem, int variable, const double* X, std::vec
   const double target = std::isfinite(current) ? current * (1.0 - min_gain) : current;
   std::copy_n(X, dim, x);
   double candidate = VariableObjective(problem, variable, parameters->data());
-  if (refine && candidate < current) candidate = RefineVariableAlone(problem, variable, candidate, parameters);
+  // Refining costs an LM run: only where the linear solution already gains
+  // half of what is asked (a rescue gains nearly all of its objective).
+  const double promising = std::isfinite(current) ? current * (1.0 - 0.5 * min_gain) : current;
+  if (refine && (candidate < promising || (!std::isfinite(current) && std::isfinite(candidate)))) {
+    candidate = RefineVariableAlone(problem, variable, candidate, parameters);
+  }
   if (candidate < target || (candidate < current && !std::isfinite(current))) return true;
   std::copy_n(before, dim, x);
   return false;

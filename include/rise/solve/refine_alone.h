@@ -32,8 +32,9 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
 bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std::vector<double>* parameters,
                   double min_gain = 0.0);
 
-// MoveIfBetter's decision alone: true when X, refined alone (unless
-// !refine: a starting value the solver's next step refines anyway), beats the
+// MoveIfBetter's decision alone: true when X, refined alone (when it already
+// gains half of min_gain, and unless !refine: a starting value the solver's
+// next step refines anyway), beats the
 // variable's objective at `parameters` by more than min_gain of it; its
 // slots of `parameters` then hold the new value, else they are unchanged.
 // Only those slots are written, so threads may share one snapshot for
