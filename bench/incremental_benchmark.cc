@@ -163,6 +163,7 @@ struct BalBenchSettings {
   double retriangulate_min_objective = -1.0;
   bool isam = false;
   bool irls = false;
+  bool sqrt_cost = false;
   std::vector<int> constant_cameras;
   bool steps = false;  // print every step.
 };
@@ -194,6 +195,7 @@ int BalBench(const std::string& path, const BalBenchSettings& b) {
   if (b.final_round > 0) o.final_round_iterations = b.final_round;
   o.retriangulate = b.retriangulate;
   if (b.irls) o.incremental.robustification = Robustification::kIrls;
+  if (b.sqrt_cost) o.incremental.robustification = Robustification::kSqrtCost;
   o.constant_cameras = b.constant_cameras;
   o.register_cameras = b.register_cameras;
   if (b.retriangulate_min_gain >= 0.0) o.retriangulate_min_gain = b.retriangulate_min_gain;
@@ -294,7 +296,8 @@ int main(int argc, char** argv) {
   app.add_option("--retriangulate-min-objective", b.retriangulate_min_objective,
                  "BAL: mean objective per observation a point needs to be re-triangulated");
   app.add_flag("!--no-register", b.register_cameras, "BAL: new cameras and points keep their file values");
-  app.add_flag("--irls", b.irls, "BAL: the online model robustified by IRLS instead of sqrt(C)");
+  app.add_flag("--irls", b.irls, "BAL: the online model robustified by IRLS (the default)");
+  app.add_flag("--sqrt-cost", b.sqrt_cost, "BAL: the online model robustified by sqrt(C) instead of IRLS");
   app.add_option("--constant-cameras", b.constant_cameras, "BAL: cameras held constant")->delimiter(',');
   app.add_flag("--isam", b.isam, "BAL: iSAM instead of RISE");
   app.add_flag("--steps", b.steps, "BAL: print every step");

@@ -809,10 +809,15 @@ RefinementRounds RefineInRounds(IncrementalSolver* solver, const DogLegOptions& 
     out.iterations += std::max(0, out.last.iterations);
     if (out.last.termination == TerminationType::kFailure) break;
     if (!out.last.records.empty()) {
-      // The next round goes on from where this one's trust region ended.
+      // The next round goes on from where this one's trust region ended, but
+      // no further than 3 steps' length: after good steps Delta can be far
+      // past them, and a round that starts with a poor step would halve it
+      // for many rejected iterations before it bites (measured on
+      // ladybug-73: ten rejections at one rho).
       const IterationRecord& r = out.last.records.back();
-      o.initial_radius = std::max(std::min(UpdateTrustRadius(r.rho, r.step_norm, r.radius), options.max_radius),
-                                  options.min_radius);
+      double radius = UpdateTrustRadius(r.rho, r.step_norm, r.radius);
+      if (r.step_norm > 0.0) radius = std::min(radius, 3.0 * r.step_norm);
+      o.initial_radius = std::max(std::min(radius, options.max_radius), options.min_radius);
     }
     const bool round_converged = out.last.termination == TerminationType::kConverged;
     if (!prepare_left) {

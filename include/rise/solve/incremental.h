@@ -66,8 +66,9 @@ struct IncrementalOptions {
   // linearization point to the estimate, and only its factors are
   // linearized again. Infinity turns it off; 0 relinearizes every variable
   // that moved. Measured with kIrls on the BAL ladder (docs/benchmarks.md);
-  // the kSqrtCost model is nonlinear at the kernel's scale and needs far
-  // less staleness.
+  // the kSqrtCost model is nonlinear at the kernel's scale (with it, even
+  // {0.5, 0.05} ended ladybug-73 1.5% above batch): for BA start from
+  // OnlineBundleAdjustment().
   VariableThresholds relinearize_threshold{0.5, 0.5};
   // Wildfire (kSchur): a proposal moves a variable only where its step
   // differs from the accepted one by more than this; the rest keep their
