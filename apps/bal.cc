@@ -134,7 +134,7 @@ Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* b
                   s.step, s.item < 0 ? "final " : "camera", s.item, u.new_variables, u.new_factors, s.retriangulated,
                   s.retriangulation_visited, 0.5 * u.objective, u.accepted ? "accepted" : "rejected", u.rho, u.radius,
                   u.relinearized ? "all " : "", u.relinearized ? u.factors_linearized : u.variables_relinearized,
-                  u.points_eliminated, u.variables_moved, u.time_s + s.retriangulate_time_s);
+                  u.points_eliminated, u.variables_moved, u.time_s + s.retriangulate_time_s + s.register_time_s);
       std::fflush(stdout);
     }
     steps->push_back({{"step", s.step},
@@ -158,6 +158,7 @@ Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* b
                       {"retriangulated", s.retriangulated},
                       {"retriangulation_visited", s.retriangulation_visited},
                       {"retriangulate_time_s", s.retriangulate_time_s},
+                      {"register_time_s", s.register_time_s},
                       {"time_s", u.time_s},
                       {"linearize_time_s", u.linearize_time_s},
                       {"factor_time_s", u.factor_time_s},
@@ -174,7 +175,7 @@ Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* b
   const double initial_cost = input.Cost(args.choice.threads);
   int estimated = 0;
   const OnlineRun run = SolveBalOnline(*bal, o, bal);
-  for (const FeedStep& step : run.steps) estimated += step.new_factors;
+  estimated = run.factors;
   Summary summary = run.summary;
   summary.initial_cost = initial_cost;
   // final_cost over every observation too: ones whose camera or point never

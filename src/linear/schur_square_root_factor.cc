@@ -7,7 +7,6 @@
 #include <limits>
 #include <new>
 #include <sstream>
-
 #include <sys/mman.h>
 
 #include <Eigen/Cholesky>
@@ -16,7 +15,14 @@
 #include "rise/core/parallel.h"
 #include "rise/core/timer.h"
 
+#include "schur_kernels.h"
+
 namespace rise {
+using internal::AccumulateBlock;
+using internal::AccumulateRows;
+using internal::AddOuterBlock;
+using internal::kSingularPivot;
+
 namespace internal {
 
 void* AllocateChunk(std::size_t bytes) {
@@ -33,107 +39,6 @@ void* AllocateChunk(std::size_t bytes) {
 void FreeChunk(void* p) { std::free(p); }
 
 }  // namespace internal
-
-namespace {
-
-// A pivot this small against its column's norm counts as singular, as
-// IncrementalOptions::singular_tolerance does for the whole factor: rounding
-// in a rank-deficient block leaves pivots near 1e-16 of its scale.
-constexpr double kSingularPivot = 1e-12;
-
-// S(rc_a + x, rc_b + y) += c * sum_i A_i[x] B_i[y], A_i = A + i * stride_a
-// (da values), B_i = B + i * stride_b (db values): the rank-`rows` product
-// that every update of the root is made of. S is column-major, leading
-// dimension ld.
-void AddOuter(double* S, int ld, int rc_a, int rc_b, const double* A, int stride_a, const double* B, int stride_b,
-              int rows, int da, int db, double c) {
-  for (int y = 0; y < db; ++y) {
-    double* col = S + static_cast<long>(rc_b + y) * ld + rc_a;
-    for (int i = 0; i < rows; ++i) {
-      const double coef = c * B[i * stride_b + y];
-      if (coef == 0.0) continue;
-      const double* a = A + i * stride_a;
-      for (int x = 0; x < da; ++x) col[x] += coef * a[x];
-    }
-  }
-}
-
-// AddOuter for sizes known at compile time (BA's 3 x 9 point rows, 2 x 9
-// reprojection rows, SE(3) poses): unrolled and vectorized.
-template <int Rows, int DA, int DB>
-void AddOuterFixed(double* S, int ld, int rc_a, int rc_b, const double* A, int stride_a, const double* B,
-                   int stride_b, double c) {
-  using RowMajorA = Eigen::Matrix<double, Rows, DA, Eigen::RowMajor>;
-  using RowMajorB = Eigen::Matrix<double, Rows, DB, Eigen::RowMajor>;
-  const Eigen::Map<const RowMajorA, 0, Eigen::OuterStride<>> a(A, Eigen::OuterStride<>(stride_a));
-  const Eigen::Map<const RowMajorB, 0, Eigen::OuterStride<>> b(B, Eigen::OuterStride<>(stride_b));
-  Eigen::Map<Eigen::Matrix<double, DA, DB>, 0, Eigen::OuterStride<>> block(S + static_cast<long>(rc_b) * ld + rc_a,
-                                                                           Eigen::OuterStride<>(ld));
-  block.noalias() += c * a.transpose().lazyProduct(b);
-}
-
-// Dispatches the common shapes to AddOuterFixed.
-void AddOuterBlock(double* S, int ld, int rc_a, int rc_b, const double* A, int stride_a, const double* B,
-                   int stride_b, int rows, int da, int db, double c) {
-  if (rows == 6 && da == 9 && db == 9) return AddOuterFixed<6, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 3 && da == 9 && db == 9) return AddOuterFixed<3, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 6 && da == 6 && db == 6) return AddOuterFixed<6, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 2 && da == 9 && db == 9) return AddOuterFixed<2, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 3 && da == 6 && db == 6) return AddOuterFixed<3, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 2 && da == 6 && db == 6) return AddOuterFixed<2, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  AddOuter(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, rows, da, db, c);
-}
-
-// out[i] += sign * sum_c A[i * stride + c] x[c] for i < rows, c < Cols: a
-// point's rows of R_pc times one root variable's entries.
-template <int Cols>
-void AccumulateRows(const double* A, int stride, int rows, const double* x, double sign, double* out) {
-  for (int i = 0; i < rows; ++i) {
-    const double* a = A + i * stride;
-    double s = 0.0;
-    for (int c = 0; c < Cols; ++c) s += a[c] * x[c];
-    out[i] += sign * s;
-  }
-}
-
-void AccumulateBlock(const double* A, int stride, int rows, int cols, const double* x, double sign, double* out) {
-  switch (cols) {
-    case 9: return AccumulateRows<9>(A, stride, rows, x, sign, out);
-    case 6: return AccumulateRows<6>(A, stride, rows, x, sign, out);
-    case 3: return AccumulateRows<3>(A, stride, rows, x, sign, out);
-    default:
-      for (int i = 0; i < rows; ++i) {
-        const double* a = A + i * stride;
-        double s = 0.0;
-        for (int c = 0; c < cols; ++c) s += a[c] * x[c];
-        out[i] += sign * s;
-      }
-  }
-}
-
-// W(dim x da, row stride) += J_p^T J_a for a factor's k rows (J_p: k x dim,
-// J_a: k x da, row-major): a point's coupling to one root variable.
-void AccumulateCoupling(const double* Jp, const double* Ja, int k, int dim, int da, double* W, int stride) {
-  if (k == 2 && dim == 3 && da == 9) {
-    const Eigen::Map<const Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> jp(Jp);
-    const Eigen::Map<const Eigen::Matrix<double, 2, 9, Eigen::RowMajor>> ja(Ja);
-    Eigen::Map<Eigen::Matrix<double, 3, 9, Eigen::RowMajor>, 0, Eigen::OuterStride<>> w(W, Eigen::OuterStride<>(stride));
-    w.noalias() += jp.transpose().lazyProduct(ja);
-    return;
-  }
-  for (int row = 0; row < k; ++row) {
-    const double* jp = Jp + row * dim;
-    const double* ja = Ja + row * da;
-    for (int i = 0; i < dim; ++i) {
-      double* w = W + i * stride;
-      const double c = jp[i];
-      if (c == 0.0) continue;
-      for (int x = 0; x < da; ++x) w[x] += c * ja[x];
-    }
-  }
-}
-
-}  // namespace
 
 SchurSquareRootFactor::SchurSquareRootFactor(const SchurFactorOptions& options) : options_(options) {}
 
@@ -193,8 +98,8 @@ void SchurSquareRootFactor::set_regularization(double regularization) {
   rebuild_ = true;
 }
 
-Status SchurSquareRootFactor::SetFactor(int id, int k, const std::vector<int>& vars, const double* r,
-                                        const double* const* jacobians) {
+Status SchurSquareRootFactor::SetFactor(
+    int id, int k, const std::vector<int>& vars, const double* r, const double* const* jacobians) {
   RISE_CHECK(id >= 0 && id <= num_factors()) << "factor " << id << " of " << num_factors();
   RISE_CHECK(k > 0);
   if (id == num_factors()) {
@@ -276,335 +181,10 @@ void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int part
       // The lower triangle: each pair of distinct variables once; a variable
       // in two slots gets both orientations of its cross term.
       if (vb.root_col > va.root_col || vb.root % parts != part) continue;
-      AddOuterBlock(S_.data(), ld, va.root_col, vb.root_col, Ja, va.dim, f.data + f.block[b], vb.dim, f.k,
-                    va.dim, vb.dim, sign);
+      AddOuterBlock(
+          S_.data(), ld, va.root_col, vb.root_col, Ja, va.dim, f.data + f.block[b], vb.dim, f.k, va.dim, vb.dim, sign);
     }
   }
-}
-
-void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
-  const Point& P = points_[p];
-  const int dim = P.dim;
-  e->roots.clear();
-  for (int id : P.factors) {
-    const FactorRows& f = factors_[id];
-    for (size_t s = 0; s < f.vars.size(); ++s) {
-      if (static_cast<int>(s) == f.point_slot) continue;
-      const Variable& v = vars_[f.vars[s]];
-      RootRef r;
-      r.var = f.vars[s];
-      r.root = v.root;
-      r.root_col = v.root_col;
-      r.dim = v.dim;
-      e->roots.push_back(r);
-    }
-  }
-  const auto by_column = [](const RootRef& a, const RootRef& b) { return a.root_col < b.root_col; };
-  std::sort(e->roots.begin(), e->roots.end(), by_column);
-  e->roots.erase(std::unique(e->roots.begin(), e->roots.end(),
-                             [](const RootRef& a, const RootRef& b) { return a.var == b.var; }),
-                 e->roots.end());
-  e->width = 0;
-  for (RootRef& r : e->roots) {
-    r.offset = e->width;
-    e->width += r.dim;
-  }
-  const int width = e->width;
-  const int stride = dim + width;
-  // C = sum J_p^T J_p (lower), b = -sum J_p^T r, W = sum J_p^T J_c, stored
-  // as the right part of the block row so that one forward substitution by L
-  // gives R_pc and d together.
-  double C[kMaxPointDim * kMaxPointDim] = {};
-  e->R.assign(static_cast<size_t>(dim) * stride, 0.0);
-  e->d.assign(dim, 0.0);
-  double* W = e->R.data() + dim;  // row i: W[i * stride + offset + x].
-  for (int id : P.factors) {
-    const FactorRows& f = factors_[id];
-    const double* r = f.data;
-    const double* Jp = f.data + f.block[f.point_slot];
-    for (int row = 0; row < f.k; ++row) {
-      const double* jp = Jp + row * dim;
-      for (int i = 0; i < dim; ++i) {
-        e->d[i] -= jp[i] * r[row];
-        for (int j = 0; j <= i; ++j) C[i * dim + j] += jp[i] * jp[j];
-      }
-    }
-    for (size_t s = 0; s < f.vars.size(); ++s) {
-      if (static_cast<int>(s) == f.point_slot) continue;
-      RootRef key;
-      key.root_col = vars_[f.vars[s]].root_col;
-      const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, by_column);
-      AccumulateCoupling(Jp, f.data + f.block[s], f.k, dim, ref.dim, W + ref.offset, stride);
-    }
-  }
-  e->g.resize(dim);
-  e->diag.resize(dim);
-  double max_diag = 0.0;
-  e->givens = false;
-  for (int i = 0; i < dim; ++i) {
-    e->g[i] = -e->d[i];
-    e->diag[i] = C[i * dim + i];
-    e->prior[i] = options_.regularization * C[i * dim + i];
-    C[i * dim + i] += e->prior[i];
-    max_diag = std::max(max_diag, C[i * dim + i]);
-  }
-  // Cholesky C = L L^T, retried with damping (RISE) when not positive definite.
-  double L[kMaxPointDim * kMaxPointDim];
-  e->damping = 0.0;
-  e->ok = false;
-  for (double mu = 0.0;;) {
-    bool ok = true;
-    for (int i = 0; i < dim && ok; ++i) {
-      for (int j = 0; j <= i; ++j) {
-        double s = C[i * dim + j] + (i == j ? e->damping : 0.0);
-        for (int q = 0; q < j; ++q) s -= L[i * dim + q] * L[j * dim + q];
-        if (i == j) {
-          const double scale = C[i * dim + i] + e->damping;
-          if (!(s > 0.0) || !std::isfinite(s) || !(s > kSingularPivot * kSingularPivot * scale)) {
-            ok = false;
-            break;
-          }
-          L[i * dim + i] = std::sqrt(s);
-        } else {
-          L[i * dim + j] = s / L[j * dim + j];
-        }
-      }
-    }
-    if (ok) {
-      e->ok = true;
-      break;
-    }
-    if (!options_.damp_on_failure) return;
-    mu = mu == 0.0 ? options_.damping_start : mu * 100.0;
-    if (mu > options_.damping_max) return;
-    e->damping = mu * std::max(max_diag, 1.0);
-  }
-  // [R_pp | R_pc] and d: R_pp = L^T; row i of [R_pc | d] by forward substitution with L.
-  for (int i = 0; i < dim; ++i) {
-    double* row = e->R.data() + i * stride;
-    for (int q = 0; q < i; ++q) {
-      const double l = L[i * dim + q];
-      const double* prev = e->R.data() + q * stride + dim;
-      for (int x = 0; x < width; ++x) row[dim + x] -= l * prev[x];
-      e->d[i] -= l * e->d[q];
-    }
-    const double inv = 1.0 / L[i * dim + i];
-    for (int x = 0; x < width; ++x) row[dim + x] *= inv;
-    e->d[i] *= inv;
-    for (int j = 0; j < dim; ++j) row[j] = j >= i ? L[j * dim + i] : 0.0;
-  }
-}
-
-bool SchurSquareRootFactor::FoldPointRows(int p, Elimination* e) const {
-  const Point& P = points_[p];
-  const int dim = P.dim;
-  const RootRef* old_refs = RefsOf(P);
-  // Roots: the block's, and the new factors' (usually one new camera).
-  e->roots.assign(old_refs, old_refs + P.num_roots);
-  for (int id : P.pending) {
-    const FactorRows& f = factors_[id];
-    for (size_t s = 0; s < f.vars.size(); ++s) {
-      if (static_cast<int>(s) == f.point_slot) continue;
-      const Variable& v = vars_[f.vars[s]];
-      RootRef r;
-      r.var = f.vars[s];
-      r.root = v.root;
-      r.root_col = v.root_col;
-      r.dim = v.dim;
-      e->roots.push_back(r);
-    }
-  }
-  const auto by_column = [](const RootRef& a, const RootRef& b) { return a.root_col < b.root_col; };
-  std::sort(e->roots.begin(), e->roots.end(), by_column);
-  e->roots.erase(std::unique(e->roots.begin(), e->roots.end(),
-                             [](const RootRef& a, const RootRef& b) { return a.var == b.var; }),
-                 e->roots.end());
-  e->width = 0;
-  for (RootRef& r : e->roots) {
-    r.offset = e->width;
-    e->width += r.dim;
-  }
-  const int width = e->width;
-  const int stride = dim + width;
-  // The stored block in the new column layout.
-  e->R.assign(static_cast<size_t>(dim) * stride, 0.0);
-  e->d.resize(dim);
-  const double* B = BlockOf(P);
-  const int old_stride = dim + P.width;
-  for (int i = 0; i < dim; ++i) {
-    std::copy_n(B + i * old_stride, dim, e->R.data() + i * stride);
-    e->d[i] = B[dim * old_stride + i];
-  }
-  for (int a = 0, u = 0; a < P.num_roots; ++a) {
-    while (e->roots[u].var != old_refs[a].var) ++u;
-    for (int i = 0; i < dim; ++i) {
-      std::copy_n(B + i * old_stride + dim + old_refs[a].offset, old_refs[a].dim,
-                  e->R.data() + i * stride + dim + e->roots[u].offset);
-    }
-  }
-  const int col = vars_[P.var].col;
-  e->g.resize(dim);
-  e->diag.resize(dim);
-  for (int i = 0; i < dim; ++i) {
-    e->g[i] = g_[col + i];
-    e->diag[i] = diag_[col + i];
-    e->prior[i] = P.prior[i];
-  }
-  e->damping = P.damping;
-  // Each new row [J_p | J_c | -r] is rotated into R's rows; what is left of it
-  // lies on the roots alone and joins L.
-  int rows = 0;
-  for (int id : P.pending) rows += factors_[id].k;
-  e->leftover_rows = rows;
-  e->L.assign(static_cast<size_t>(rows) * (width + 1), 0.0);
-  e->row.resize(stride + 1);
-  int next = 0;
-  for (int id : P.pending) {
-    const FactorRows& f = factors_[id];
-    const double* r = f.data;
-    const double* Jp = f.data + f.block[f.point_slot];
-    for (int t = 0; t < f.k; ++t) {
-      double* w = e->row.data();
-      std::fill(w, w + stride + 1, 0.0);
-      for (int i = 0; i < dim; ++i) {
-        w[i] = Jp[t * dim + i];
-        e->g[i] += w[i] * r[t];
-        e->diag[i] += w[i] * w[i];
-      }
-      for (size_t s = 0; s < f.vars.size(); ++s) {
-        if (static_cast<int>(s) == f.point_slot) continue;
-        RootRef key;
-        key.root_col = vars_[f.vars[s]].root_col;
-        const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, by_column);
-        const double* J = f.data + f.block[s] + t * ref.dim;
-        for (int x = 0; x < ref.dim; ++x) w[dim + ref.offset + x] += J[x];
-      }
-      w[stride] = -r[t];
-      for (int i = 0; i < dim; ++i) {
-        const double b = w[i];
-        if (b == 0.0) continue;
-        double* Ri = e->R.data() + i * stride;
-        const double a = Ri[i];
-        const double h = std::hypot(a, b);
-        const double c = a / h, sn = b / h;
-        for (int j = i; j < stride; ++j) {
-          const double x = Ri[j], y = w[j];
-          Ri[j] = c * x + sn * y;
-          w[j] = -sn * x + c * y;
-        }
-        const double x = e->d[i], y = w[stride];
-        e->d[i] = c * x + sn * y;
-        w[stride] = -sn * x + c * y;
-      }
-      std::copy_n(w + dim, width + 1, e->L.data() + static_cast<size_t>(next++) * (width + 1));
-    }
-  }
-  // The same pivot test as a full elimination, against the new column norms.
-  for (int i = 0; i < dim; ++i) {
-    const double scale = e->diag[i] + e->prior[i] + e->damping;
-    const double l = e->R[i * stride + i];
-    if (!(l > 0.0) || !std::isfinite(l) || !(l * l > kSingularPivot * kSingularPivot * scale)) return false;
-  }
-  e->givens = true;
-  e->ok = true;
-  return true;
-}
-
-void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e, int part, int parts) {
-  const int ld = static_cast<int>(S_.rows());
-  const int lw = e.width + 1;
-  const int n = static_cast<int>(e.roots.size());
-  for (int ia = 0; ia < n; ++ia) {
-    const RootRef& a = e.roots[ia];
-    if (a.root % parts == part) {
-      for (int x = 0; x < a.dim; ++x) {
-        double s = 0.0;
-        for (int t = 0; t < e.leftover_rows; ++t) s += e.L[t * lw + a.offset + x] * e.L[t * lw + e.width];
-        w_[a.root_col + x] -= s;
-      }
-    }
-    for (int ib = 0; ib <= ia; ++ib) {
-      const RootRef& b = e.roots[ib];
-      if (b.root % parts != part) continue;
-      AddOuterBlock(S_.data(), ld, a.root_col, b.root_col, e.L.data() + a.offset, lw, e.L.data() + b.offset, lw,
-                    e.leftover_rows, a.dim, b.dim, 1.0);
-    }
-  }
-  // The new factors' own J_c^T J_c (FoldRootRows added it; the point's
-  // change cancels it) and their -J_c^T r.
-  for (int id : points_[p].pending) {
-    const FactorRows& f = factors_[id];
-    const double* r = f.data;
-    const int slots = static_cast<int>(f.vars.size());
-    for (int sa = 0; sa < slots; ++sa) {
-      if (sa == f.point_slot) continue;
-      const Variable& va = vars_[f.vars[sa]];
-      const double* Ja = f.data + f.block[sa];
-      if (va.root % parts == part) {
-        for (int x = 0; x < va.dim; ++x) {
-          double s = 0.0;
-          for (int t = 0; t < f.k; ++t) s += Ja[t * va.dim + x] * r[t];
-          w_[va.root_col + x] -= s;
-        }
-      }
-      for (int sb = 0; sb < slots; ++sb) {
-        if (sb == f.point_slot) continue;
-        const Variable& vb = vars_[f.vars[sb]];
-        if (vb.root_col > va.root_col || vb.root % parts != part) continue;
-        AddOuterBlock(S_.data(), ld, va.root_col, vb.root_col, Ja, va.dim, f.data + f.block[sb], vb.dim, f.k, va.dim,
-                      vb.dim, -1.0);
-      }
-    }
-  }
-}
-
-void SchurSquareRootFactor::ScatterPoint(const RootRef* roots, int num_roots, int width, int dim, const double* R,
-                                         const double* d, double sign, int part, int parts) {
-  const int stride = dim + width;
-  const int ld = static_cast<int>(S_.rows());
-  const double* Rc = R + dim;
-  for (int ia = 0; ia < num_roots; ++ia) {
-    const RootRef& a = roots[ia];
-    if (a.root % parts == part) {
-      for (int x = 0; x < a.dim; ++x) {
-        double s = 0.0;
-        for (int i = 0; i < dim; ++i) s += Rc[i * stride + a.offset + x] * d[i];
-        w_[a.root_col + x] += sign * s;
-      }
-    }
-    for (int ib = 0; ib <= ia; ++ib) {
-      const RootRef& b = roots[ib];
-      if (b.root % parts != part) continue;
-      AddOuterBlock(S_.data(), ld, a.root_col, b.root_col, Rc + a.offset, stride, Rc + b.offset, stride, dim, a.dim,
-                    b.dim, -sign);
-    }
-  }
-}
-
-void SchurSquareRootFactor::Store(int p, const Elimination& e) {
-  Point& P = points_[p];
-  const int dim = P.dim;
-  const int size = dim * (dim + e.width) + dim;
-  const int num_roots = static_cast<int>(e.roots.size());
-  if (P.block == nullptr || size > P.capacity || num_roots > P.ref_capacity) {
-    if (P.block != nullptr) {
-      blocks_.Free(P.block, P.capacity);
-      refs_.Free(P.refs, P.ref_capacity);
-    }
-    // Room for two more cameras: a point's later views usually arrive one
-    // at a time, and each would otherwise move its block.
-    int max_root_dim = 1;
-    for (const RootRef& r : e.roots) max_root_dim = std::max(max_root_dim, r.dim);
-    P.capacity = size + 2 * dim * max_root_dim;
-    P.ref_capacity = num_roots + 2;
-    P.block = blocks_.Allocate(P.capacity);
-    P.refs = refs_.Allocate(P.ref_capacity);
-  }
-  std::copy(e.R.begin(), e.R.end(), P.block);
-  std::copy(e.d.begin(), e.d.end(), P.block + size - dim);
-  std::copy(e.roots.begin(), e.roots.end(), P.refs);
-  P.width = e.width;
-  P.num_roots = num_roots;
 }
 
 Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
@@ -615,8 +195,8 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
   const int threads = std::max(1, options_.num_threads);
   const int parts = std::max(1, std::min(threads, static_cast<int>(root_vars_.size())));
   st.factors_folded = static_cast<int>(queued_.size());
-  const bool rebuild = rebuild_ || !factored_ ||
-                       static_cast<double>(dirty_points_.size()) > options_.rebuild_fraction * points_.size();
+  const bool rebuild =
+      rebuild_ || !factored_ || static_cast<double>(dirty_points_.size()) > options_.rebuild_fraction * points_.size();
   if (rebuild) {
     st.rebuilt = true;
     S_.topLeftCorner(n_root_, n_root_).setZero();
@@ -704,8 +284,8 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
           const double* B = BlockOf(P);
           ScatterPoint(RefsOf(P), P.num_roots, P.width, P.dim, B, B + P.dim * (P.dim + P.width), -1.0, part, parts);
         }
-        ScatterPoint(e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0,
-                     part, parts);
+        ScatterPoint(
+            e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0, part, parts);
       }
     }
   });
@@ -894,7 +474,8 @@ void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd*
           if (dim == 3 && refs[a].dim == 9) {
             AccumulateRows<9>(B + dim + refs[a].offset, stride, 3, hc.data() + refs[a].root_col, -1.0, rhs);
           } else {
-            AccumulateBlock(B + dim + refs[a].offset, stride, dim, refs[a].dim, hc.data() + refs[a].root_col, -1.0, rhs);
+            AccumulateBlock(
+                B + dim + refs[a].offset, stride, dim, refs[a].dim, hc.data() + refs[a].root_col, -1.0, rhs);
           }
         }
         double* x = h->data() + col;
@@ -976,7 +557,8 @@ int SchurSquareRootFactor::FirstZeroDiagonal() const {
 
 long long SchurSquareRootFactor::nonzeros() const {
   long long nnz = static_cast<long long>(n_root_) * (n_root_ + 1) / 2;
-  for (const Point& P : points_) nnz += static_cast<long long>(P.dim) * (P.dim + 1) / 2 + static_cast<long long>(P.dim) * P.width;
+  for (const Point& P : points_)
+    nnz += static_cast<long long>(P.dim) * (P.dim + 1) / 2 + static_cast<long long>(P.dim) * P.width;
   return nnz;
 }
 

@@ -63,7 +63,11 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
 // them (e.g. before leftovers were staged); otherwise it runs here.
 void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run,
             const PrepareStep& prepare = nullptr, const Prepared* prepared = nullptr) {
-  if (run->steps.empty()) {  // nothing entered (e.g. no two cameras share a point): nothing to polish.
+  // Nothing entered and nothing staged (e.g. no observations): nothing to
+  // polish. Leftovers staged for the batch rounds still count.
+  const bool staged = solver->problem().num_factors() > 0 &&
+                      options.final_refinement == FinalRefinement::kBatchDogLeg && options.final_relinearizations > 0;
+  if (run->steps.empty() && !staged) {
     run->summary = solver->summary();
     run->objective = solver->objective();
     return;
@@ -223,6 +227,7 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
     if (RecordStep(&solver, k, options, &run, false).update.failed) break;
   }
   Finish(&solver, options, &run);
+  run.factors = solver.problem().num_factors();
   if (poses_out != nullptr) {
     *poses_out = graph.poses;
     for (int k = 0; k < n; ++k) {
@@ -472,6 +477,7 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
     }
   }
   Finish(&solver, options, &run, prepare, prepared_final ? &before_final : nullptr);
+  run.factors = solver.problem().num_factors();
   if (estimate != nullptr) {
     *estimate = bal;
     for (int c = 0; c < num_cameras; ++c) {

@@ -6,10 +6,11 @@
 
 #include <Eigen/SparseCore>
 
-#include "../linear/incremental_support.h"
 #include "rise/core/check.h"
 #include "rise/core/parallel.h"
 #include "rise/core/timer.h"
+
+#include "../linear/incremental_support.h"
 
 namespace rise::internal {
 namespace {
@@ -52,7 +53,9 @@ class RowSparseSystem final : public IncrementalSystem {
     g_.tail(added).setZero();
   }
 
-  Status Rebuild(const Problem& problem, const LinearizedFactors& all, const std::vector<int>& newest,
+  Status Rebuild(const Problem& problem,
+                 const LinearizedFactors& all,
+                 const std::vector<int>& newest,
                  UpdateSummary* u) override {
     Timer t_lin;
     const int n_vars = problem.num_variables();
@@ -165,7 +168,10 @@ class RowSparseSystem final : public IncrementalSystem {
     return Status::Ok();
   }
 
-  Status Fold(const Problem& problem, const LinearizedFactors& rows_in, int first_new_factor, int new_columns,
+  Status Fold(const Problem& problem,
+              const LinearizedFactors& rows_in,
+              int first_new_factor,
+              int new_columns,
               UpdateSummary* u) override {
     // Fold the new factors' rows W into R and d by Givens rotations and
     // update the gradient, g_bar = (g; 0) + W^T r_new (eq. 27).
@@ -173,7 +179,8 @@ class RowSparseSystem final : public IncrementalSystem {
     std::vector<SparseRow> rows;
     std::vector<double> rhs;
     for (int e = 0; e < rows_in.size(); ++e) {
-      RISE_CHECK(rows_in.ids[e] >= first_new_factor) << "the row-sparse factor cannot replace factor " << rows_in.ids[e];
+      RISE_CHECK(rows_in.ids[e] >= first_new_factor)
+          << "the row-sparse factor cannot replace factor " << rows_in.ids[e];
       const Factor& factor = problem.factor(rows_in.ids[e]);
       const int k = factor.residual_dim();
       const double* r = rows_in.residual(e);
@@ -256,7 +263,9 @@ class SchurSystem final : public IncrementalSystem {
     }
   }
 
-  Status Rebuild(const Problem& problem, const LinearizedFactors& all, const std::vector<int>&,
+  Status Rebuild(const Problem& problem,
+                 const LinearizedFactors& all,
+                 const std::vector<int>&,
                  UpdateSummary* u) override {
     R_.Rebuild();
     return Fold(problem, all, 0, 0, u);
@@ -322,8 +331,13 @@ class SchurSystem final : public IncrementalSystem {
 
 }  // namespace
 
-Status LinearizeFactors(const Problem& problem, const std::vector<int>& ids, const double* x, Robustification how,
-                        bool objective_from_residual, int num_threads, LinearizedFactors* out) {
+Status LinearizeFactors(const Problem& problem,
+                        const std::vector<int>& ids,
+                        const double* x,
+                        Robustification how,
+                        bool objective_from_residual,
+                        int num_threads,
+                        LinearizedFactors* out) {
   const int n = static_cast<int>(ids.size());
   out->ids = ids;
   out->res_begin.resize(n);

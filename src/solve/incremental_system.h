@@ -36,8 +36,13 @@ struct LinearizedFactors {
 // parallel. objective: |r~|^2 for kSqrtCost when objective_from_residual,
 // else the kernel's C evaluated again. Fails naming the first factor whose
 // residual is undefined or not finite there.
-Status LinearizeFactors(const Problem& problem, const std::vector<int>& ids, const double* x, Robustification how,
-                        bool objective_from_residual, int num_threads, LinearizedFactors* out);
+Status LinearizeFactors(const Problem& problem,
+                        const std::vector<int>& ids,
+                        const double* x,
+                        Robustification how,
+                        bool objective_from_residual,
+                        int num_threads,
+                        LinearizedFactors* out);
 
 // Settings every system takes from IncrementalOptions (and the method).
 struct SystemSettings {
@@ -67,11 +72,16 @@ class IncrementalSystem {
   virtual void AddVariables(const Problem& problem, int first, int end) = 0;
   // R and d from scratch from every factor (`all`, in factor id order);
   // `newest` are the latest variables (a constrained ordering keeps them last).
-  virtual Status Rebuild(const Problem& problem, const LinearizedFactors& all, const std::vector<int>& newest,
+  virtual Status Rebuild(const Problem& problem,
+                         const LinearizedFactors& all,
+                         const std::vector<int>& newest,
                          UpdateSummary* u) = 0;
   // Folds new factors (ids >= first_new_factor) and, when fluid(), replaced
   // ones into R and d. new_columns: columns appended since the last call.
-  virtual Status Fold(const Problem& problem, const LinearizedFactors& rows, int first_new_factor, int new_columns,
+  virtual Status Fold(const Problem& problem,
+                      const LinearizedFactors& rows,
+                      int first_new_factor,
+                      int new_columns,
                       UpdateSummary* u) = 0;
   virtual void set_regularization(double regularization) = 0;
   // diag(R^T R - J^T J) per column, or empty when unknown (IncrementalInspector).

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Online runs (one pose / one camera per update) against batch optima.
+// Online pose-graph runs (one pose per update) against batch optima.
 #include "rise/online/feeds.h"
 
 #include <algorithm>
@@ -13,7 +13,6 @@
 #include "rise/core/se3.h"
 #include "rise/io/sphere_generator.h"
 #include "rise/model/problem.h"
-#include "rise/io/synthetic_bal.h"
 #include "rise/solve/batch_solvers.h"
 #include "testing/datasets.h"
 
@@ -96,123 +95,6 @@ TEST(OnlinePoseGraphTest, Sphere2500EndsAtTheBatchOptimum) {
                 givens, relins, relin_lin, relin_factor, solve, eval);
     EXPECT_NEAR(0.5 * run.objective, optimum_cost, 1e-4 * optimum_cost);
   }
-}
-
-OnlineRunOptions BaOptions(IncrementalMethod method) {
-  OnlineRunOptions o = BalOnlineDefaults(method);
-  o.final_relinearizations = 20;
-  if (Verbose()) o.progress = PrintStep;
-  return o;
-}
-
-double BatchDogLegCost(const BalProblem& bal, const RobustKernel& kernel) {
-  Problem problem;
-  AddBalToProblem(bal, kernel, &problem);
-  const Summary s = SolveDogLeg(DogLegOptions(), &problem);
-  EXPECT_TRUE(s.IsSolutionUsable()) << s.BriefReport();
-  return s.final_cost;
-}
-
-TEST(OnlineBalTest, CameraByCameraEndsWithinOnePercentOfBatch) {
-  SyntheticBalOptions so;
-  so.num_cameras = 10;
-  so.num_points = 300;
-  so.seed = 5;
-  const SyntheticBal scene = MakeSyntheticBal(so);
-  const double batch = BatchDogLegCost(scene.problem, BaOptions(IncrementalMethod::kRise).kernel);
-  BalProblem estimate;
-  const OnlineRun run = SolveBalOnline(scene.problem, BaOptions(IncrementalMethod::kRise), &estimate);
-  ASSERT_FALSE(run.failed) << run.summary.message;
-  int cameras = 0;
-  for (const FeedStep& s : run.steps) cameras += s.item >= 0 ? 1 : 0;
-  EXPECT_EQ(cameras, so.num_cameras - 1);  // the first pair arrives in one update.
-  EXPECT_EQ(run.steps.front().update.update, 1);
-  EXPECT_NEAR(0.5 * run.objective, batch, 0.01 * batch);
-  EXPECT_EQ(run.summary.termination, TerminationType::kConverged) << run.summary.message;
-  // The estimate written back is the solver's.
-  Problem check;
-  AddBalToProblem(estimate, BaOptions(IncrementalMethod::kRise).kernel, &check);
-  EXPECT_NEAR(check.Cost(), 0.5 * run.objective, 1e-9 * batch);
-}
-
-// Points that start (or are flung) far behind their cameras sit where the
-// robust cost is flat: no step brings them back, but re-triangulation does.
-TEST(OnlineBalTest, RetriangulationBringsBackPointsFarBehindTheirCameras) {
-  SyntheticBalOptions so;
-  so.num_cameras = 8;
-  so.num_points = 200;
-  so.seed = 3;
-  const SyntheticBal scene = MakeSyntheticBal(so);
-  const double batch = BatchDogLegCost(scene.problem, BaOptions(IncrementalMethod::kRise).kernel);
-  BalProblem corrupted = scene.problem;
-  for (int p = 0; p < 20; ++p) {
-    for (int k = 0; k < 3; ++k) corrupted.point(p)[k] *= -1e5;
-  }
-  OnlineRunOptions o = BaOptions(IncrementalMethod::kRise);
-  // New points keep their (corrupted) file values: the pass alone must bring
-  // them back. With IRLS a point that far out has weight ~ b / |r|, so every
-  // step flings the ones just entered and is rejected (RegistrationKeeps...
-  // below is the default feed on the same input); the sqrt(C) model keeps a
-  // gradient there.
-  o.register_cameras = false;
-  o.incremental.robustification = Robustification::kSqrtCost;
-  o.retriangulate = false;
-  const OnlineRun without = SolveBalOnline(corrupted, o, nullptr);
-  ASSERT_FALSE(without.failed) << without.summary.message;
-  EXPECT_GT(0.5 * without.objective, 1.05 * batch);  // the problem this solves.
-  o.retriangulate = true;
-  const OnlineRun with = SolveBalOnline(corrupted, o, nullptr);
-  ASSERT_FALSE(with.failed) << with.summary.message;
-  EXPECT_NEAR(0.5 * with.objective, batch, 0.01 * batch);
-  int moved = 0;
-  for (const FeedStep& s : with.steps) moved += s.retriangulated;
-  EXPECT_GE(moved, 20);
-}
-
-// The default feed registers each camera against the estimate and
-// triangulates its new points there: initial values far off (here in the
-// file's frame, a similarity away from it, and points flung behind the
-// cameras) never enter as they are.
-TEST(OnlineBalTest, RegistrationKeepsFileValuesOutOfTheOnlineEstimate) {
-  SyntheticBalOptions so;
-  so.num_cameras = 8;
-  so.num_points = 200;
-  so.seed = 3;
-  const SyntheticBal scene = MakeSyntheticBal(so);
-  const double batch = BatchDogLegCost(scene.problem, BaOptions(IncrementalMethod::kRise).kernel);
-  BalProblem corrupted = scene.problem;
-  for (int p = 0; p < 20; ++p) {
-    for (int k = 0; k < 3; ++k) corrupted.point(p)[k] *= -1e5;
-  }
-  // Every camera shifted by 0.5 along its z axis (the scene is 2 units wide):
-  // relative to the first pair's frame the rest start far off.
-  for (int c = 0; c < corrupted.num_cameras(); ++c) corrupted.camera(c)[5] += 0.5;
-  OnlineRunOptions o = BaOptions(IncrementalMethod::kRise);
-  o.register_cameras = false;
-  const OnlineRun plain = SolveBalOnline(corrupted, o, nullptr);
-  o.register_cameras = true;
-  const OnlineRun registered = SolveBalOnline(corrupted, o, nullptr);
-  ASSERT_FALSE(registered.failed) << registered.summary.message;
-  EXPECT_NEAR(0.5 * registered.objective, batch, 0.01 * batch);
-  std::printf("corrupted start: cost %.2f without registration, %.2f with, batch %.2f\n", 0.5 * plain.objective,
-              0.5 * registered.objective, batch);
-  EXPECT_GT(plain.objective, registered.objective);
-}
-
-TEST(OnlineBalTest, ConstantCamerasStayPut) {
-  SyntheticBalOptions so;
-  so.num_cameras = 6;
-  so.num_points = 120;
-  const SyntheticBal scene = MakeSyntheticBal(so);
-  OnlineRunOptions o = BaOptions(IncrementalMethod::kRise);
-  o.constant_cameras = {0, 3};
-  BalProblem estimate;
-  const OnlineRun run = SolveBalOnline(scene.problem, o, &estimate);
-  ASSERT_FALSE(run.failed) << run.summary.message;
-  for (int c : {0, 3}) {
-    for (int k = 0; k < 9; ++k) EXPECT_EQ(estimate.camera(c)[k], scene.problem.camera(c)[k]);
-  }
-  EXPECT_NE(estimate.camera(1)[0], scene.problem.camera(1)[0]);
 }
 
 }  // namespace

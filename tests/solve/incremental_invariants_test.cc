@@ -9,8 +9,8 @@
 // an all-root problem).
 #include <algorithm>
 #include <cmath>
-#include <random>
 #include <cstdlib>
+#include <random>
 #include <set>
 
 #include <Eigen/Dense>
@@ -24,6 +24,7 @@
 #include "rise/model/se3_factors.h"
 #include "rise/solve/incremental.h"
 #include "rise/solve/trust_region.h"
+
 #include "solve/incremental_inspector.h"
 
 namespace rise {
@@ -164,8 +165,8 @@ class BaReplay {
 
  private:
   void AddObservation(const BalObservation& ob) {
-    solver_->AddFactor(std::make_unique<BalReprojectionFactor>(camera_id_[ob.camera], point_id_[ob.point],
-                                                               Eigen::Vector2d(ob.x, ob.y), 1.0),
+    solver_->AddFactor(std::make_unique<BalReprojectionFactor>(
+                           camera_id_[ob.camera], point_id_[ob.point], Eigen::Vector2d(ob.x, ob.y), 1.0),
                        RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock});
   }
   const BalProblem& bal_;
@@ -206,7 +207,8 @@ BalProblem Strip(int num_cameras, int num_points, unsigned seed) {
     truth.cameras.insert(truth.cameras.end(), cam, cam + 9);
   }
   for (int p = 0; p < num_points; ++p) {
-    const double X[3] = {-1.0 + (num_cameras + 1.0) * uniform(rng), -1.0 + 2.0 * uniform(rng), -6.0 + 2.0 * uniform(rng)};
+    const double X[3] = {
+        -1.0 + (num_cameras + 1.0) * uniform(rng), -1.0 + 2.0 * uniform(rng), -6.0 + 2.0 * uniform(rng)};
     truth.points.insert(truth.points.end(), X, X + 3);
   }
   bal = truth;
@@ -244,11 +246,22 @@ TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
       ASSERT_FALSE(u.failed) << u.message;
       ASSERT_EQ(solver.factorization(), IncrementalFactorization::kSchur);
       if (std::getenv("RISE_TEST_VERBOSE") != nullptr) {
-        std::printf("update %d: relin %d vars %d factors %d points %d (%d folded) root %d/%d moved %d eval %d acc %d rho %.3g %s\n",
-                    u.update, u.relinearized, u.variables_relinearized, u.factors_linearized, u.points_eliminated,
-                    u.points_folded,
-                    u.root_refactored, 9 * c, u.variables_moved, u.factors_evaluated, u.accepted, u.rho,
-                    StepKindName(u.step_kind));
+        std::printf(
+            "update %d: relin %d vars %d factors %d points %d (%d folded) root %d/%d moved %d eval %d acc %d rho %.3g "
+            "%s\n",
+            u.update,
+            u.relinearized,
+            u.variables_relinearized,
+            u.factors_linearized,
+            u.points_eliminated,
+            u.points_folded,
+            u.root_refactored,
+            9 * c,
+            u.variables_moved,
+            u.factors_evaluated,
+            u.accepted,
+            u.rho,
+            StepKindName(u.step_kind));
       }
       CheckInvariants(solver, &worst);
       if (HasFailure()) return;
@@ -267,10 +280,19 @@ TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
       CheckInvariants(solver, &worst);
       fluid += u.variables_relinearized > 0 && !u.relinearized ? 1 : 0;
     }
-    std::printf("%s: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e; %d fluid updates, %d held back, "
-                "%d partial, %d points folded\n",
-                IncrementalMethodName(method), worst.checks, worst.hessian, worst.gradient, worst.rhs, worst.step,
-                fluid, held_back, partial, folded);
+    std::printf(
+        "%s: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e; %d fluid updates, %d held back, "
+        "%d partial, %d points folded\n",
+        IncrementalMethodName(method),
+        worst.checks,
+        worst.hessian,
+        worst.gradient,
+        worst.rhs,
+        worst.step,
+        fluid,
+        held_back,
+        partial,
+        folded);
     EXPECT_GT(fluid, 0) << "no update relinearized a subset: the test does not cover fluid relinearization";
     EXPECT_GT(partial, 0) << "no update re-eliminated only some points and refactored only part of the root";
     EXPECT_GT(held_back, 0) << "no proposal held a variable back";
@@ -361,7 +383,12 @@ TEST(IncrementalInvariantsTest, RowSparseFactorMatchesBatchAfterEveryPoseUpdate)
     FeedChain(30, 8, 5, &solver, &worst);
     EXPECT_EQ(solver.factorization(), IncrementalFactorization::kRowSparse);
     std::printf("%s row-sparse: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e\n",
-                IncrementalMethodName(method), worst.checks, worst.hessian, worst.gradient, worst.rhs, worst.step);
+                IncrementalMethodName(method),
+                worst.checks,
+                worst.hessian,
+                worst.gradient,
+                worst.rhs,
+                worst.step);
   }
 }
 
@@ -375,8 +402,12 @@ TEST(IncrementalInvariantsTest, SchurFactorWithOnlyRootVariablesMatchesBatch) {
   Worst worst;
   FeedChain(30, 8, 6, &solver, &worst);
   EXPECT_EQ(solver.factorization(), IncrementalFactorization::kSchur);
-  std::printf("schur, poses only: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e\n", worst.checks,
-              worst.hessian, worst.gradient, worst.rhs, worst.step);
+  std::printf("schur, poses only: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e\n",
+              worst.checks,
+              worst.hessian,
+              worst.gradient,
+              worst.rhs,
+              worst.step);
 }
 
 }  // namespace

@@ -124,10 +124,10 @@ class SchurSquareRootFactor final : public SquareRootInformation {
  private:
   struct Variable {
     int dim = 0;
-    int col = 0;         // first column (column order).
-    int point = -1;      // index in points_, or -1 for a root variable.
-    int root = -1;       // index in root_vars_, or -1.
-    int root_col = -1;   // first column within the root.
+    int col = 0;        // first column (column order).
+    int point = -1;     // index in points_, or -1 for a root variable.
+    int root = -1;      // index in root_vars_, or -1.
+    int root_col = -1;  // first column within the root.
   };
   // Storage for point blocks: chunks that never move (so a growing map costs
   // no copies) and freed blocks kept by size for the next block of that size
@@ -186,7 +186,7 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     int root = -1;      // index in root_vars_ (ownership in parallel scatters).
     int root_col = -1;  // first column within the root.
     int dim = 0;
-    int offset = 0;     // first column within R_pc.
+    int offset = 0;  // first column within R_pc.
   };
   // One eliminated variable's block row [R_pp | R_pc | d_p]. The numbers
   // live in arenas (blocks_, refs_) in point order, so that the passes over
@@ -194,24 +194,24 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   struct Point {
     int var = -1;
     int dim = 0;
-    int row = 0;                  // first row of R (row order).
-    std::vector<int> factors;     // its factors, in arrival order.
-    int width = 0;                // columns of R_pc.
+    int row = 0;               // first row of R (row order).
+    std::vector<int> factors;  // its factors, in arrival order.
+    int width = 0;             // columns of R_pc.
     int num_roots = 0;
-    double* block = nullptr;      // [R_pp | R_pc] (dim x (dim + width), row-major), then d_p.
-    RootRef* refs = nullptr;      // its num_roots RootRefs by increasing root column.
-    int capacity = 0;             // doubles reserved at block (room to grow without moving).
-    int ref_capacity = 0;         // RootRefs reserved at refs.
-    double damping = 0.0;         // added to the block's diagonal.
+    double* block = nullptr;          // [R_pp | R_pc] (dim x (dim + width), row-major), then d_p.
+    RootRef* refs = nullptr;          // its num_roots RootRefs by increasing root column.
+    int capacity = 0;                 // doubles reserved at block (room to grow without moving).
+    int ref_capacity = 0;             // RootRefs reserved at refs.
+    double damping = 0.0;             // added to the block's diagonal.
     double prior[kMaxPointDim] = {};  // its regularization D_p (mu diag(J^T J) when last eliminated in full).
-    bool in_root = false;         // its -R_pc^T R_pc and R_pc^T d_p are in S and w_.
-    std::vector<int> pending;     // factors new since the last Factorize (their rows are not in the block).
-    bool replaced = false;        // one of its factors was set again (relinearized) since then.
+    bool in_root = false;             // its -R_pc^T R_pc and R_pc^T d_p are in S and w_.
+    std::vector<int> pending;         // factors new since the last Factorize (their rows are not in the block).
+    bool replaced = false;            // one of its factors was set again (relinearized) since then.
   };
   struct FactorRows {
     int k = 0;
-    int point = -1;          // index in points_, or -1.
-    int point_slot = -1;     // slot of the point in vars.
+    int point = -1;       // index in points_, or -1.
+    int point_slot = -1;  // slot of the point in vars.
     std::vector<int> vars;
     std::vector<int> block;  // per slot: offset of its k x dim block in data.
     double* data = nullptr;  // r (k), then the blocks.
@@ -246,8 +246,15 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   void ScatterFolded(int p, const Elimination& e, int part, int parts);
   // Adds sign * (-R_pc^T R_pc) to S and sign * R_pc^T d to w_ for one block
   // (+1: a new block enters, -1: an old one leaves), owned pairs only.
-  void ScatterPoint(const RootRef* roots, int num_roots, int width, int dim, const double* R, const double* d,
-                    double sign, int part, int parts);
+  void ScatterPoint(const RootRef* roots,
+                    int num_roots,
+                    int width,
+                    int dim,
+                    const double* R,
+                    const double* d,
+                    double sign,
+                    int part,
+                    int parts);
   const double* BlockOf(const Point& P) const { return P.block; }
   const RootRef* RefsOf(const Point& P) const { return P.refs; }
   // Writes a point's new block into the arenas (in place when it fits).
@@ -265,7 +272,7 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   Arena<double> rows_;  // the factors' r and J: never moved, so a growing problem copies nothing.
   Arena<double> blocks_;
   Arena<RootRef> refs_;
-  std::vector<int> queued_;          // factors whose new rows are not yet folded.
+  std::vector<int> queued_;  // factors whose new rows are not yet folded.
   std::vector<char> factor_queued_;
   std::vector<char> point_dirty_;
   std::vector<int> dirty_points_;

@@ -81,6 +81,7 @@ struct OnlineRun {
   Summary summary;       // the IncrementalSolver's, over all steps.
   bool failed = false;   // iSAM's early termination (summary.message says why).
   double objective = 0.0;  // S at the final estimate (sum of C, no 1/2).
+  int factors = 0;         // factors the solver holds at the end (the observations that entered).
 };
 
 // Feeds a pose graph one pose per update in id order, with the edges whose

@@ -1,0 +1,136 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_SRC_LINEAR_SCHUR_KERNELS_H_
+#define RISE_SRC_LINEAR_SCHUR_KERNELS_H_
+
+// The small dense kernels SchurSquareRootFactor is made of: rank-k updates
+// of the dense root, a point's rows times a root variable's entries, and a
+// point's coupling to one root variable.
+#include <Eigen/Core>
+
+namespace rise::internal {
+
+// A pivot this small against its column's norm counts as singular, as
+// IncrementalOptions::singular_tolerance does for the whole factor: rounding
+// in a rank-deficient block leaves pivots near 1e-16 of its scale.
+inline constexpr double kSingularPivot = 1e-12;
+
+// S(rc_a + x, rc_b + y) += c * sum_i A_i[x] B_i[y], A_i = A + i * stride_a
+// (da values), B_i = B + i * stride_b (db values): the rank-`rows` product
+// that every update of the root is made of. S is column-major, leading
+// dimension ld.
+inline void AddOuter(double* S,
+                     int ld,
+                     int rc_a,
+                     int rc_b,
+                     const double* A,
+                     int stride_a,
+                     const double* B,
+                     int stride_b,
+                     int rows,
+                     int da,
+                     int db,
+                     double c) {
+  for (int y = 0; y < db; ++y) {
+    double* col = S + static_cast<long>(rc_b + y) * ld + rc_a;
+    for (int i = 0; i < rows; ++i) {
+      const double coef = c * B[i * stride_b + y];
+      if (coef == 0.0) continue;
+      const double* a = A + i * stride_a;
+      for (int x = 0; x < da; ++x) col[x] += coef * a[x];
+    }
+  }
+}
+
+// AddOuter for sizes known at compile time (BA's 3 x 9 point rows, 2 x 9
+// reprojection rows, SE(3) poses): unrolled and vectorized.
+template <int Rows, int DA, int DB>
+inline void AddOuterFixed(
+    double* S, int ld, int rc_a, int rc_b, const double* A, int stride_a, const double* B, int stride_b, double c) {
+  using RowMajorA = Eigen::Matrix<double, Rows, DA, Eigen::RowMajor>;
+  using RowMajorB = Eigen::Matrix<double, Rows, DB, Eigen::RowMajor>;
+  const Eigen::Map<const RowMajorA, 0, Eigen::OuterStride<>> a(A, Eigen::OuterStride<>(stride_a));
+  const Eigen::Map<const RowMajorB, 0, Eigen::OuterStride<>> b(B, Eigen::OuterStride<>(stride_b));
+  Eigen::Map<Eigen::Matrix<double, DA, DB>, 0, Eigen::OuterStride<>> block(S + static_cast<long>(rc_b) * ld + rc_a,
+                                                                           Eigen::OuterStride<>(ld));
+  block.noalias() += c * a.transpose().lazyProduct(b);
+}
+
+// Dispatches the common shapes to AddOuterFixed.
+inline void AddOuterBlock(double* S,
+                          int ld,
+                          int rc_a,
+                          int rc_b,
+                          const double* A,
+                          int stride_a,
+                          const double* B,
+                          int stride_b,
+                          int rows,
+                          int da,
+                          int db,
+                          double c) {
+  if (rows == 6 && da == 9 && db == 9) return AddOuterFixed<6, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
+  if (rows == 3 && da == 9 && db == 9) return AddOuterFixed<3, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
+  if (rows == 6 && da == 6 && db == 6) return AddOuterFixed<6, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
+  if (rows == 2 && da == 9 && db == 9) return AddOuterFixed<2, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
+  if (rows == 3 && da == 6 && db == 6) return AddOuterFixed<3, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
+  if (rows == 2 && da == 6 && db == 6) return AddOuterFixed<2, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
+  AddOuter(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, rows, da, db, c);
+}
+
+// out[i] += sign * sum_c A[i * stride + c] x[c] for i < rows, c < Cols: a
+// point's rows of R_pc times one root variable's entries.
+template <int Cols>
+inline void AccumulateRows(const double* A, int stride, int rows, const double* x, double sign, double* out) {
+  for (int i = 0; i < rows; ++i) {
+    const double* a = A + i * stride;
+    double s = 0.0;
+    for (int c = 0; c < Cols; ++c) s += a[c] * x[c];
+    out[i] += sign * s;
+  }
+}
+
+inline void AccumulateBlock(
+    const double* A, int stride, int rows, int cols, const double* x, double sign, double* out) {
+  switch (cols) {
+    case 9:
+      return AccumulateRows<9>(A, stride, rows, x, sign, out);
+    case 6:
+      return AccumulateRows<6>(A, stride, rows, x, sign, out);
+    case 3:
+      return AccumulateRows<3>(A, stride, rows, x, sign, out);
+    default:
+      for (int i = 0; i < rows; ++i) {
+        const double* a = A + i * stride;
+        double s = 0.0;
+        for (int c = 0; c < cols; ++c) s += a[c] * x[c];
+        out[i] += sign * s;
+      }
+  }
+}
+
+// W(dim x da, row stride) += J_p^T J_a for a factor's k rows (J_p: k x dim,
+// J_a: k x da, row-major): a point's coupling to one root variable.
+inline void AccumulateCoupling(const double* Jp, const double* Ja, int k, int dim, int da, double* W, int stride) {
+  if (k == 2 && dim == 3 && da == 9) {
+    const Eigen::Map<const Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> jp(Jp);
+    const Eigen::Map<const Eigen::Matrix<double, 2, 9, Eigen::RowMajor>> ja(Ja);
+    Eigen::Map<Eigen::Matrix<double, 3, 9, Eigen::RowMajor>, 0, Eigen::OuterStride<>> w(W,
+                                                                                        Eigen::OuterStride<>(stride));
+    w.noalias() += jp.transpose().lazyProduct(ja);
+    return;
+  }
+  for (int row = 0; row < k; ++row) {
+    const double* jp = Jp + row * dim;
+    const double* ja = Ja + row * da;
+    for (int i = 0; i < dim; ++i) {
+      double* w = W + i * stride;
+      const double c = jp[i];
+      if (c == 0.0) continue;
+      for (int x = 0; x < da; ++x) w[x] += c * ja[x];
+    }
+  }
+}
+
+}  // namespace rise::internal
+
+#endif  // RISE_SRC_LINEAR_SCHUR_KERNELS_H_

@@ -1,0 +1,79 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// IncrementalOptions: names, validation and the online bundle adjustment preset.
+#include <cmath>
+#include <sstream>
+
+#include "rise/solve/incremental.h"
+
+namespace rise {
+
+const char* IncrementalMethodName(IncrementalMethod method) {
+  return method == IncrementalMethod::kRise ? "rise" : "isam";
+}
+
+const char* IncrementalFactorizationName(IncrementalFactorization factorization) {
+  switch (factorization) {
+    case IncrementalFactorization::kAuto: return "auto";
+    case IncrementalFactorization::kRowSparse: return "row-sparse";
+    case IncrementalFactorization::kSchur: return "schur";
+  }
+  return "?";
+}
+
+Status IncrementalOptions::Validate() const {
+  std::ostringstream os;
+  auto threshold_ok = [](const VariableThresholds& t) { return t.point >= 0.0 && t.other >= 0.0; };
+  if (!(initial_radius > 0.0) || !std::isfinite(initial_radius)) {
+    os << "IncrementalOptions::initial_radius = " << initial_radius << ": must be finite and > 0";
+  } else if (!(max_radius >= initial_radius)) {
+    os << "IncrementalOptions::max_radius = " << max_radius << ": must be >= initial_radius";
+  } else if (relinearize_every < 0) {
+    os << "IncrementalOptions::relinearize_every = " << relinearize_every << ": must be >= 0";
+  } else if (!(singular_tolerance >= 0.0 && singular_tolerance < 1.0)) {
+    os << "IncrementalOptions::singular_tolerance = " << singular_tolerance << ": must be in [0, 1)";
+  } else if (!(damping_start > 0.0) || !(damping_max >= damping_start)) {
+    os << "IncrementalOptions: need 0 < damping_start (" << damping_start << ") <= damping_max (" << damping_max
+       << ")";
+  } else if (!(regularization >= 0.0 && regularization < 1.0)) {
+    os << "IncrementalOptions::regularization = " << regularization << ": must be in [0, 1)";
+  } else if (!threshold_ok(relinearize_threshold)) {
+    os << "IncrementalOptions::relinearize_threshold = {" << relinearize_threshold.point << ", "
+       << relinearize_threshold.other << "}: must be >= 0";
+  } else if (!threshold_ok(wildfire_threshold) || !std::isfinite(wildfire_threshold.point) ||
+             !std::isfinite(wildfire_threshold.other)) {
+    os << "IncrementalOptions::wildfire_threshold = {" << wildfire_threshold.point << ", " << wildfire_threshold.other
+       << "}: must be finite and >= 0";
+  } else if (!(full_relinearization_fraction >= 0.0 && full_relinearization_fraction <= 1.0)) {
+    os << "IncrementalOptions::full_relinearization_fraction = " << full_relinearization_fraction
+       << ": must be in [0, 1]";
+  } else if (num_threads < 1) {
+    os << "IncrementalOptions::num_threads = " << num_threads << ": must be >= 1";
+  } else {
+    return Status::Ok();
+  }
+  return Status::InvalidArgument(os.str());
+}
+
+IncrementalOptions IncrementalOptions::OnlineBundleAdjustment() {
+  IncrementalOptions o;
+  // Points eliminated first, a dense root of cameras: a camera appended
+  // after its points causes no fill across them (the row-sparse R had to be
+  // relinearized at every camera: 40 s vs 6 s on ladybug-49-shrink, every 5
+  // cameras vs every camera). Relinearization is fluid: only what moved.
+  o.factorization = IncrementalFactorization::kSchur;
+  o.relinearize_every = 0;
+  // IRLS: weights frozen at the linearization point still majorize the
+  // concave kernel, so a stale linearization stays a safe model (the sqrt(C)
+  // one turns nonlinear at the kernel's 1 px scale: measured, with fluid
+  // relinearization it let RISE's gain ratio fall to 0.5 on ladybug-49 and
+  // ladybug-73 end at 9x the batch cost).
+  o.robustification = Robustification::kIrls;
+  o.jacobian_scaling = true;
+  o.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
+  // While few views pin each camera a prior of 1e-4 J_i.J_i per column keeps
+  // the steps sane (final batch iterations use the batch solvers' 1e-8).
+  o.regularization = 1e-4;
+  return o;
+}
+
+}  // namespace rise

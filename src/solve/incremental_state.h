@@ -1,0 +1,74 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_SRC_SOLVE_INCREMENTAL_STATE_H_
+#define RISE_SRC_SOLVE_INCREMENTAL_STATE_H_
+
+// IncrementalSolver's private state, shared by its phases
+// (incremental.cc) and its batch refinement (incremental_refine.cc).
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "incremental_system.h"
+#include "rise/solve/incremental.h"
+
+namespace rise {
+
+// One update's step and what it led to.
+struct IncrementalSolver::Proposal {
+  Eigen::VectorXd h;         // the dog-leg (or GN) step from x_lin, unscaled.
+  Eigen::VectorXd q, h_gn, Rq;  // ComputeStep's s.*s.*g, R^-1 d and R q.
+  Eigen::VectorXd h_taken;   // the step the proposal takes (h where a variable moved, delta elsewhere).
+  Eigen::VectorXd scale;
+  double predicted = 0.0;    // L(0) - L(h_taken), exactly.
+  std::vector<double> proposed;  // the proposed estimate.
+  std::vector<char> moved;       // per variable.
+  std::vector<double> trial;     // S_f at the proposal.
+  double objective = 0.0;        // S at the proposal.
+  double actual = 0.0;           // S(x_lin) - S(proposal).
+  bool finite = true;
+};
+
+// Everything Algorithm 4 caches between updates. Vectors over the tangent
+// space are in the system's column order; each free variable owns a
+// contiguous range. The estimate is x_lin [+] delta, variable by variable.
+struct IncrementalSolver::State {
+  std::unique_ptr<internal::IncrementalSystem> system;  // R, d, g (created at the first update).
+  std::vector<double> x_lin;      // linearization point: a full parameter snapshot.
+  Eigen::VectorXd delta;          // accepted step from x_lin.
+  Eigen::VectorXd scale;          // trust-region metric of the last step (1 for columns not seen by one).
+  double objective_lin = 0.0;     // S(x_lin) over every incorporated factor.
+  std::vector<double> factor_objective_lin;  // S_f at x_lin.
+  double radius = 0.0;
+  int known_variables = 0;
+  int known_factors = 0;
+  int updates = 0;
+  // This update's new variables, factors and columns.
+  int first_new_variable = 0;
+  int first_new_factor = 0;
+  int new_columns = 0;
+  std::vector<int> newest;  // variables that arrived in the latest update (CCOLAMD keeps them last).
+  // S per factor at the current estimate; valid[f] false until evaluated there.
+  std::vector<double> factor_objective;
+  std::vector<char> factor_valid;
+  std::vector<char> marked;       // per variable: moved by SetValues; its factors relinearize next.
+  bool moved_by_caller = false;   // SetValues under a system that relinearizes only fully.
+  bool stale = false;             // RefineInBatch moved everything: relinearize fully next.
+  std::vector<int> last_moved;    // per variable (IncrementalSolver::last_moved).
+  std::vector<int> stamp;         // per factor: scratch for deduplication.
+  int stamp_value = 0;
+  std::string failure;
+  // The last computed step (before wildfire), for internal::IncrementalInspector.
+  Eigen::VectorXd last_step;
+  Eigen::VectorXd last_scale;
+  double last_step_radius = 0.0;
+  // Scratch kept across updates, so that a steady update allocates nothing large.
+  internal::LinearizedFactors rows;
+  std::vector<int> ids;
+  Proposal proposal;
+};
+
+}  // namespace rise
+
+#endif  // RISE_SRC_SOLVE_INCREMENTAL_STATE_H_
