@@ -238,10 +238,8 @@ bool IncrementalSolver::PlanRelinearization(bool force, std::vector<int>* variab
                                                                 : options_.relinearize_threshold.other;
     // |delta_i| / s_i is the change of all its factors' whitened residuals
     // together; over sqrt(its factors) it is their RMS change, which decides
-    // how stale a linearization is, so a camera seen 600 times is not
-    // relinearized for 0.04 px per observation. (Measured with IRLS; the
-    // sqrt(C) model is nonlinear at the kernel's scale and needs lower
-    // thresholds: docs/benchmarks.md.)
+    // how stale a linearization is, so that one threshold fits a camera seen
+    // 600 times and a point seen 3 times.
     const double per_factor = 1.0 / std::sqrt(std::max<double>(1.0, problem_.factors_of(v).size()));
     for (int i = 0; i < problem_.dim(v) && !relinearize; ++i) {
       const double step = std::abs(st.delta[col + i]) / st.scale[col + i] * per_factor;
@@ -423,6 +421,7 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   st.last_step = h;
   st.last_scale = scale;
   st.last_step_radius = st.radius;
+  st.scale = scale;  // the metric the next update's relinearization test reads.
   u->solve_time_s = t_solve.ElapsedSeconds();
   return Status::Ok();
 }

@@ -64,10 +64,15 @@ IncrementalOptions IncrementalOptions::OnlineBundleAdjustment() {
   o.relinearize_every = 0;
   // IRLS: weights frozen at the linearization point still majorize the
   // concave kernel, so a stale linearization stays a safe model (the sqrt(C)
-  // one turns nonlinear at the kernel's 1 px scale: measured, with fluid
-  // relinearization it let RISE's gain ratio fall to 0.5 on ladybug-49 and
-  // ladybug-73 end at 9x the batch cost).
+  // one turns nonlinear at the kernel's 1 px scale: with the thresholds
+  // below it ended ladybug-73 at 9x the batch cost; it needs 0.5, where 56 of
+  // 72 updates fall back to full relinearizations).
   o.robustification = Robustification::kIrls;
+  // Relinearize a variable once its step moves its factors' residuals by
+  // 16 px RMS (scaled metric, per factor): measured on the BAL ladder, 8 cost
+  // time with no gain, 32 ended ladybug-73 at +0.96% after 91 final
+  // iterations (docs/benchmarks.md).
+  o.relinearize_threshold = {16.0, 16.0};
   o.jacobian_scaling = true;
   o.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
   // While few views pin each camera a prior of 1e-4 J_i.J_i per column keeps

@@ -183,9 +183,10 @@ IncrementalOptions BaOptions(IncrementalMethod method) {
   o.jacobian_scaling = true;
   o.initial_radius = 1e4;
   o.regularization = 1e-4;
-  // Small thresholds, so that updates relinearize some variables and hold
-  // others back: every path of the factor runs.
-  o.relinearize_threshold = {1.0, 3.0};
+  // Thresholds at which updates relinearize some variables (points more
+  // often than cameras, so that others fold new rows) and hold others back:
+  // every path of the factor runs (the counts are checked below).
+  o.relinearize_threshold = {4.0, 50.0};
   o.wildfire_threshold = {0.5, 0.5};
   o.num_threads = 2;
   return o;

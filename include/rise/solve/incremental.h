@@ -65,10 +65,10 @@ struct IncrementalOptions {
   // (the metric above over sqrt(its number of factors)), moves its
   // linearization point to the estimate, and only its factors are
   // linearized again. Infinity turns it off; 0 relinearizes every variable
-  // that moved. Measured with kIrls on the BAL ladder (docs/benchmarks.md);
-  // the kSqrtCost model is nonlinear at the kernel's scale (with it, even
-  // {0.5, 0.05} ended ladybug-73 1.5% above batch): for BA start from
-  // OnlineBundleAdjustment().
+  // that moved. The default is safe for either robustification; with kIrls
+  // BA measured best at 16 (OnlineBundleAdjustment(), docs/benchmarks.md);
+  // the kSqrtCost model is nonlinear at the kernel's scale (at 16 it ended
+  // ladybug-73 at 9x the batch cost).
   VariableThresholds relinearize_threshold{0.5, 0.5};
   // Wildfire (kSchur): a proposal moves a variable only where its step
   // differs from the accepted one by more than this; the rest keep their
