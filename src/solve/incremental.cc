@@ -419,7 +419,6 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   if (a != 0.0) Rh -= (a * alpha) * Rq;
   p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
   st.last_step = h;
-  st.last_scale = scale;
   st.last_step_radius = st.radius;
   st.scale = scale;  // the metric the next update's relinearization test reads.
   u->solve_time_s = t_solve.ElapsedSeconds();

@@ -87,7 +87,7 @@ const std::vector<double>& IncrementalInspector::linearization_point() const { r
 int IncrementalInspector::column(int variable) const { return solver_.state_->system->column(variable); }
 Eigen::VectorXd IncrementalInspector::Damping() const { return solver_.state_->system->Damping(); }
 const Eigen::VectorXd& IncrementalInspector::last_step() const { return solver_.state_->last_step; }
-const Eigen::VectorXd& IncrementalInspector::last_scale() const { return solver_.state_->last_scale; }
+const Eigen::VectorXd& IncrementalInspector::last_scale() const { return solver_.state_->scale; }
 double IncrementalInspector::last_radius() const { return solver_.state_->last_step_radius; }
 const Eigen::VectorXd& IncrementalInspector::delta() const { return solver_.state_->delta; }
 

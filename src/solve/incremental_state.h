@@ -59,9 +59,9 @@ struct IncrementalSolver::State {
   std::vector<int> stamp;         // per factor: scratch for deduplication.
   int stamp_value = 0;
   std::string failure;
-  // The last computed step (before wildfire), for internal::IncrementalInspector.
+  // The last computed step (before wildfire), for internal::IncrementalInspector
+  // (its metric is `scale`).
   Eigen::VectorXd last_step;
-  Eigen::VectorXd last_scale;
   double last_step_radius = 0.0;
   // Scratch kept across updates, so that a steady update allocates nothing large.
   internal::LinearizedFactors rows;
