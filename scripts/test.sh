@@ -19,7 +19,11 @@ for config in release asan; do
     flags=(-DCMAKE_BUILD_TYPE=Release)
   else
     # halt_on_error keeps a sanitizer report fatal; leak checks cover rise's own allocations.
-    flags=(-DCMAKE_BUILD_TYPE=RelWithDebInfo -DRISE_SANITIZE=ON -DRISE_BUILD_BENCHMARKS=OFF)
+    # -O1 -g1 (line tables) as ASan recommends: UBSan's checks made the -O2 -g
+    # build take 20 of CI's minutes; at -O1 -g1 it takes 11, and the tests
+    # run no slower.
+    flags=(-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG"
+           -DRISE_SANITIZE=ON -DRISE_BUILD_BENCHMARKS=OFF)
     export ASAN_OPTIONS=halt_on_error=1:detect_leaks=1
     export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
   fi
