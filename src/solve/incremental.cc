@@ -31,6 +31,9 @@ struct MethodPolicy {
   bool tolerate_singular;  // RISE: damp a singular system, or take the Cauchy point; iSAM: early termination.
 };
 
+// Delta is kept at least this fraction of the scaled Gauss-Newton step.
+constexpr double kRadiusFloorFraction = 1e-6;
+
 MethodPolicy PolicyOf(IncrementalMethod method) {
   if (method == IncrementalMethod::kRise) return {true, true, true};
   return {false, false, false};
@@ -400,7 +403,19 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
       u->message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
       summary_.warnings.push_back("update " + std::to_string(u->update) + ": " + u->message);
     } else {
-      DogLegStep step = ComputeDogLegStep(h_gn.cwiseQuotient(scale), h_sd_scaled, st.radius);
+      const Eigen::VectorXd h_gn_scaled = h_gn.cwiseQuotient(scale);
+      // Delta below a millionth of the step the current model asks for is a
+      // collapsed region, not a measured one: online, the model changes with
+      // every update, and a radius that shrank through a stretch of bad or
+      // rounding-level steps would otherwise never let the estimate move again.
+      const double floor = kRadiusFloorFraction * h_gn_scaled.norm();
+      if (st.radius < floor) {
+        u->message = "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
+                     " (1e-6 of the Gauss-Newton step)";
+        st.radius = floor;
+        ++st.radius_floors;
+      }
+      DogLegStep step = ComputeDogLegStep(h_gn_scaled, h_sd_scaled, st.radius);
       u->step_kind = step.kind;
       if (step.kind == StepKind::kSteepestDescent) {
         a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
@@ -418,11 +433,31 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   Eigen::VectorXd Rh = b * R.d();
   if (a != 0.0) Rh -= (a * alpha) * Rq;
   p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
+  p->degenerate = !(p->predicted > 0.0) || AtRoundingLevel(h);
   st.last_step = h;
   st.last_step_radius = st.radius;
   st.scale = scale;  // the metric the next update's relinearization test reads.
   u->solve_time_s = t_solve.ElapsedSeconds();
   return Status::Ok();
+}
+
+// A step that changes every variable by at most a few units in the last
+// place of its largest coordinate cannot change S beyond rounding either.
+bool IncrementalSolver::AtRoundingLevel(const Eigen::VectorXd& h) const {
+  const State& st = *state_;
+  constexpr double kUlps = 16.0 * std::numeric_limits<double>::epsilon();
+  for (int v = 0; v < problem_.num_variables(); ++v) {
+    const int col = st.system->column(v);
+    if (col < 0 || problem_.IsConstant(v)) continue;
+    const int off = problem_.parameter_offset(v);
+    double size = 0.0, step = 0.0;
+    for (int i = 0; i < problem_.dim(v); ++i) {
+      size = std::max(size, std::abs(st.x_lin[off + i]));
+      step = std::max(step, std::abs(h[col + i]));
+    }
+    if (!(step <= kUlps * size)) return false;
+  }
+  return true;
 }
 
 // Phase 5 (Algorithm 4, lines 17-18): the proposal and its gain ratio. Only
@@ -529,7 +564,14 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
     u->accepted = true;
   } else {
     u->accepted = p->finite && u->rho > 0.0;  // Algorithm 4, line 20.
-    st.radius = std::min(UpdateTrustRadius(u->rho, u->step_norm, st.radius), options_.max_radius);
+    if (p->degenerate && p->finite) {
+      // A zero or rounding-level step (an exact fit, or nothing new to fit):
+      // its gain ratio measures rounding, so Delta stays.
+      u->degenerate_step = true;
+      ++st.degenerate_steps;
+    } else {
+      st.radius = std::min(UpdateTrustRadius(u->rho, u->step_norm, st.radius), options_.max_radius);
+    }
     u->radius = st.radius;
   }
   const int m = problem_.num_factors();
@@ -588,6 +630,12 @@ void IncrementalSolver::Record(const Proposal& p, UpdateSummary* u) {
   summary_.linear_solve_time_s += u->factor_time_s + u->solve_time_s;
   summary_.evaluate_time_s += u->evaluate_time_s;
   summary_.message = std::to_string(u->update) + " updates, last step " + (u->accepted ? "accepted" : "rejected");
+  if (st.degenerate_steps > 0) {
+    summary_.message += "; " + std::to_string(st.degenerate_steps) + " rounding-level steps left Delta unchanged";
+  }
+  if (st.radius_floors > 0) {
+    summary_.message += "; Delta raised to its floor " + std::to_string(st.radius_floors) + " times";
+  }
   summary_.records.push_back(rec);
   updates_.push_back(*u);
 }

@@ -28,6 +28,9 @@ struct IncrementalSolver::Proposal {
   double objective = 0.0;        // S at the proposal.
   double actual = 0.0;           // S(x_lin) - S(proposal).
   bool finite = true;
+  // The step changes no variable beyond rounding, or its model predicts no
+  // reduction: rho is noise then, and Delta must not learn from it.
+  bool degenerate = false;
 };
 
 // Everything Algorithm 4 caches between updates. Vectors over the tangent
@@ -41,6 +44,8 @@ struct IncrementalSolver::State {
   double objective_lin = 0.0;     // S(x_lin) over every incorporated factor.
   std::vector<double> factor_objective_lin;  // S_f at x_lin.
   double radius = 0.0;
+  int degenerate_steps = 0;  // updates whose step was at rounding level (Delta kept).
+  int radius_floors = 0;     // updates that raised Delta to its floor.
   int known_variables = 0;
   int known_factors = 0;
   int updates = 0;

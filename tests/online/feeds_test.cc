@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "rise/core/se3.h"
+#include "rise/io/pose_graph.h"
 #include "rise/io/sphere_generator.h"
 #include "rise/model/problem.h"
 #include "rise/solve/batch_solvers.h"
@@ -94,6 +95,71 @@ TEST(OnlinePoseGraphTest, Sphere2500EndsAtTheBatchOptimum) {
     std::printf("  givens %.2f s, %d relinearizations %.2f s linearize + %.2f s factor, solve %.2f s, evaluate %.2f s\n",
                 givens, relins, relin_lin, relin_factor, solve, eval);
     EXPECT_NEAR(0.5 * run.objective, optimum_cost, 1e-4 * optimum_cost);
+  }
+}
+
+// The first `n` poses of a graph and the edges among them.
+PoseGraph Prefix(const PoseGraph& graph, int n) {
+  PoseGraph p;
+  p.has_initial_poses = graph.has_initial_poses;
+  p.poses.assign(graph.poses.begin(), graph.poses.begin() + std::min(n, graph.num_poses()));
+  for (const PoseGraph::Edge& e : graph.edges) {
+    if (e.i < p.num_poses() && e.j < p.num_poses()) p.edges.push_back(e);
+  }
+  return p;
+}
+
+// Every staged pose graph, one pose per update, against batch dog-leg from
+// the file's poses. The first 1000 poses keep the Release suite short (the
+// whole runs are in docs/benchmarks.md); torus3D's trust region used to
+// collapse within the first 100 (exact fit: rounding-level steps, rho noise)
+// and never let RISE move again (+16000%). cubicle.g2o is not here: its
+// information matrices are indefinite, and the reader refuses it.
+TEST(OnlinePoseGraphTest, EveryStagedGraphOnlineEndsNoWorseThanBatchDogLeg) {
+  const int kPoses = 1000;
+  for (const char* name : {"posegraph/parking-garage.g2o", "posegraph/sphere_bignoise_vertex3.g2o",
+                           "posegraph/sphere_smallnoise.graph", "posegraph/torus3D.g2o"}) {
+    SCOPED_TRACE(name);
+    RISE_REQUIRE_DATASET(path, name);
+    Result<PoseGraph> full = ReadPoseGraph(path);
+    ASSERT_TRUE(full.ok()) << full.status().message();
+    const PoseGraph graph = Prefix(*full, kPoses);
+
+    Problem batch;
+    const PoseGraphIds ids = AddPoseGraphToProblem(graph, RobustKernel(), &batch);
+    batch.SetConstant(ids.poses[0], true);
+    DogLegOptions d;
+    d.settings.num_threads = 2;
+    d.settings.linear_solver.dense_threshold = 0;
+    const Summary bs = SolveDogLeg(d, &batch);
+    ASSERT_TRUE(bs.IsSolutionUsable()) << bs.BriefReport();
+    const double batch_objective = batch.Objective();
+
+    OnlineRunOptions o;
+    o.incremental.method = IncrementalMethod::kRise;
+    o.incremental.relinearize_every = 100;
+    o.incremental.num_threads = 2;
+    o.final_relinearizations = 10;
+    o.final_tolerance = 1e-9;
+    const OnlineRun run = SolvePoseGraphOnline(graph, o);
+    ASSERT_FALSE(run.failed) << run.summary.message;
+    double online = 0.0;
+    int moved = 0;
+    for (const FeedStep& st : run.steps) {
+      if (st.item < 0) continue;
+      online = st.update.objective;
+      moved += st.update.accepted && st.update.step_norm > 0.0 && !st.update.degenerate_step ? 1 : 0;
+    }
+    std::printf("%s, %d poses: batch dog-leg S %.6g (%s); RISE online %.6g (%+.3f%%, %d updates moved the estimate), "
+                "after final relinearizations %.6g (%+.2e)\n",
+                name, graph.num_poses(), batch_objective, TerminationTypeName(bs.termination), online,
+                100.0 * (online / batch_objective - 1.0), moved, run.objective, run.objective / batch_objective - 1.0);
+    // Between relinearizations the estimate is a step from a linearization
+    // point up to 100 poses old (the paper's Table II: RISE +11% online).
+    EXPECT_LT(online, 1.05 * batch_objective);
+    // From there, relinearizations end where batch dog-leg ends, or lower:
+    // the feed's predicted poses can reach a better minimum than the file's.
+    EXPECT_LT(run.objective, (1.0 + 1e-4) * batch_objective);
   }
 }
 

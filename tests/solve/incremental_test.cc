@@ -196,6 +196,54 @@ TEST(IncrementalTest, RiseStaysNearBatchOptimumOnline) {
   EXPECT_NEAR(s.final_cost, 0.5 * rise.objective(), 1e-12 * optimum);
 }
 
+// An exact fit (noise-free odometry) gives zero or rounding-level steps whose
+// gain ratio is noise: Delta must not learn from them, or it collapses long
+// before the first loop closure brings something to fit (torus3D's failure).
+TEST(IncrementalTest, TrustRegionSurvivesAnExactFitUntilTheFirstLoopClosure) {
+  const int n = 160, loop = 100;
+  PoseChain c = MakeChain(n, loop, 0.0, 5);
+  // Only the loop closures disagree with the odometry.
+  for (auto& e : c.edges) {
+    if (e.j != e.i + 1) {
+      Vector6d xi;
+      xi << 0.03, -0.02, 0.04, 0.2, -0.1, 0.15;
+      e.z = Se3Compose(e.z, Se3Exp(xi));
+    }
+  }
+  IncrementalOptions o;
+  o.relinearize_every = 25;
+  IncrementalSolver rise(o);
+  int degenerate = 0;
+  for (int k = 0; k < n; ++k) {
+    Feed(c, k, k + 1, RobustKernel(), &rise, /*from_estimate=*/true);
+    const UpdateSummary u = rise.Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    if (k < loop) {
+      // Nothing to fit yet: the step is at rounding level and Delta stays.
+      EXPECT_TRUE(u.degenerate_step) << "update " << u.update << ": |h| " << u.step_norm << ", rho " << u.rho;
+      EXPECT_EQ(u.radius, o.initial_radius) << "update " << u.update;
+      degenerate += u.degenerate_step ? 1 : 0;
+    } else if (k == loop) {
+      EXPECT_FALSE(u.degenerate_step);
+      EXPECT_GT(u.step_norm, 1e-3);
+    }
+  }
+  EXPECT_EQ(degenerate, loop);
+  Problem batch;
+  FillBatch(c, RobustKernel(), &batch);
+  DogLegOptions d;
+  d.settings.stop.max_iterations = 200;
+  const Summary bs = SolveDogLeg(d, &batch);
+  ASSERT_TRUE(bs.IsSolutionUsable()) << bs.BriefReport();
+  const double optimum = batch.Objective();
+  ASSERT_GT(optimum, 0.1);  // the loop closures leave something to fit.
+  // RISE stays within reach of the optimum while the loops come in, and its
+  // relinearizations reach it.
+  EXPECT_LT(rise.objective(), 2.0 * optimum);
+  for (int i = 0; i < 30 && rise.objective() > optimum * (1.0 + 1e-7); ++i) ASSERT_FALSE(rise.Relinearize().failed);
+  EXPECT_NEAR(rise.objective(), optimum, 1e-6 * optimum);
+}
+
 TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtInitialValues) {
   // A tiny trust region on a badly initialized problem forces rejections.
   const PoseChain c = MakeChain(40, 10, 4.0, 4);

@@ -121,6 +121,7 @@ struct UpdateSummary {
   bool accepted = false;     // iSAM: always true unless failed.
   double rho = 0.0;          // gain ratio, eq. (23) (reported for iSAM too).
   double radius = 0.0;       // Delta after Algorithm 2 (0 for iSAM).
+  bool degenerate_step = false;  // RISE: a zero or rounding-level step; Delta left unchanged.
   double step_norm = 0.0;
   double objective = 0.0;    // S at the estimate after this update (sum of C, no 1/2).
   bool failed = false;       // iSAM: singular R (early termination); either: non-finite state.
@@ -226,6 +227,7 @@ class IncrementalSolver {
   Status RelinearizeAll(UpdateSummary* u);
   Status FoldAndRelinearize(const std::vector<int>& variables, const std::vector<int>& factors, UpdateSummary* u);
   Status ComputeStep(Proposal* p, UpdateSummary* u);
+  bool AtRoundingLevel(const Eigen::VectorXd& h) const;  // no variable moves beyond 16 ulps of its size.
   void EvaluateProposal(Proposal* p, UpdateSummary* u);
   Status Conclude(Proposal* p, UpdateSummary* u);
   void Record(const Proposal& p, UpdateSummary* u);
