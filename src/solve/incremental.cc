@@ -410,8 +410,9 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
       // rounding-level steps would otherwise never let the estimate move again.
       const double floor = kRadiusFloorFraction * h_gn_scaled.norm();
       if (st.radius < floor) {
-        u->message = "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
-                     " (1e-6 of the Gauss-Newton step)";
+        if (!u->message.empty()) u->message += "; ";
+        u->message += "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
+                      " (1e-6 of the Gauss-Newton step)";
         st.radius = floor;
         ++st.radius_floors;
       }
