@@ -145,6 +145,9 @@ Result<PoseGraphRun> SolvePoseGraph(const PoseGraph& graph, const PoseGraphSolve
       Problem problem;
       AddPoseGraphToProblem(graph, options.kernel, &problem);
       run->initial_objective = problem.Objective(options.num_threads);
+      // The engine's own initial cost is that of its first update (pose 0
+      // alone: 0); a report's initial_cost is the graph's, as for batch.
+      run->summary.initial_cost = 0.5 * run->initial_objective;
     }
     return run;
   }

@@ -680,6 +680,7 @@ TEST_F(CliTest, PoseGraphSolvesAGeneratedFileBatchAndIncremental) {
     EXPECT_EQ(j.at("solver"), solver);
     EXPECT_LT(j.at("objective").get<double>(), j.at("initial_objective").get<double>());
     EXPECT_DOUBLE_EQ(j.at("cost").get<double>(), 0.5 * j.at("objective").get<double>());
+    EXPECT_DOUBLE_EQ(j.at("initial_cost").get<double>(), 0.5 * j.at("initial_objective").get<double>());
     // The output is a g2o graph with the same edges: solving it again with
     // dog-leg starts (and stays) at the optimum the batch methods found.
     const std::string text = ReadFile(out);
