@@ -14,11 +14,8 @@ using internal::AccumulateCoupling;
 using internal::AddOuterBlock;
 using internal::kSingularPivot;
 
-void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
-  const Point& P = points_[p];
-  const int dim = P.dim;
-  e->roots.clear();
-  for (int id : P.factors) {
+void SchurSquareRootFactor::AddRoots(const std::vector<int>& factor_ids, Elimination* e) const {
+  for (int id : factor_ids) {
     const FactorRows& f = factors_[id];
     for (size_t s = 0; s < f.vars.size(); ++s) {
       if (static_cast<int>(s) == f.point_slot) continue;
@@ -31,8 +28,7 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
       e->roots.push_back(r);
     }
   }
-  const auto by_column = [](const RootRef& a, const RootRef& b) { return a.root_col < b.root_col; };
-  std::sort(e->roots.begin(), e->roots.end(), by_column);
+  std::sort(e->roots.begin(), e->roots.end(), ByRootColumn);
   e->roots.erase(
       std::unique(e->roots.begin(), e->roots.end(), [](const RootRef& a, const RootRef& b) { return a.var == b.var; }),
       e->roots.end());
@@ -41,6 +37,13 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
     r.offset = e->width;
     e->width += r.dim;
   }
+}
+
+void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
+  const Point& P = points_[p];
+  const int dim = P.dim;
+  e->roots.clear();
+  AddRoots(P.factors, e);
   const int width = e->width;
   const int stride = dim + width;
   // C = sum J_p^T J_p (lower), b = -sum J_p^T r, W = sum J_p^T J_c, stored
@@ -65,7 +68,7 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
       if (static_cast<int>(s) == f.point_slot) continue;
       RootRef key;
       key.root_col = vars_[f.vars[s]].root_col;
-      const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, by_column);
+      const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, ByRootColumn);
       AccumulateCoupling(Jp, f.data + f.block[s], f.k, dim, ref.dim, W + ref.offset, stride);
     }
   }
@@ -133,29 +136,7 @@ bool SchurSquareRootFactor::FoldPointRows(int p, Elimination* e) const {
   const RootRef* old_refs = RefsOf(P);
   // Roots: the block's, and the new factors' (usually one new camera).
   e->roots.assign(old_refs, old_refs + P.num_roots);
-  for (int id : P.pending) {
-    const FactorRows& f = factors_[id];
-    for (size_t s = 0; s < f.vars.size(); ++s) {
-      if (static_cast<int>(s) == f.point_slot) continue;
-      const Variable& v = vars_[f.vars[s]];
-      RootRef r;
-      r.var = f.vars[s];
-      r.root = v.root;
-      r.root_col = v.root_col;
-      r.dim = v.dim;
-      e->roots.push_back(r);
-    }
-  }
-  const auto by_column = [](const RootRef& a, const RootRef& b) { return a.root_col < b.root_col; };
-  std::sort(e->roots.begin(), e->roots.end(), by_column);
-  e->roots.erase(
-      std::unique(e->roots.begin(), e->roots.end(), [](const RootRef& a, const RootRef& b) { return a.var == b.var; }),
-      e->roots.end());
-  e->width = 0;
-  for (RootRef& r : e->roots) {
-    r.offset = e->width;
-    e->width += r.dim;
-  }
+  AddRoots(P.pending, e);
   const int width = e->width;
   const int stride = dim + width;
   // The stored block in the new column layout.
@@ -208,7 +189,7 @@ bool SchurSquareRootFactor::FoldPointRows(int p, Elimination* e) const {
         if (static_cast<int>(s) == f.point_slot) continue;
         RootRef key;
         key.root_col = vars_[f.vars[s]].root_col;
-        const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, by_column);
+        const RootRef& ref = *std::lower_bound(e->roots.begin(), e->roots.end(), key, ByRootColumn);
         const double* J = f.data + f.block[s] + t * ref.dim;
         for (int x = 0; x < ref.dim; ++x) w[dim + ref.offset + x] += J[x];
       }

@@ -188,6 +188,8 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     int dim = 0;
     int offset = 0;  // first column within R_pc.
   };
+  // Elimination::roots is kept in root-column order; lookups bisect it.
+  static bool ByRootColumn(const RootRef& a, const RootRef& b) { return a.root_col < b.root_col; }
   // One eliminated variable's block row [R_pp | R_pc | d_p]. The numbers
   // live in arenas (blocks_, refs_) in point order, so that the passes over
   // every point (Solve, Multiply) stream through memory.
@@ -236,6 +238,9 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // squared column norms to diag_ for the root columns of factor f, for the
   // root variables that thread `part` of `parts` owns.
   void FoldRootRows(int f, double sign, int part, int parts);
+  // Appends the root variables of these factors to e->roots, then sorts and
+  // deduplicates them by root column and lays out their offsets (e->width).
+  void AddRoots(const std::vector<int>& factor_ids, Elimination* e) const;
   void EliminatePoint(int p, Elimination* e) const;
   // Folds a point's pending (new) factors into its stored block by Givens
   // rotations (paper eqs. 14-21 on one block); false when the result is
