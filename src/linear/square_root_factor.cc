@@ -16,6 +16,21 @@ void SquareRootFactor::Grow(int count) {
   column_sq_.resize(n + count, 0.0);
   d_.conservativeResize(n + count);
   d_.tail(count).setZero();
+  column_rows_.resize(n + count);
+  row_changed_.resize(n + count, 0);
+  for (int i = n; i < n + count; ++i) MarkChanged(i);
+}
+
+void SquareRootFactor::MarkChanged(int row) {
+  if (all_changed_ || row_changed_[row]) return;
+  row_changed_[row] = 1;
+  changed_rows_.push_back(row);
+}
+
+void SquareRootFactor::ClearChangedRows() {
+  for (int r : changed_rows_) row_changed_[r] = 0;
+  changed_rows_.clear();
+  all_changed_ = false;
 }
 
 void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<double>& L, const Eigen::VectorXd& d) {
@@ -23,6 +38,10 @@ void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<doubl
   const int n = static_cast<int>(L.cols());
   rows_.assign(n, SparseRow());
   column_sq_.assign(n, 0.0);
+  column_rows_.assign(n, {});
+  row_changed_.assign(n, 0);
+  changed_rows_.clear();
+  all_changed_ = true;
   // Column j of L is row j of R = L^T; CSC columns have increasing row indices.
   for (int j = 0; j < n; ++j) {
     SparseRow& row = rows_[j];
@@ -33,6 +52,7 @@ void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<doubl
       RISE_CHECK(it.row() >= j);
       row.cols.push_back(static_cast<int>(it.row()));
       row.values.push_back(it.value());
+      if (it.row() > j) column_rows_[it.row()].push_back(j);
       column_sq_[it.row()] += it.value() * it.value();
     }
   }
@@ -60,9 +80,11 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
     const int c = cur.cols[0];
     SparseRow& row = rows_[c];
     ++touched;
+    MarkChanged(c);
     if (row.cols.empty()) {
       // Column c had no information yet: the new row becomes row c as is.
       row = cur;
+      for (size_t k = 1; k < row.cols.size(); ++k) column_rows_[row.cols[k]].push_back(c);
       d_[c] = e;
       cur.cols.clear();
       cur.values.clear();
@@ -94,6 +116,7 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
       } else if (i >= row.cols.size() || cur.cols[j] < row.cols[i]) {
         col = cur.cols[j];
         y = cur.values[j++];
+        column_rows_[col].push_back(c);  // fill: row c reads column col from now on.
       } else {
         col = row.cols[i];
         x = row.values[i++];
@@ -131,6 +154,88 @@ Eigen::VectorXd SquareRootFactor::Solve() const {
     h[i] = s / row.values[0];
   }
   return h;
+}
+
+int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::VectorXd* h, Eigen::VectorXd* propagated,
+                                   std::vector<int>* changed_columns) const {
+  const int n = size();
+  RISE_CHECK(tolerance.size() == n && h->size() == n && propagated->size() == n);
+  if (all_changed_) {
+    *h = Solve();
+    *propagated = *h;
+    for (int i = 0; i < n; ++i) changed_columns->push_back(i);
+    return n;
+  }
+  queued_.resize(n, 0);
+  heap_.clear();
+  auto push = [&](int row) {
+    if (queued_[row]) return;
+    queued_[row] = 1;
+    heap_.push_back(row);
+    std::push_heap(heap_.begin(), heap_.end());
+  };
+  for (int r : changed_rows_) push(r);
+  int solved = 0;
+  // Rows come off the heap last first, so that each row is solved after
+  // every h_j it reads; a row only queues rows above it, so none returns.
+  while (!heap_.empty()) {
+    std::pop_heap(heap_.begin(), heap_.end());
+    const int i = heap_.back();
+    heap_.pop_back();
+    queued_[i] = 0;
+    ++solved;
+    const SparseRow& row = rows_[i];
+    double hi = std::numeric_limits<double>::quiet_NaN();
+    if (!row.cols.empty()) {
+      double s = d_[i];
+      for (size_t k = 1; k < row.cols.size(); ++k) s -= row.values[k] * (*h)[row.cols[k]];
+      hi = s / row.values[0];
+    }
+    const double old = (*h)[i];
+    (*h)[i] = hi;
+    if (!(hi == old)) changed_columns->push_back(i);
+    if (!(std::abs(hi - (*propagated)[i]) <= tolerance[i])) {
+      (*propagated)[i] = hi;
+      for (int r : column_rows_[i]) push(r);
+    }
+  }
+  return solved;
+}
+
+int SquareRootFactor::MultiplyChanged(const Eigen::VectorXd& v, const Eigen::VectorXd& v_old,
+                                      const std::vector<int>& changed_v, Eigen::VectorXd* Rv) const {
+  const int n = size();
+  RISE_CHECK(v.size() == n && v_old.size() == n && Rv->size() == n);
+  if (all_changed_) {
+    *Rv = Multiply(v);
+    return n;
+  }
+  visited_.resize(n, 0);
+  int visited = 0;
+  for (int i : changed_rows_) {
+    const SparseRow& row = rows_[i];
+    double s = 0.0;
+    for (size_t k = 0; k < row.cols.size(); ++k) s += row.values[k] * v[row.cols[k]];
+    (*Rv)[i] = s;
+    visited_[i] = 1;
+    ++visited;
+  }
+  auto add = [&](int i, int j, double dv) {
+    if (visited_[i]) return;
+    const SparseRow& row = rows_[i];
+    const auto it = std::lower_bound(row.cols.begin(), row.cols.end(), j);
+    if (it == row.cols.end() || *it != j) return;
+    (*Rv)[i] += row.values[static_cast<size_t>(it - row.cols.begin())] * dv;
+    ++visited;
+  };
+  for (int j : changed_v) {
+    const double dv = v[j] - v_old[j];
+    if (dv == 0.0) continue;
+    add(j, j, dv);
+    for (int i : column_rows_[j]) add(i, j, dv);
+  }
+  for (int i : changed_rows_) visited_[i] = 0;
+  return visited;
 }
 
 Eigen::VectorXd SquareRootFactor::Multiply(const Eigen::VectorXd& v) const {

@@ -2,7 +2,10 @@
 // The Givens-updated factor against batch factorizations of the same Jacobian.
 #include "rise/linear/square_root_factor.h"
 
+#include <algorithm>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Dense>
 #include <gtest/gtest.h>
@@ -133,6 +136,131 @@ TEST(SquareRootFactorTest, UnobservedColumnIsReportedNotHidden) {
   EXPECT_EQ(one.AddRow({{0}, {2.0}}, 4.0), 1);
   EXPECT_NEAR(one.Solve()[0], 1.5, 1e-15);  // least squares of 2h = 2 and 2h = 4.
   EXPECT_NEAR(one.residual_squared(), 2.0, 1e-12);
+}
+
+// A chain with loop closures fed in batches, as an online solver does: the
+// first rows in batch (Cholesky), then each batch appends columns and folds
+// rows that touch the newest columns and an older one.
+struct Feed {
+  SquareRootFactor factor;
+  std::vector<std::vector<std::pair<SparseRow, double>>> batches;
+};
+
+Feed ChainFeed(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal;
+  const int n0 = 12;
+  Feed f;
+  Eigen::MatrixXd J0 = Eigen::MatrixXd::Zero(n0, n0);
+  for (int i = 0; i < n0; ++i) {
+    J0(i, i) = 2.0 + std::abs(normal(rng));
+    if (i + 1 < n0) J0(i, i + 1) = normal(rng);
+  }
+  const Eigen::VectorXd r0 = Eigen::VectorXd::Random(n0);
+  Eigen::LLT<Eigen::MatrixXd> llt(J0.transpose() * J0);
+  const Eigen::MatrixXd L0 = llt.matrixL();
+  f.factor.AssignFromLowerTriangular(L0.sparseView(), llt.matrixL().solve(-J0.transpose() * r0));
+  int n = n0;
+  for (int b = 0; b < 25; ++b) {
+    std::vector<std::pair<SparseRow, double>> batch;
+    const int old = std::uniform_int_distribution<int>(0, n - 2)(rng);
+    // Odometry to the new column n, and (every third batch) a loop closure.
+    batch.push_back({SparseRow{{n - 1, n}, {normal(rng), 1.5 + std::abs(normal(rng))}}, normal(rng)});
+    if (b % 3 == 0) batch.push_back({SparseRow{{old, n}, {normal(rng), normal(rng)}}, normal(rng)});
+    f.batches.push_back(std::move(batch));
+    ++n;
+  }
+  return f;
+}
+
+TEST(SquareRootFactorTest, ColumnIndexListsEveryEntryAboveTheDiagonal) {
+  Feed f = ChainFeed(5);
+  for (const auto& batch : f.batches) {
+    f.factor.Grow(1);
+    for (const auto& [w, rhs] : batch) f.factor.AddRow(w, rhs);
+  }
+  const Eigen::MatrixXd R = f.factor.ToDense();
+  for (int j = 0; j < R.cols(); ++j) {
+    std::vector<int> expected, listed = f.factor.rows_of_column(j);
+    for (int i = 0; i < j; ++i) {
+      if (R(i, j) != 0.0) expected.push_back(i);
+    }
+    std::sort(listed.begin(), listed.end());
+    EXPECT_EQ(listed, expected) << "column " << j;
+  }
+}
+
+TEST(SquareRootFactorTest, PartialSolveAndProductWithZeroToleranceEqualFullOnes) {
+  Feed f = ChainFeed(9);
+  SquareRootFactor& R = f.factor;
+  Eigen::VectorXd h(R.size()), propagated(R.size()), q(R.size()), q_old(R.size()), Rq(R.size());
+  std::vector<int> changed;
+  EXPECT_EQ(R.SolveChanged(Eigen::VectorXd::Zero(R.size()), &h, &propagated, &changed), R.size());
+  q.setLinSpaced(R.size(), -1.0, 1.0);
+  R.MultiplyChanged(q, q, {}, &Rq);
+  R.ClearChangedRows();
+  int fewer = 0;
+  std::mt19937 rng(3);
+  for (const auto& batch : f.batches) {
+    const int n = R.size() + 1;
+    R.Grow(1);
+    for (Eigen::VectorXd* v : {&h, &propagated, &Rq}) v->conservativeResize(n), (*v)[n - 1] = 0.0;
+    for (const auto& [w, rhs] : batch) R.AddRow(w, rhs);
+    // q changes on two columns (as the gradient does where new rows land).
+    q_old = q;
+    q_old.conservativeResize(n);
+    q_old[n - 1] = 0.0;
+    q.conservativeResize(n);
+    q[n - 1] = 0.25;
+    const int j = std::uniform_int_distribution<int>(0, n - 2)(rng);
+    q[j] += 0.5;
+    changed.clear();
+    const int solved = R.SolveChanged(Eigen::VectorXd::Zero(n), &h, &propagated, &changed);
+    R.MultiplyChanged(q, q_old, {j, n - 1}, &Rq);
+    R.ClearChangedRows();
+    fewer += solved < n ? 1 : 0;
+    const Eigen::VectorXd exact = R.Solve();
+    for (int i = 0; i < n; ++i) ASSERT_EQ(h[i], exact[i]) << "row " << i << " of " << n;
+    const Eigen::VectorXd Rq_full = R.Multiply(q);
+    EXPECT_LT((Rq - Rq_full).cwiseAbs().maxCoeff(), 1e-12 * Rq_full.cwiseAbs().maxCoeff());
+    // Every column reported changed did change, and none other.
+    std::vector<char> reported(n, 0);
+    for (int c : changed) reported[c] = 1;
+    EXPECT_EQ(std::count(reported.begin(), reported.end(), 1), static_cast<long>(changed.size()));
+  }
+  // Odometry rows touch the last columns only: those updates solve few rows.
+  EXPECT_GT(fewer, 0);
+}
+
+TEST(SquareRootFactorTest, PartialSolveResidualIsBoundedByTheTolerance) {
+  // Each row is solved with h_j within 2 tolerance_j of the current ones,
+  // so |(R h - d)_i| <= 2 sum_j |R_ij| tolerance_j (plus rounding).
+  Feed f = ChainFeed(21);
+  SquareRootFactor& R = f.factor;
+  const double tau = 1e-3;
+  Eigen::VectorXd h(R.size()), propagated(R.size());
+  std::vector<int> changed;
+  R.SolveChanged(Eigen::VectorXd::Constant(R.size(), tau), &h, &propagated, &changed);
+  R.ClearChangedRows();
+  long long solved = 0, total = 0;
+  for (const auto& batch : f.batches) {
+    const int n = R.size() + 1;
+    R.Grow(1);
+    for (Eigen::VectorXd* v : {&h, &propagated}) v->conservativeResize(n), (*v)[n - 1] = 0.0;
+    for (const auto& [w, rhs] : batch) R.AddRow(w, rhs);
+    const Eigen::VectorXd tolerance = Eigen::VectorXd::Constant(n, tau);
+    solved += R.SolveChanged(tolerance, &h, &propagated, &changed);
+    total += n;
+    R.ClearChangedRows();
+    const Eigen::MatrixXd Rd = R.ToDense();
+    const Eigen::VectorXd residual = Rd * h - R.d();
+    const Eigen::MatrixXd above = Rd.cwiseAbs().triangularView<Eigen::StrictlyUpper>();
+    const Eigen::VectorXd bound = 2.0 * above * tolerance;
+    for (int i = 0; i < n; ++i) {
+      EXPECT_LE(std::abs(residual[i]), bound[i] + 1e-12 * (1.0 + std::abs(R.d()[i]))) << "row " << i;
+    }
+  }
+  EXPECT_LT(solved, total);  // the tolerance saved work.
 }
 
 TEST(SquareRootFactorTest, EmptyFactor) {

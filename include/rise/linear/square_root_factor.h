@@ -84,13 +84,48 @@ class SquareRootFactor final : public SquareRootInformation {
   long long nonzeros() const override;
   Eigen::MatrixXd ToDense() const override;
 
+  // Rows rotated, assigned or appended since the last ClearChangedRows()
+  // (every row after AssignFromLowerTriangular): where R and d changed, so
+  // where an incremental solve or product must start.
+  const std::vector<int>& changed_rows() const { return changed_rows_; }
+  bool all_rows_changed() const { return all_changed_; }
+  void ClearChangedRows();
+  // The rows i < j with a structural nonzero R_ij (the column index that
+  // propagates a change of h_j to the rows that read it).
+  const std::vector<int>& rows_of_column(int j) const { return column_rows_[j]; }
+
+  // Partial back-substitution (ISAM2's wildfire on R's rows): h holds a
+  // solution for an earlier R; rows in changed_rows() are solved again, and
+  // so, from the last row up, is every row that reads an h_j whose value
+  // moved by more than tolerance[j] since the rows reading it were last
+  // solved (propagated[j] holds that value). tolerance 0 reproduces Solve()
+  // exactly. Columns whose h changed are appended to *changed_columns.
+  // Returns the number of rows solved. h and propagated are of size().
+  int SolveChanged(const Eigen::VectorXd& tolerance, Eigen::VectorXd* h, Eigen::VectorXd* propagated,
+                   std::vector<int>* changed_columns) const;
+  // Rv kept up to date for v: rows in changed_rows() are multiplied again,
+  // and each column j in changed_v (v_j != v_old_j) adds R_ij (v_j - v_old_j)
+  // to the other rows reading it. Returns the number of rows visited.
+  int MultiplyChanged(const Eigen::VectorXd& v, const Eigen::VectorXd& v_old, const std::vector<int>& changed_v,
+                      Eigen::VectorXd* Rv) const;
+
  private:
+  void MarkChanged(int row);
+
   std::vector<SparseRow> rows_;  // row i starts at column i when nonempty.
   Eigen::VectorXd d_;
   // |R e_i|^2 per column, kept up to date without a pass over R: rotations
   // preserve column norms, so each AddRow just adds its squares.
   std::vector<double> column_sq_;
   double residual_squared_ = 0.0;
+  std::vector<std::vector<int>> column_rows_;  // per column j: rows i < j with R_ij structurally nonzero.
+  std::vector<int> changed_rows_;
+  std::vector<char> row_changed_;
+  bool all_changed_ = true;
+  // SolveChanged's scratch: a mark per row and a max-heap of rows to solve.
+  mutable std::vector<char> queued_;
+  mutable std::vector<int> heap_;
+  mutable std::vector<char> visited_;  // MultiplyChanged's: the two may run side by side.
   SparseRow scratch_row_, scratch_w_, scratch_next_;  // reused by AddRow: no allocation per rotation.
 };
 
