@@ -24,9 +24,21 @@ namespace {
 
 struct Window {
   int updates = 0, relinearizations = 0;
-  double givens_time = 0.0, relinearize_time = 0.0, max_time = 0.0;
+  double relinearize_time = 0.0, max_time = 0.0;
+  std::vector<double> givens_times;  // updates between relinearizations.
+  long long rows_rotated = 0, rows_solved = 0, factors_evaluated = 0;
+  int gauss_newton = 0;  // updates whose step was h_gn (the others move every variable).
 };
 
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5));
+  return v[k];
+}
+
+// Per window: the updates between relinearizations (median, 95th percentile,
+// and what each touched on average), and the relinearizations apart.
 void PrintWindows(const char* name, const OnlineRun& run, int width) {
   std::vector<Window> windows;
   for (const FeedStep& s : run.steps) {
@@ -34,19 +46,34 @@ void PrintWindows(const char* name, const OnlineRun& run, int width) {
     if (windows.size() <= w) windows.resize(w + 1);
     Window& win = windows[w];
     ++win.updates;
-    if (s.update.relinearized) ++win.relinearizations, win.relinearize_time += s.update.time_s;
-    else win.givens_time += s.update.time_s;
     win.max_time = std::max(win.max_time, s.update.time_s);
+    if (s.update.relinearized) {
+      ++win.relinearizations, win.relinearize_time += s.update.time_s;
+      continue;
+    }
+    win.givens_times.push_back(s.update.time_s);
+    win.rows_rotated += s.update.rows_touched;
+    win.rows_solved += s.update.rows_solved;
+    win.factors_evaluated += s.update.factors_evaluated;
+    win.gauss_newton += s.update.step_kind == StepKind::kGaussNewton ? 1 : 0;
   }
-  std::printf("\n%s: per-update wall time by window of %d updates\n", name, width);
-  std::printf("| updates | mean, Givens updates (ms) | mean, relinearizations (ms) | max (ms) |\n|---|---:|---:|---:|\n");
+  std::printf("\n%s: per-update wall time by window of %d updates (Givens updates: between relinearizations)\n", name,
+              width);
+  std::printf("| updates | Givens median (ms) | p95 (ms) | mean (ms) | rows rotated | rows solved | factors evaluated | "
+              "GN steps | relinearization mean (ms) | max (ms) |\n");
+  std::printf("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (size_t w = 0; w < windows.size(); ++w) {
     const Window& win = windows[w];
-    const int givens = win.updates - win.relinearizations;
+    const size_t givens = win.givens_times.size();
+    double sum = 0.0;
+    for (double t : win.givens_times) sum += t;
+    const double per = givens > 0 ? 1.0 / static_cast<double>(givens) : 0.0;
     char relin[32] = "-";
     if (win.relinearizations > 0) std::snprintf(relin, sizeof relin, "%.1f", 1e3 * win.relinearize_time / win.relinearizations);
-    std::printf("| %zu-%zu | %.2f | %s | %.1f |\n", w * width + 1, w * width + win.updates,
-                givens > 0 ? 1e3 * win.givens_time / givens : 0.0, relin, 1e3 * win.max_time);
+    std::printf("| %zu-%zu | %.2f | %.2f | %.2f | %.0f | %.0f | %.0f | %d/%zu | %s | %.1f |\n", w * width + 1,
+                w * width + win.updates, 1e3 * Percentile(win.givens_times, 0.5), 1e3 * Percentile(win.givens_times, 0.95),
+                1e3 * sum * per, win.rows_rotated * per, win.rows_solved * per, win.factors_evaluated * per,
+                win.gauss_newton, givens, relin, 1e3 * win.max_time);
   }
 }
 
@@ -61,14 +88,17 @@ void PrintTotals(const char* name, const OnlineRun& run) {
   if (run.failed) std::printf("      %s\n", s.message.c_str());
 }
 
-int PoseGraphBench(const std::string& path, int threads, int relinearize_every, int window, int batch_every) {
+int PoseGraphBench(const std::string& path, int threads, int relinearize_every, int window, int batch_every,
+                   double back_substitution_threshold, int ordering_window) {
   Result<PoseGraph> graph = ReadPoseGraph(path);
   if (!graph.ok()) {
     std::fprintf(stderr, "%s\n", graph.status().message().c_str());
     return 1;
   }
-  std::printf("%s: %d poses, %d edges; one pose per update, relinearize every %d, %d thread(s), no robust kernel\n",
-              path.c_str(), graph->num_poses(), graph->num_edges(), relinearize_every, threads);
+  std::printf("%s: %d poses, %d edges; one pose per update, relinearize every %d, back-substitution threshold %g, "
+              "ordering window %d, %d thread(s), no robust kernel\n",
+              path.c_str(), graph->num_poses(), graph->num_edges(), relinearize_every, back_substitution_threshold,
+              ordering_window, threads);
   OnlineRun runs[2];
   const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
   std::vector<std::array<double, 6>> rise_estimate;
@@ -77,6 +107,10 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
     o.incremental.method = methods[m];
     o.incremental.relinearize_every = relinearize_every;
     o.incremental.num_threads = threads;
+    if (ordering_window > 0) o.incremental.ordering_window = ordering_window;
+    if (back_substitution_threshold >= 0.0) {
+      o.incremental.back_substitution_threshold = {back_substitution_threshold, back_substitution_threshold};
+    }
     runs[m] = SolvePoseGraphOnline(*graph, o, m == 0 ? &rise_estimate : nullptr);
   }
   std::printf("\n");
@@ -280,6 +314,8 @@ int main(int argc, char** argv) {
   std::string posegraph;
   std::vector<std::string> bal;
   int threads = 2, relinearize_every = 100, window = 250, batch_every = 500;
+  double back_substitution_threshold = -1.0;
+  int ordering_window = 0;
   rise::BalBenchSettings b;
   app.add_option("--posegraph", posegraph, "pose-graph file (EDGE3 / g2o)");
   app.add_option("--bal", bal, "BAL files");
@@ -305,10 +341,15 @@ int main(int argc, char** argv) {
   app.add_flag("--rebuild-profile", profile, "BAL: time the phases of full relinearizations of the whole problem");
   app.add_option("--window", window, "updates per row of the per-update table")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--batch-every", batch_every, "poses between batch re-solves")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--back-substitution-threshold", back_substitution_threshold,
+                 "pose graph: partial back-substitution threshold (default: IncrementalOptions')");
+  app.add_option("--ordering-window", ordering_window,
+                 "pose graph: updates whose variables a relinearization orders last (default: IncrementalOptions')");
   CLI11_PARSE(app, argc, argv);
   b.threads = threads;
   int rc = 0;
-  if (!posegraph.empty()) rc |= rise::PoseGraphBench(posegraph, threads, relinearize_every, window, batch_every);
+  if (!posegraph.empty()) rc |= rise::PoseGraphBench(posegraph, threads, relinearize_every, window, batch_every,
+                                                     back_substitution_threshold, ordering_window);
   if (!bal.empty()) {
     std::printf("BAL camera by camera, %d thread(s): batch dog-leg vs RISE online (%s), pseudo-Huber b = 1\n\n", threads,
                 b.isam ? "iSAM" : "RISE");

@@ -192,8 +192,7 @@ void IncrementalSolver::EnsureSystem() {
 void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
   State& st = *state_;
   const int n_vars = problem_.num_variables();
-  st.newest.clear();
-  for (int v = st.known_variables; v < n_vars; ++v) st.newest.push_back(v);
+  st.factor_arrival.resize(problem_.num_factors(), st.updates);
   const int old_n = st.system->size();
   st.system->AddVariables(problem_, st.known_variables, n_vars);
   const int n = st.system->size();
@@ -288,7 +287,19 @@ Status IncrementalSolver::RelinearizeAll(UpdateSummary* u) {
     st.factor_valid[f] = 1;
   }
   u->linearize_time_s = t_lin.ElapsedSeconds();
-  status = st.system->Rebuild(problem_, all, st.newest, u);
+  // The variables that the factors of the last ordering_window updates
+  // touch go last: the next updates' rows (odometry, loop closures to places
+  // recently seen) land there, so their Givens paths stay short.
+  std::vector<int>& recent = st.recent;
+  recent.clear();
+  ++st.stamp_value;
+  st.variable_stamp.resize(problem_.num_variables(), 0);
+  for (int f = m - 1; f >= 0 && st.factor_arrival[f] > st.updates - options_.ordering_window; --f) {
+    for (int v : problem_.factor(f).variables()) {
+      if (st.variable_stamp[v] != st.stamp_value) st.variable_stamp[v] = st.stamp_value, recent.push_back(v);
+    }
+  }
+  status = st.system->Rebuild(problem_, all, recent, u);
   if (!status.ok()) return status;
   st.objective_lin = 0.0;
   for (int f = 0; f < m; ++f) st.objective_lin += st.factor_objective[f];
@@ -357,14 +368,24 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   Eigen::VectorXd& h_gn = p->h_gn;
   Eigen::VectorXd& Rq = p->Rq;
   if (st.system->kind() == IncrementalFactorization::kRowSparse) {
-    // The two passes over R are independent: with two threads R q (RISE
-    // only) runs beside the back-substitution.
-    ParallelFor(policy.dog_leg ? 2 : 1, options_.num_threads, [&](int begin, int end, int) {
-      for (int task = begin; task < end; ++task) {
-        if (task == 0) h_gn = R.Solve();
-        else Rq = R.Multiply(q);
-      }
-    });
+    // h_gn and R q are updated from the rows that changed (partial
+    // back-substitution); in full after a relinearization.
+    Eigen::VectorXd& tolerance = p->tolerance;
+    tolerance.resize(n);
+    const std::vector<double>& column_sq = R.column_squared_norms();
+    const VariableThresholds& tau = options_.back_substitution_threshold;
+    for (int v = 0; v < problem_.num_variables(); ++v) {
+      const int col = st.system->column(v);
+      if (col < 0) continue;
+      const double t = problem_.role(v) == VariableRole::kPoint ? tau.point : tau.other;
+      for (int i = col; i < col + problem_.dim(v); ++i) tolerance[i] = t / (1.0 + std::sqrt(column_sq[i]));
+    }
+    internal::StepVectors& sv = st.step_vectors;
+    const bool updated = st.system->UpdateStepVectors(q, tolerance, policy.dog_leg, options_.num_threads, &sv);
+    RISE_CHECK(updated);
+    h_gn = sv.h_gn;
+    if (policy.dog_leg) Rq = sv.Rq;
+    u->rows_solved = sv.rows_solved;
   } else {
     // The Schur factor's passes are parallel over points themselves, and
     // read each point's block once for both.
@@ -475,17 +496,19 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   const bool wildfire = st.system->fluid() && (tau.point > 0.0 || tau.other > 0.0);
   p->moved.assign(n_vars, 0);
   if (!wildfire) {
-    p->proposed = st.x_lin;
+    // The estimate is x_lin [+] delta: a variable whose step equals delta
+    // (after a partial back-substitution, most of them) stays where it is.
+    p->proposed = estimate;
     p->h_taken = p->h;
     for (int v = 0; v < n_vars; ++v) {
       const int col = st.system->column(v);
       if (col < 0 || problem_.IsConstant(v)) continue;
+      bool same = true;
+      for (int i = 0; i < problem_.dim(v) && same; ++i) same = p->h[col + i] == st.delta[col + i];
+      if (same) continue;
       const int off = problem_.parameter_offset(v);
       Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, p->h.data() + col,
                     p->proposed.data() + off);
-    }
-    for (int v = 0; v < n_vars; ++v) {
-      const int off = problem_.parameter_offset(v);
       for (int i = 0; i < problem_.dim(v); ++i) {
         if (!std::isfinite(p->proposed[off + i])) p->finite = false;
         if (p->proposed[off + i] != estimate[off + i]) p->moved[v] = 1;

@@ -29,6 +29,8 @@ Status IncrementalOptions::Validate() const {
     os << "IncrementalOptions::max_radius = " << max_radius << ": must be >= initial_radius";
   } else if (relinearize_every < 0) {
     os << "IncrementalOptions::relinearize_every = " << relinearize_every << ": must be >= 0";
+  } else if (ordering_window < 1) {
+    os << "IncrementalOptions::ordering_window = " << ordering_window << ": must be >= 1";
   } else if (!(singular_tolerance >= 0.0 && singular_tolerance < 1.0)) {
     os << "IncrementalOptions::singular_tolerance = " << singular_tolerance << ": must be in [0, 1)";
   } else if (!(damping_start > 0.0) || !(damping_max >= damping_start)) {
@@ -43,6 +45,10 @@ Status IncrementalOptions::Validate() const {
              !std::isfinite(wildfire_threshold.other)) {
     os << "IncrementalOptions::wildfire_threshold = {" << wildfire_threshold.point << ", " << wildfire_threshold.other
        << "}: must be finite and >= 0";
+  } else if (!threshold_ok(back_substitution_threshold) || !std::isfinite(back_substitution_threshold.point) ||
+             !std::isfinite(back_substitution_threshold.other)) {
+    os << "IncrementalOptions::back_substitution_threshold = {" << back_substitution_threshold.point << ", "
+       << back_substitution_threshold.other << "}: must be finite and >= 0";
   } else if (!(full_relinearization_fraction >= 0.0 && full_relinearization_fraction <= 1.0)) {
     os << "IncrementalOptions::full_relinearization_fraction = " << full_relinearization_fraction
        << ": must be in [0, 1]";

@@ -21,6 +21,7 @@ struct IncrementalSolver::Proposal {
   Eigen::VectorXd q, h_gn, Rq;  // ComputeStep's s.*s.*g, R^-1 d and R q.
   Eigen::VectorXd h_taken;   // the step the proposal takes (h where a variable moved, delta elsewhere).
   Eigen::VectorXd scale;
+  Eigen::VectorXd tolerance;  // kRowSparse: per column, the partial back-substitution's.
   double predicted = 0.0;    // L(0) - L(h_taken), exactly.
   std::vector<double> proposed;  // the proposed estimate.
   std::vector<char> moved;       // per variable.
@@ -53,7 +54,9 @@ struct IncrementalSolver::State {
   int first_new_variable = 0;
   int first_new_factor = 0;
   int new_columns = 0;
-  std::vector<int> newest;  // variables that arrived in the latest update (CCOLAMD keeps them last).
+  std::vector<int> factor_arrival;  // per factor: the update it arrived in.
+  std::vector<int> recent;          // scratch: the variables a constrained ordering keeps last.
+  std::vector<int> variable_stamp;  // per variable: scratch for deduplication (with stamp_value).
   // S per factor at the current estimate; valid[f] false until evaluated there.
   std::vector<double> factor_objective;
   std::vector<char> factor_valid;
@@ -68,6 +71,7 @@ struct IncrementalSolver::State {
   // (its metric is `scale`).
   Eigen::VectorXd last_step;
   double last_step_radius = 0.0;
+  internal::StepVectors step_vectors;  // h_gn and R q kept up to date (kRowSparse).
   // Scratch kept across updates, so that a steady update allocates nothing large.
   internal::LinearizedFactors rows;
   std::vector<int> ids;

@@ -55,7 +55,7 @@ class RowSparseSystem final : public IncrementalSystem {
 
   Status Rebuild(const Problem& problem,
                  const LinearizedFactors& all,
-                 const std::vector<int>& newest,
+                 const std::vector<int>& last,
                  UpdateSummary* u) override {
     Timer t_lin;
     const int n_vars = problem.num_variables();
@@ -80,7 +80,7 @@ class RowSparseSystem final : public IncrementalSystem {
       std::vector<int> group;
       if (settings_.ordering == IncrementalOrdering::kConstrainedColamd) {
         group.assign(free_vars.size(), 0);
-        for (int v : newest) {
+        for (int v : last) {
           if (compact[v] >= 0) group[compact[v]] = 1;
         }
       }
@@ -230,6 +230,38 @@ class RowSparseSystem final : public IncrementalSystem {
     for (size_t i = 0; i < rows.size(); ++i) u->rows_touched += R_.AddRow(rows[i], rhs[i]);
     u->factor_time_s += t_factor.ElapsedSeconds();
     return Status::Ok();
+  }
+
+  bool UpdateStepVectors(const Eigen::VectorXd& q, const Eigen::VectorXd& tolerance, bool with_Rq, int num_threads,
+                         StepVectors* sv) override {
+    const int n = R_.size();
+    auto extend = [n](Eigen::VectorXd* v) {
+      const Eigen::Index old = v->size();
+      v->conservativeResize(n);
+      if (n > old) v->tail(n - old).setZero();
+    };
+    extend(&sv->h_gn);
+    extend(&sv->propagated);
+    extend(&sv->q);
+    extend(&sv->Rq);
+    sv->changed_h.clear();
+    std::vector<int> changed_q;
+    if (with_Rq && !R_.all_rows_changed()) {
+      for (int j = 0; j < n; ++j) {
+        if (q[j] != sv->q[j]) changed_q.push_back(j);
+      }
+    }
+    // The two are independent: with two threads R q runs beside the solve.
+    ParallelFor(with_Rq ? 2 : 1, num_threads, [&](int begin, int end, int) {
+      for (int task = begin; task < end; ++task) {
+        if (task == 0) sv->rows_solved = R_.SolveChanged(tolerance, &sv->h_gn, &sv->propagated, &sv->changed_h);
+        else sv->rows_multiplied = R_.MultiplyChanged(q, sv->q, changed_q, &sv->Rq);
+      }
+    });
+    if (with_Rq) sv->q = q;
+    else sv->rows_multiplied = 0;
+    R_.ClearChangedRows();
+    return true;
   }
 
  private:

@@ -54,6 +54,17 @@ struct SystemSettings {
   int num_threads = 1;
 };
 
+// The step's vectors kept between updates where the system can update them
+// in place of solving again (IncrementalSystem::UpdateStepVectors).
+struct StepVectors {
+  Eigen::VectorXd h_gn;        // R^-1 d, up to the back-substitution tolerance.
+  Eigen::VectorXd propagated;  // per column: the h_gn its reading rows were last solved with.
+  Eigen::VectorXd q, Rq;       // the q that Rq holds R q for.
+  std::vector<int> changed_h;  // columns whose h_gn the last call changed.
+  int rows_solved = 0;         // rows back-substituted by the last call.
+  int rows_multiplied = 0;     // rows of R q the last call visited.
+};
+
 // The linear model of the incremental solver at its linearization point: a
 // square-root information factor R, d (rise/linear/square_root_factor.h),
 // the gradient g = J^T r, and how new and relinearized factors enter it.
@@ -71,10 +82,10 @@ class IncrementalSystem {
   // Appends columns for the problem's variables [first, end) (free ones).
   virtual void AddVariables(const Problem& problem, int first, int end) = 0;
   // R and d from scratch from every factor (`all`, in factor id order);
-  // `newest` are the latest variables (a constrained ordering keeps them last).
+  // `last`: the variables a constrained ordering keeps last (the recent ones).
   virtual Status Rebuild(const Problem& problem,
                          const LinearizedFactors& all,
-                         const std::vector<int>& newest,
+                         const std::vector<int>& last,
                          UpdateSummary* u) = 0;
   // Folds new factors (ids >= first_new_factor) and, when fluid(), replaced
   // ones into R and d. new_columns: columns appended since the last call.
@@ -86,6 +97,15 @@ class IncrementalSystem {
   virtual void set_regularization(double regularization) = 0;
   // diag(R^T R - J^T J) per column, or empty when unknown (IncrementalInspector).
   virtual Eigen::VectorXd Damping() const = 0;
+  // Brings sv's h_gn (and, with_Rq, R q for the new q) up to date with R and
+  // d from where they changed since the last call: partial back-substitution
+  // with a tolerance per column (0 everywhere: exactly R^-1 d). False when
+  // the system cannot; the caller then solves in full.
+  virtual bool UpdateStepVectors(const Eigen::VectorXd& q, const Eigen::VectorXd& tolerance, bool with_Rq,
+                                 int num_threads, StepVectors* sv) {
+    (void)q, (void)tolerance, (void)with_Rq, (void)num_threads, (void)sv;
+    return false;
+  }
 };
 
 // Row-sparse R with Givens updates (SquareRootFactor): the paper's iSAM.

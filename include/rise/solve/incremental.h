@@ -58,6 +58,9 @@ struct IncrementalOptions {
   // The paper used 100.
   int relinearize_every = 100;
   IncrementalOrdering ordering = IncrementalOrdering::kConstrainedColamd;  // kRowSparse only.
+  // kConstrainedColamd: the variables touched by the factors of this many
+  // latest updates are ordered last (1: about the newest only, the paper's).
+  int ordering_window = 50;
   IncrementalFactorization factorization = IncrementalFactorization::kAuto;
   // Fluid relinearization (kSchur; iSAM2's relinearizeThreshold): before each
   // update, a variable whose accumulated step from its linearization point
@@ -76,6 +79,13 @@ struct IncrementalOptions {
   // gain ratio uses the exact model reduction of the step taken. 0 moves
   // every variable whose step changed (kRowSparse always does).
   VariableThresholds wildfire_threshold{0.1, 0.1};
+  // Partial back-substitution (kRowSparse; ISAM2's wildfire on R's rows):
+  // each update solves again only the rows Givens rotated, and the rows that
+  // read an h_j whose change since they were last solved moves its whitened
+  // residuals by more than this, |dh_j| (1 + |R e_j|). The rest keep their
+  // step, so a Gauss-Newton step moves (and evaluates) only what changed; a
+  // full relinearization solves everything. 0: every row, exactly R^-1 d.
+  VariableThresholds back_substitution_threshold{0.1, 0.1};
   // Fluid relinearization that would touch more than this fraction of the
   // factors relinearizes everything instead.
   double full_relinearization_fraction = 0.5;
@@ -116,6 +126,7 @@ struct UpdateSummary {
   bool relinearized = false;
   bool damped = false;       // the relinearization needed damping (RISE only).
   int rows_touched = 0;      // rows of R rotated by Givens (all rows on a relinearization).
+  int rows_solved = 0;       // kRowSparse: rows of R back-substituted (all rows on a full solve).
   long long r_nonzeros = 0;
   StepKind step_kind = StepKind::kNone;
   bool accepted = false;     // iSAM: always true unless failed.
