@@ -110,6 +110,7 @@ Result<PoseGraphRun> SolveIncremental(const PoseGraph& graph, const PoseGraphSol
   for (const FeedStep& step : online_run.steps) {
     if (step.item >= 0) {
       last_item = &step.update;
+      run.updates.push_back(step.update);
       ++updates;
     } else {
       extra = &step.update;

@@ -60,6 +60,7 @@ struct PoseGraphRun {
   std::string message;
   Summary summary;                              // the solver's own summary.
   std::vector<std::array<double, 6>> estimate;  // final poses (w, t).
+  std::vector<UpdateSummary> updates;           // incremental: one per pose, in order.
 };
 
 bool IsIncrementalMethod(const std::string& method);

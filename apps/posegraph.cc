@@ -1,9 +1,11 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // rise posegraph: solve a 3-D pose-graph file (EDGE3/VERTEX3 or g2o), batch or incremental.
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "rise/core/timer.h"
 #include "rise/io/atomic_file.h"
@@ -52,6 +54,61 @@ std::string UpdateRow(const UpdateSummary& u) {
                 u.failed ? "  FAILED: " : "",
                 u.failed ? u.message.c_str() : "");
   return buf;
+}
+
+// Nearest-rank percentile of the (unsorted) sample; 0 when empty.
+double Percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t k = static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5);
+  return v[std::min(k, v.size() - 1)];
+}
+
+// Per-update time as the graph grows: the updates between relinearizations
+// (what a new pose costs) apart from the relinearizations, in windows of
+// 500 updates, with what each update touched.
+nlohmann::json UpdateTimingToJson(const std::vector<UpdateSummary>& updates) {
+  constexpr size_t kWindow = 500;
+  nlohmann::json windows = nlohmann::json::array();
+  std::vector<double> all_givens;
+  for (size_t begin = 0; begin < updates.size(); begin += kWindow) {
+    const size_t end = std::min(updates.size(), begin + kWindow);
+    std::vector<double> givens, relin;
+    double rotated = 0.0, solved = 0.0, evaluated = 0.0;
+    int gauss_newton = 0;
+    for (size_t i = begin; i < end; ++i) {
+      const UpdateSummary& u = updates[i];
+      if (u.relinearized) {
+        relin.push_back(u.time_s);
+        continue;
+      }
+      givens.push_back(u.time_s);
+      rotated += u.rows_touched;
+      solved += u.rows_solved;
+      evaluated += u.factors_evaluated;
+      gauss_newton += u.step_kind == StepKind::kGaussNewton ? 1 : 0;
+    }
+    all_givens.insert(all_givens.end(), givens.begin(), givens.end());
+    const double per = givens.empty() ? 0.0 : 1.0 / static_cast<double>(givens.size());
+    double relin_sum = 0.0;
+    for (double t : relin) relin_sum += t;
+    windows.push_back({{"first_update", begin + 1},
+                       {"last_update", end},
+                       {"updates", givens.size()},
+                       {"median_s", Percentile(givens, 0.5)},
+                       {"p95_s", Percentile(givens, 0.95)},
+                       {"max_s", givens.empty() ? 0.0 : *std::max_element(givens.begin(), givens.end())},
+                       {"mean_rows_rotated", rotated * per},
+                       {"mean_rows_solved", solved * per},
+                       {"mean_factors_evaluated", evaluated * per},
+                       {"gauss_newton_steps", gauss_newton},
+                       {"relinearizations", relin.size()},
+                       {"relinearization_mean_s", relin.empty() ? 0.0 : relin_sum / static_cast<double>(relin.size())}});
+  }
+  return {{"window", kWindow},
+          {"median_s", Percentile(all_givens, 0.5)},
+          {"p95_s", Percentile(all_givens, 0.95)},
+          {"windows", windows}};
 }
 
 int RunPoseGraph(const PoseGraphArgs& args) {
@@ -174,6 +231,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
       j["relinearize_every"] = args.relinearize_every;
       j["parametrization"] = args.parametrization;
       j["updates"] = run->iterations;
+      j["update_timing"] = UpdateTimingToJson(run->updates);
     } else {
       j["paper_preset"] = args.paper_preset;
       j["robustification"] = args.robustification;

@@ -28,6 +28,7 @@ struct Window {
   std::vector<double> givens_times;  // updates between relinearizations.
   long long rows_rotated = 0, rows_solved = 0, factors_evaluated = 0;
   int gauss_newton = 0;  // updates whose step was h_gn (the others move every variable).
+  double givens = 0.0, solve = 0.0, evaluate = 0.0, linearize = 0.0;  // summed over Givens updates.
 };
 
 double Percentile(std::vector<double> v, double p) {
@@ -56,12 +57,16 @@ void PrintWindows(const char* name, const OnlineRun& run, int width) {
     win.rows_solved += s.update.rows_solved;
     win.factors_evaluated += s.update.factors_evaluated;
     win.gauss_newton += s.update.step_kind == StepKind::kGaussNewton ? 1 : 0;
+    win.givens += s.update.factor_time_s;
+    win.solve += s.update.solve_time_s;
+    win.evaluate += s.update.evaluate_time_s;
+    win.linearize += s.update.linearize_time_s;
   }
   std::printf("\n%s: per-update wall time by window of %d updates (Givens updates: between relinearizations)\n", name,
               width);
-  std::printf("| updates | Givens median (ms) | p95 (ms) | mean (ms) | rows rotated | rows solved | factors evaluated | "
-              "GN steps | relinearization mean (ms) | max (ms) |\n");
-  std::printf("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("| updates | Givens median (ms) | p95 (ms) | mean (ms) | = linearize + Givens + solve + evaluate (ms) | "
+              "rows rotated | rows solved | factors evaluated | GN steps | relinearization mean (ms) | max (ms) |\n");
+  std::printf("|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|\n");
   for (size_t w = 0; w < windows.size(); ++w) {
     const Window& win = windows[w];
     const size_t givens = win.givens_times.size();
@@ -70,10 +75,12 @@ void PrintWindows(const char* name, const OnlineRun& run, int width) {
     const double per = givens > 0 ? 1.0 / static_cast<double>(givens) : 0.0;
     char relin[32] = "-";
     if (win.relinearizations > 0) std::snprintf(relin, sizeof relin, "%.1f", 1e3 * win.relinearize_time / win.relinearizations);
-    std::printf("| %zu-%zu | %.2f | %.2f | %.2f | %.0f | %.0f | %.0f | %d/%zu | %s | %.1f |\n", w * width + 1,
-                w * width + win.updates, 1e3 * Percentile(win.givens_times, 0.5), 1e3 * Percentile(win.givens_times, 0.95),
-                1e3 * sum * per, win.rows_rotated * per, win.rows_solved * per, win.factors_evaluated * per,
-                win.gauss_newton, givens, relin, 1e3 * win.max_time);
+    std::printf("| %zu-%zu | %.2f | %.2f | %.2f | %.2f + %.2f + %.2f + %.2f | %.0f | %.0f | %.0f | %d/%zu | %s | %.1f |\n",
+                w * width + 1, w * width + win.updates, 1e3 * Percentile(win.givens_times, 0.5),
+                1e3 * Percentile(win.givens_times, 0.95), 1e3 * sum * per, 1e3 * win.linearize * per,
+                1e3 * win.givens * per, 1e3 * win.solve * per, 1e3 * win.evaluate * per, win.rows_rotated * per,
+                win.rows_solved * per, win.factors_evaluated * per, win.gauss_newton, givens, relin,
+                1e3 * win.max_time);
   }
 }
 
@@ -89,7 +96,7 @@ void PrintTotals(const char* name, const OnlineRun& run) {
 }
 
 int PoseGraphBench(const std::string& path, int threads, int relinearize_every, int window, int batch_every,
-                   double back_substitution_threshold, int ordering_window) {
+                   double back_substitution_threshold, int ordering_window, bool compare_exact) {
   Result<PoseGraph> graph = ReadPoseGraph(path);
   if (!graph.ok()) {
     std::fprintf(stderr, "%s\n", graph.status().message().c_str());
@@ -119,6 +126,27 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
   std::printf("time ratio rise / isam = %.3f\n", runs[0].summary.total_time_s / runs[1].summary.total_time_s);
   PrintWindows("rise", runs[0], window);
   PrintWindows("isam", runs[1], window);
+  if (compare_exact) {
+    // What the partial back-substitution costs in accuracy, online: RISE
+    // again with every row solved, update by update.
+    OnlineRunOptions o;
+    o.incremental.relinearize_every = relinearize_every;
+    o.incremental.num_threads = threads;
+    if (ordering_window > 0) o.incremental.ordering_window = ordering_window;
+    o.incremental.back_substitution_threshold = {0.0, 0.0};
+    const OnlineRun exact = SolvePoseGraphOnline(*graph, o);
+    std::vector<double> gaps;
+    for (size_t i = 0; i < exact.steps.size() && i < runs[0].steps.size(); ++i) {
+      const double e = exact.steps[i].update.objective;
+      if (e > 0.0) gaps.push_back(runs[0].steps[i].update.objective / e - 1.0);
+    }
+    std::printf("\nrise with every row solved: %.2f s (partial: %.2f s, ratio %.3f); S online, partial / exact - 1 "
+                "over %zu updates: median %.2e, 95th percentile %.2e, max %.2e, min %.2e; final %.3e\n",
+                exact.summary.total_time_s, runs[0].summary.total_time_s,
+                runs[0].summary.total_time_s / exact.summary.total_time_s, gaps.size(), Percentile(gaps, 0.5),
+                Percentile(gaps, 0.95), gaps.empty() ? 0.0 : *std::max_element(gaps.begin(), gaps.end()),
+                gaps.empty() ? 0.0 : *std::min_element(gaps.begin(), gaps.end()), runs[0].objective / exact.objective - 1.0);
+  }
 
   // Re-solving in batch instead: batch dog-leg (paper preset) on the first k
   // poses, started from RISE's online estimate of them, every batch_every poses.
@@ -316,6 +344,7 @@ int main(int argc, char** argv) {
   int threads = 2, relinearize_every = 100, window = 250, batch_every = 500;
   double back_substitution_threshold = -1.0;
   int ordering_window = 0;
+  bool compare_exact = false;
   rise::BalBenchSettings b;
   app.add_option("--posegraph", posegraph, "pose-graph file (EDGE3 / g2o)");
   app.add_option("--bal", bal, "BAL files");
@@ -345,11 +374,14 @@ int main(int argc, char** argv) {
                  "pose graph: partial back-substitution threshold (default: IncrementalOptions')");
   app.add_option("--ordering-window", ordering_window,
                  "pose graph: updates whose variables a relinearization orders last (default: IncrementalOptions')");
+  app.add_flag("--compare-exact", compare_exact,
+               "pose graph: RISE again with every row back-substituted, and the online objective's gap to it");
   CLI11_PARSE(app, argc, argv);
   b.threads = threads;
   int rc = 0;
   if (!posegraph.empty()) rc |= rise::PoseGraphBench(posegraph, threads, relinearize_every, window, batch_every,
-                                                     back_substitution_threshold, ordering_window);
+                                                     back_substitution_threshold, ordering_window,
+                                                     compare_exact);
   if (!bal.empty()) {
     std::printf("BAL camera by camera, %d thread(s): batch dog-leg vs RISE online (%s), pseudo-Huber b = 1\n\n", threads,
                 b.isam ? "iSAM" : "RISE");

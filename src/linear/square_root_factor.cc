@@ -18,7 +18,16 @@ void SquareRootFactor::Grow(int count) {
   d_.tail(count).setZero();
   column_rows_.resize(n + count);
   row_changed_.resize(n + count, 0);
+  ratio_.resize(n + count, 0.0);
   for (int i = n; i < n + count; ++i) MarkChanged(i);
+}
+
+void SquareRootFactor::UpdateRatio(int i) {
+  const SparseRow& row = rows_[i];
+  const double sq = column_sq_[i];
+  ratio_[i] = row.cols.empty() || row.cols[0] != i || !(sq > 0.0) || !std::isfinite(sq)
+                  ? 0.0
+                  : std::abs(row.values[0]) / std::sqrt(sq);
 }
 
 void SquareRootFactor::MarkChanged(int row) {
@@ -56,6 +65,8 @@ void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<doubl
       column_sq_[it.row()] += it.value() * it.value();
     }
   }
+  ratio_.resize(n);
+  for (int j = 0; j < n; ++j) UpdateRatio(j);
   d_ = d;
   residual_squared_ = 0.0;
 }
@@ -85,6 +96,7 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
       // Column c had no information yet: the new row becomes row c as is.
       row = cur;
       for (size_t k = 1; k < row.cols.size(); ++k) column_rows_[row.cols[k]].push_back(c);
+      UpdateRatio(c);
       d_[c] = e;
       cur.cols.clear();
       cur.values.clear();
@@ -131,12 +143,16 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
       }
     }
     std::swap(row, out_row);
+    UpdateRatio(c);
     const double dc = d_[c];
     d_[c] = cs * dc + sn * e;
     e = -sn * dc + cs * e;
     std::swap(cur, next);
   }
   residual_squared_ += e * e;
+  // Columns w reached gained norm; their rows were rotated unless an entry
+  // cancelled exactly on the way.
+  for (int c : w.cols) UpdateRatio(c);
   return touched;
 }
 
@@ -264,11 +280,7 @@ Eigen::VectorXd SquareRootFactor::TransposeMultiply(const Eigen::VectorXd& v) co
 
 double SquareRootFactor::DiagonalRatio() const {
   double ratio = 1.0;
-  for (int i = 0; i < size(); ++i) {
-    const SparseRow& row = rows_[i];
-    if (row.cols.empty() || row.cols[0] != i || !(column_sq_[i] > 0.0) || !std::isfinite(column_sq_[i])) return 0.0;
-    ratio = std::min(ratio, std::abs(row.values[0]) / std::sqrt(column_sq_[i]));
-  }
+  for (double r : ratio_) ratio = std::min(ratio, r);
   return ratio;
 }
 

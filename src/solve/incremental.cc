@@ -547,30 +547,27 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
     }
   }
   for (int v = 0; v < n_vars; ++v) u->variables_moved += p->moved[v];
-  p->trial.resize(m);
-  const int chunks = NumChunks(m, options_.num_threads);
-  std::vector<double> partial(chunks, 0.0);
-  std::vector<int> evaluated(chunks, 0);
-  ParallelFor(m, options_.num_threads, [&](int begin, int end, int thread) {
-    double sum = 0.0;
-    int count = 0;
-    for (int f = begin; f < end; ++f) {
-      bool reuse = st.factor_valid[f] != 0;
-      for (int v : problem_.factor(f).variables()) reuse = reuse && !p->moved[v];
-      if (reuse) {
-        p->trial[f] = st.factor_objective[f];
-      } else {
-        p->trial[f] = problem_.FactorObjective(f, p->proposed.data());
-        ++count;
-      }
-      sum += p->trial[f];
+  // Only the factors of moved variables, and those not yet evaluated at the
+  // estimate (new ones), are evaluated at the proposal; the rest keep theirs.
+  std::vector<int>& eval = p->evaluate;
+  eval.clear();
+  ++st.stamp_value;
+  for (int f = 0; f < m; ++f) {
+    if (!st.factor_valid[f]) st.stamp[f] = st.stamp_value, eval.push_back(f);
+  }
+  for (int v = 0; v < n_vars; ++v) {
+    if (!p->moved[v]) continue;
+    for (int f : problem_.factors_of(v)) {
+      if (st.stamp[f] != st.stamp_value) st.stamp[f] = st.stamp_value, eval.push_back(f);
     }
-    partial[thread] = sum;
-    evaluated[thread] = count;
+  }
+  p->trial = st.factor_objective;
+  ParallelFor(static_cast<int>(eval.size()), options_.num_threads, [&](int begin, int end, int) {
+    for (int k = begin; k < end; ++k) p->trial[eval[k]] = problem_.FactorObjective(eval[k], p->proposed.data());
   });
   p->objective = 0.0;
-  for (double s : partial) p->objective += s;
-  for (int c : evaluated) u->factors_evaluated += c;
+  for (double t : p->trial) p->objective += t;
+  u->factors_evaluated = static_cast<int>(eval.size());
   p->actual = st.objective_lin - p->objective;
   u->rho = GainRatio(p->actual, p->predicted);
   u->evaluate_time_s = t_eval.ElapsedSeconds();

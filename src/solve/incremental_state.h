@@ -26,6 +26,7 @@ struct IncrementalSolver::Proposal {
   std::vector<double> proposed;  // the proposed estimate.
   std::vector<char> moved;       // per variable.
   std::vector<double> trial;     // S_f at the proposal.
+  std::vector<int> evaluate;     // the factors evaluated there (the others keep S_f at the estimate).
   double objective = 0.0;        // S at the proposal.
   double actual = 0.0;           // S(x_lin) - S(proposal).
   bool finite = true;

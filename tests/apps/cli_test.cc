@@ -681,6 +681,21 @@ TEST_F(CliTest, PoseGraphSolvesAGeneratedFileBatchAndIncremental) {
     EXPECT_LT(j.at("objective").get<double>(), j.at("initial_objective").get<double>());
     EXPECT_DOUBLE_EQ(j.at("cost").get<double>(), 0.5 * j.at("objective").get<double>());
     EXPECT_DOUBLE_EQ(j.at("initial_cost").get<double>(), 0.5 * j.at("initial_objective").get<double>());
+    if (j.at("solver") == "rise" || j.at("solver") == "isam") {
+      // 48 updates, every 100th relinearizes: one window, the first update
+      // (a full solve) apart from the 47 Givens updates.
+      const nlohmann::json& t = j.at("update_timing");
+      ASSERT_EQ(t.at("windows").size(), 1u);
+      const nlohmann::json& w = t.at("windows")[0];
+      EXPECT_EQ(w.at("first_update"), 1);
+      EXPECT_EQ(w.at("last_update"), 48);
+      EXPECT_EQ(w.at("updates").get<int>() + w.at("relinearizations").get<int>(), 48);
+      EXPECT_GT(w.at("mean_rows_rotated").get<double>(), 0.0);
+      EXPECT_GT(w.at("mean_rows_solved").get<double>(), 0.0);
+      EXPECT_GT(w.at("mean_factors_evaluated").get<double>(), 0.0);
+      EXPECT_LE(w.at("median_s").get<double>(), w.at("p95_s").get<double>());
+      EXPECT_LE(w.at("p95_s").get<double>(), w.at("max_s").get<double>());
+    }
     // The output is a g2o graph with the same edges: solving it again with
     // dog-leg starts (and stays) at the optimum the batch methods found.
     const std::string text = ReadFile(out);

@@ -221,6 +221,11 @@ TEST(SquareRootFactorTest, PartialSolveAndProductWithZeroToleranceEqualFullOnes)
     fewer += solved < n ? 1 : 0;
     const Eigen::VectorXd exact = R.Solve();
     for (int i = 0; i < n; ++i) ASSERT_EQ(h[i], exact[i]) << "row " << i << " of " << n;
+    // The pivot ratio kept row by row equals the one of the whole matrix.
+    const Eigen::MatrixXd Rd = R.ToDense();
+    double ratio = 1.0;
+    for (int i = 0; i < n; ++i) ratio = std::min(ratio, std::abs(Rd(i, i)) / Rd.col(i).norm());
+    EXPECT_NEAR(R.DiagonalRatio(), ratio, 1e-12);
     const Eigen::VectorXd Rq_full = R.Multiply(q);
     EXPECT_LT((Rq - Rq_full).cwiseAbs().maxCoeff(), 1e-12 * Rq_full.cwiseAbs().maxCoeff());
     // Every column reported changed did change, and none other.

@@ -111,6 +111,7 @@ class SquareRootFactor final : public SquareRootInformation {
 
  private:
   void MarkChanged(int row);
+  void UpdateRatio(int i);
 
   std::vector<SparseRow> rows_;  // row i starts at column i when nonempty.
   Eigen::VectorXd d_;
@@ -119,6 +120,7 @@ class SquareRootFactor final : public SquareRootInformation {
   std::vector<double> column_sq_;
   double residual_squared_ = 0.0;
   std::vector<std::vector<int>> column_rows_;  // per column j: rows i < j with R_ij structurally nonzero.
+  std::vector<double> ratio_;  // per row: |R_ii| / |R e_i| (0 when empty), kept by AddRow.
   std::vector<int> changed_rows_;
   std::vector<char> row_changed_;
   bool all_changed_ = true;
