@@ -84,6 +84,19 @@ void PrintWindows(const char* name, const OnlineRun& run, int width) {
   }
 }
 
+// Issue 14's growth measure: the median update (relinearizations included)
+// over poses 2000-2500 against the median over poses 500-1000.
+void PrintGrowth(const char* name, const OnlineRun& run) {
+  std::vector<double> early, late;
+  for (const FeedStep& s : run.steps) {
+    if (s.item >= 500 && s.item < 1000) early.push_back(s.update.time_s);
+    if (s.item >= 2000 && s.item < 2500) late.push_back(s.update.time_s);
+  }
+  if (early.empty() || late.empty()) return;
+  std::printf("%s: median update, poses 500-1000 %.2f ms, poses 2000-2500 %.2f ms: growth %.2fx\n", name,
+              1e3 * Percentile(early, 0.5), 1e3 * Percentile(late, 0.5), Percentile(late, 0.5) / Percentile(early, 0.5));
+}
+
 void PrintTotals(const char* name, const OnlineRun& run) {
   const Summary& s = run.summary;
   double givens = 0.0;
@@ -124,6 +137,8 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
   PrintTotals("rise", runs[0]);
   PrintTotals("isam", runs[1]);
   std::printf("time ratio rise / isam = %.3f\n", runs[0].summary.total_time_s / runs[1].summary.total_time_s);
+  PrintGrowth("rise", runs[0]);
+  PrintGrowth("isam", runs[1]);
   PrintWindows("rise", runs[0], window);
   PrintWindows("isam", runs[1], window);
   if (compare_exact) {
@@ -135,6 +150,14 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
     if (ordering_window > 0) o.incremental.ordering_window = ordering_window;
     o.incremental.back_substitution_threshold = {0.0, 0.0};
     const OnlineRun exact = SolvePoseGraphOnline(*graph, o);
+    // And the paper's configuration: every row solved, only about the newest pose ordered last.
+    o.incremental.ordering_window = 1;
+    const OnlineRun paper = SolvePoseGraphOnline(*graph, o);
+    std::printf("\nrise as in the paper (every row solved, ordering window 1): S = %.6g, %.2f s; default / paper time "
+                "ratio %.3f\n",
+                paper.objective, paper.summary.total_time_s, runs[0].summary.total_time_s / paper.summary.total_time_s);
+    PrintGrowth("rise as in the paper", paper);
+    PrintWindows("rise as in the paper", paper, window);
     std::vector<double> gaps;
     for (size_t i = 0; i < exact.steps.size() && i < runs[0].steps.size(); ++i) {
       const double e = exact.steps[i].update.objective;
@@ -375,7 +398,8 @@ int main(int argc, char** argv) {
   app.add_option("--ordering-window", ordering_window,
                  "pose graph: updates whose variables a relinearization orders last (default: IncrementalOptions')");
   app.add_flag("--compare-exact", compare_exact,
-               "pose graph: RISE again with every row back-substituted, and the online objective's gap to it");
+               "pose graph: RISE again with every row back-substituted (the online objective's gap to it), and "
+               "as in the paper (also ordering window 1)");
   CLI11_PARSE(app, argc, argv);
   b.threads = threads;
   int rc = 0;
