@@ -83,6 +83,7 @@ Result<PoseGraphRun> SolveIncremental(const PoseGraph& graph, const PoseGraphSol
   o.method = options.method == "rise" ? IncrementalMethod::kRise : IncrementalMethod::kIsam;
   o.initial_radius = options.initial_radius;
   o.relinearize_every = options.relinearize_every;
+  o.reorder_work_ratio = options.reorder_work_ratio;
   o.robustification = options.incremental_robustification;
   o.num_threads = options.num_threads;
   if (Status s = o.Validate(); !s.ok()) return s;

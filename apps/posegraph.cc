@@ -29,6 +29,7 @@ struct PoseGraphArgs {
   std::string information = "auto";
   std::string robustification = "irls";
   int relinearize_every = 100;
+  double reorder_work_ratio = 0.0;
   std::string parametrization = "se3";
   int max_iterations = 100;
   bool max_iterations_given = false;
@@ -134,6 +135,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   o.paper_preset = args.paper_preset;
   o.max_iterations = args.max_iterations_given ? args.max_iterations : (args.paper_preset ? -1 : args.max_iterations);
   o.relinearize_every = args.relinearize_every;
+  o.reorder_work_ratio = args.reorder_work_ratio;
   o.num_threads = args.threads;
   Result<PoseParametrization> parametrization = ParsePoseParametrization(args.parametrization);
   if (!parametrization.ok()) {
@@ -229,6 +231,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     j["read_time_s"] = read_time;
     if (incremental) {
       j["relinearize_every"] = args.relinearize_every;
+      j["reorder_work_ratio"] = args.reorder_work_ratio;
       j["parametrization"] = args.parametrization;
       j["updates"] = run->iterations;
       j["update_timing"] = UpdateTimingToJson(run->updates);
@@ -263,6 +266,11 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--relinearize-every", args->relinearize_every, "incremental relinearization period")
       ->check(CLI::Range(1, 1000000000))
+      ->capture_default_str();
+  cmd->add_option("--reorder-work-ratio", args->reorder_work_ratio,
+                  "incremental: also relinearize (and reorder) once the Givens work since the last relinearization "
+                  "passes this many times its Cholesky's (1 suits loop closures to old places; 0: the period only)")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   cmd->add_option("--parametrization",
                   args->parametrization,

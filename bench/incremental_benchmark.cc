@@ -109,25 +109,27 @@ void PrintTotals(const char* name, const OnlineRun& run) {
 }
 
 int PoseGraphBench(const std::string& path, int threads, int relinearize_every, int window, int batch_every,
-                   double back_substitution_threshold, int ordering_window, bool compare_exact) {
+                   double back_substitution_threshold, int ordering_window, bool compare_exact,
+                   double reorder_work_ratio, bool rise_only) {
   Result<PoseGraph> graph = ReadPoseGraph(path);
   if (!graph.ok()) {
     std::fprintf(stderr, "%s\n", graph.status().message().c_str());
     return 1;
   }
   std::printf("%s: %d poses, %d edges; one pose per update, relinearize every %d, back-substitution threshold %g, "
-              "ordering window %d, %d thread(s), no robust kernel\n",
+              "ordering window %d, reorder work ratio %g, %d thread(s), no robust kernel\n",
               path.c_str(), graph->num_poses(), graph->num_edges(), relinearize_every, back_substitution_threshold,
-              ordering_window, threads);
+              ordering_window, reorder_work_ratio, threads);
   OnlineRun runs[2];
   const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
   std::vector<std::array<double, 6>> rise_estimate;
-  for (int m = 0; m < 2; ++m) {
+  for (int m = 0; m < (rise_only ? 1 : 2); ++m) {
     OnlineRunOptions o;
     o.incremental.method = methods[m];
     o.incremental.relinearize_every = relinearize_every;
     o.incremental.num_threads = threads;
     if (ordering_window > 0) o.incremental.ordering_window = ordering_window;
+    if (reorder_work_ratio >= 0.0) o.incremental.reorder_work_ratio = reorder_work_ratio;
     if (back_substitution_threshold >= 0.0) {
       o.incremental.back_substitution_threshold = {back_substitution_threshold, back_substitution_threshold};
     }
@@ -135,12 +137,14 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
   }
   std::printf("\n");
   PrintTotals("rise", runs[0]);
-  PrintTotals("isam", runs[1]);
-  std::printf("time ratio rise / isam = %.3f\n", runs[0].summary.total_time_s / runs[1].summary.total_time_s);
+  if (!rise_only) {
+    PrintTotals("isam", runs[1]);
+    std::printf("time ratio rise / isam = %.3f\n", runs[0].summary.total_time_s / runs[1].summary.total_time_s);
+  }
   PrintGrowth("rise", runs[0]);
-  PrintGrowth("isam", runs[1]);
+  if (!rise_only) PrintGrowth("isam", runs[1]);
   PrintWindows("rise", runs[0], window);
-  PrintWindows("isam", runs[1], window);
+  if (!rise_only) PrintWindows("isam", runs[1], window);
   if (compare_exact) {
     // What the partial back-substitution costs in accuracy, online: RISE
     // again with every row solved, update by update.
@@ -148,12 +152,14 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
     o.incremental.relinearize_every = relinearize_every;
     o.incremental.num_threads = threads;
     if (ordering_window > 0) o.incremental.ordering_window = ordering_window;
+    if (reorder_work_ratio >= 0.0) o.incremental.reorder_work_ratio = reorder_work_ratio;
     o.incremental.back_substitution_threshold = {0.0, 0.0};
     const OnlineRun exact = SolvePoseGraphOnline(*graph, o);
     // And the paper's configuration: every row solved, only about the newest pose ordered last.
     o.incremental.ordering_window = 1;
+    o.incremental.reorder_work_ratio = 0.0;
     const OnlineRun paper = SolvePoseGraphOnline(*graph, o);
-    std::printf("\nrise as in the paper (every row solved, ordering window 1): S = %.6g, %.2f s; default / paper time "
+    std::printf("\nrise as in the paper (every row solved, ordering window 1, periodic relinearization only): S = %.6g, %.2f s; default / paper time "
                 "ratio %.3f\n",
                 paper.objective, paper.summary.total_time_s, runs[0].summary.total_time_s / paper.summary.total_time_s);
     PrintGrowth("rise as in the paper", paper);
@@ -171,6 +177,7 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
                 gaps.empty() ? 0.0 : *std::min_element(gaps.begin(), gaps.end()), runs[0].objective / exact.objective - 1.0);
   }
 
+  if (rise_only) return 0;
   // Re-solving in batch instead: batch dog-leg (paper preset) on the first k
   // poses, started from RISE's online estimate of them, every batch_every poses.
   std::printf("\nbatch dog-leg re-solve on the first k poses (from RISE's estimate at k) vs RISE's mean update near k\n");
@@ -368,6 +375,8 @@ int main(int argc, char** argv) {
   double back_substitution_threshold = -1.0;
   int ordering_window = 0;
   bool compare_exact = false;
+  double reorder_work_ratio = -1.0;
+  bool rise_only = false;
   rise::BalBenchSettings b;
   app.add_option("--posegraph", posegraph, "pose-graph file (EDGE3 / g2o)");
   app.add_option("--bal", bal, "BAL files");
@@ -397,6 +406,10 @@ int main(int argc, char** argv) {
                  "pose graph: partial back-substitution threshold (default: IncrementalOptions')");
   app.add_option("--ordering-window", ordering_window,
                  "pose graph: updates whose variables a relinearization orders last (default: IncrementalOptions')");
+  app.add_option("--reorder-work-ratio", reorder_work_ratio,
+                 "pose graph: entries rotated / nonzeros of R that trigger an early relinearization (default: "
+                 "IncrementalOptions')");
+  app.add_flag("--rise-only", rise_only, "pose graph: RISE alone (no iSAM run, no batch re-solves)");
   app.add_flag("--compare-exact", compare_exact,
                "pose graph: RISE again with every row back-substituted (the online objective's gap to it), and "
                "as in the paper (also ordering window 1)");
@@ -405,7 +418,7 @@ int main(int argc, char** argv) {
   int rc = 0;
   if (!posegraph.empty()) rc |= rise::PoseGraphBench(posegraph, threads, relinearize_every, window, batch_every,
                                                      back_substitution_threshold, ordering_window,
-                                                     compare_exact);
+                                                     compare_exact, reorder_work_ratio, rise_only);
   if (!bal.empty()) {
     std::printf("BAL camera by camera, %d thread(s): batch dog-leg vs RISE online (%s), pseudo-Huber b = 1\n\n", threads,
                 b.isam ? "iSAM" : "RISE");

@@ -142,6 +142,7 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
         next.values.push_back(rest);
       }
     }
+    entries_rotated_ += static_cast<long long>(out_row.cols.size());
     std::swap(row, out_row);
     UpdateRatio(c);
     const double dc = d_[c];

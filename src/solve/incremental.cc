@@ -227,7 +227,8 @@ void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
 bool IncrementalSolver::PlanRelinearization(bool force, std::vector<int>* variables, std::vector<int>* factors) {
   State& st = *state_;
   const bool periodic = options_.relinearize_every > 0 && st.updates % options_.relinearize_every == 0;
-  const bool full = force || periodic || st.moved_by_caller || st.stale;
+  const bool reorder = st.system->OrderingStale(options_.reorder_work_ratio);
+  const bool full = force || periodic || reorder || st.moved_by_caller || st.stale;
   st.moved_by_caller = false;
   st.stale = false;
   if (full || !st.system->fluid()) return full;

@@ -162,6 +162,14 @@ class RowSparseSystem final : public IncrementalSystem {
     }
     const Eigen::VectorXd d = n > 0 ? Eigen::VectorXd(L.triangularView<Eigen::Lower>().solve(b)) : Eigen::VectorXd();
     R_.AssignFromLowerTriangular(L, d);
+    rotated_at_rebuild_ = R_.entries_rotated();
+    // Cholesky's flop count, sum over columns of (nonzeros in L's column)^2:
+    // the work a reordered refactorization costs.
+    factor_flops_ = 0.0;
+    for (int j = 0; j < L.outerSize(); ++j) {
+      const double c = static_cast<double>(L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j]);
+      factor_flops_ += c * c;
+    }
     g_ = -b;  // = -R^T d (eq. 29), exactly so when undamped.
     u->rows_touched = n;
     u->factor_time_s += t_factor.ElapsedSeconds();
@@ -232,6 +240,12 @@ class RowSparseSystem final : public IncrementalSystem {
     return Status::Ok();
   }
 
+  bool OrderingStale(double ratio) const override {
+    // A rotation costs about 6 flops per entry it writes.
+    return ratio > 0.0 && factor_flops_ > 0.0 &&
+           6.0 * static_cast<double>(R_.entries_rotated() - rotated_at_rebuild_) > ratio * factor_flops_;
+  }
+
   bool UpdateStepVectors(const Eigen::VectorXd& q, const Eigen::VectorXd& tolerance, bool with_Rq, int num_threads,
                          StepVectors* sv) override {
     const int n = R_.size();
@@ -267,6 +281,8 @@ class RowSparseSystem final : public IncrementalSystem {
  private:
   SystemSettings settings_;
   SquareRootFactor R_;
+  long long rotated_at_rebuild_ = 0;
+  double factor_flops_ = 0.0;
   Eigen::VectorXd g_;
   std::vector<int> col_start_;  // per variable: first column in R, -1 when constant.
 };

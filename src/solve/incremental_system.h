@@ -97,6 +97,13 @@ class IncrementalSystem {
   virtual void set_regularization(double regularization) = 0;
   // diag(R^T R - J^T J) per column, or empty when unknown (IncrementalInspector).
   virtual Eigen::VectorXd Damping() const = 0;
+  // True once the work of folding rows since the last Rebuild passes
+  // `ratio` times what that Rebuild produced (row-sparse: entries rotated
+  // against nonzeros of R), so that reordering now is the cheaper course.
+  virtual bool OrderingStale(double ratio) const {
+    (void)ratio;
+    return false;
+  }
   // Brings sv's h_gn (and, with_Rq, R q for the new q) up to date with R and
   // d from where they changed since the last call: partial back-substitution
   // with a tolerance per column (0 everywhere: exactly R^-1 d). False when

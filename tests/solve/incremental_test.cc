@@ -126,6 +126,7 @@ TEST(IncrementalTest, GradientAndFactorMatchBatchLinearizationAfterGivensUpdates
   const PoseChain c = MakeChain(24, 8, 1.0, 2);
   IncrementalOptions o;
   o.relinearize_every = 5;
+  o.reorder_work_ratio = 0.0;  // relinearizations at the period only.
   o.ordering = IncrementalOrdering::kNatural;
   o.method = IncrementalMethod::kIsam;  // h = h_gn: the estimate is x_lin + R^-1 d.
   IncrementalSolver isam(o);
@@ -156,6 +157,39 @@ TEST(IncrementalTest, GradientAndFactorMatchBatchLinearizationAfterGivensUpdates
   for (int i = 0; i < 8; ++i) ASSERT_FALSE(isam.Relinearize().failed);  // GN from fresh linearizations.
   EXPECT_LT(MaxDiff(isam.estimate(), batch.parameters()), 1e-7);
   EXPECT_NEAR(isam.objective(), batch.Objective(), 1e-9 * batch.Objective());
+}
+
+TEST(IncrementalTest, GivensWorkBeyondARefactorizationReordersBeforeThePeriod) {
+  // Loop closures 40 poses back, with only the newest pose held last by the
+  // ordering: their Givens paths run through most of R until it is
+  // reordered. With reorder_work_ratio 1 the solver relinearizes once the
+  // rotations since the last relinearization cost what one refactorization
+  // did; without it, only every 50 updates.
+  const PoseChain c = MakeChain(200, 40, 1.0, 4);
+  long long rotated[2] = {0, 0};
+  int early[2] = {0, 0};
+  double objective[2] = {0.0, 0.0};
+  for (int run = 0; run < 2; ++run) {
+    IncrementalOptions o;
+    o.relinearize_every = 50;
+    o.ordering_window = 1;
+    o.reorder_work_ratio = run == 0 ? 0.0 : 1.0;
+    IncrementalSolver rise(o);
+    for (int k = 0; k < 200; ++k) {
+      Feed(c, k, k + 1, RobustKernel(), &rise, /*from_estimate=*/true);
+      const UpdateSummary u = rise.Update();
+      ASSERT_FALSE(u.failed) << u.message;
+      if (u.relinearized && u.update % 50 != 0) ++early[run];
+      if (!u.relinearized) rotated[run] += u.rows_touched;
+    }
+    for (int i = 0; i < 5; ++i) ASSERT_FALSE(rise.Relinearize().failed);
+    objective[run] = rise.objective();
+  }
+  EXPECT_EQ(early[0], 0);
+  EXPECT_GT(early[1], 0);
+  EXPECT_LT(rotated[1], rotated[0]);
+  // The same optimum either way.
+  EXPECT_NEAR(objective[1], objective[0], 1e-8 * objective[0]);
 }
 
 TEST(IncrementalTest, RiseStaysNearBatchOptimumOnline) {

@@ -84,6 +84,10 @@ class SquareRootFactor final : public SquareRootInformation {
   long long nonzeros() const override;
   Eigen::MatrixXd ToDense() const override;
 
+  // Entries written by Givens rotations since construction (a count of the
+  // work AddRow did, to weigh against refactoring from scratch).
+  long long entries_rotated() const { return entries_rotated_; }
+
   // Rows rotated, assigned or appended since the last ClearChangedRows()
   // (every row after AssignFromLowerTriangular): where R and d changed, so
   // where an incremental solve or product must start.
@@ -120,6 +124,7 @@ class SquareRootFactor final : public SquareRootInformation {
   std::vector<double> column_sq_;
   double residual_squared_ = 0.0;
   std::vector<std::vector<int>> column_rows_;  // per column j: rows i < j with R_ij structurally nonzero.
+  long long entries_rotated_ = 0;
   std::vector<double> ratio_;  // per row: |R_ii| / |R e_i| (0 when empty), kept by AddRow.
   std::vector<int> changed_rows_;
   std::vector<char> row_changed_;

@@ -58,6 +58,15 @@ struct IncrementalOptions {
   // The paper used 100.
   int relinearize_every = 100;
   IncrementalOrdering ordering = IncrementalOrdering::kConstrainedColamd;  // kRowSparse only.
+  // kRowSparse: relinearize (and so reorder) before the period is up once the
+  // Givens passes since the last relinearization have cost this many times
+  // that relinearization's Cholesky (about 6 flops per rotated entry against
+  // sum_j |L_j|^2): new rows then land far from where the ordering put the
+  // end of R, as loop closures to old places do (1: the ski-rental rule).
+  // 0, the default: only every relinearize_every updates (the paper). 1
+  // halved parking-garage's time and brought it within 1e-5 of batch, but
+  // cost torus3D 30% (docs/benchmarks.md).
+  double reorder_work_ratio = 0.0;
   // kConstrainedColamd: the variables touched by the factors of this many
   // latest updates are ordered last (1: about the newest only, the paper's).
   int ordering_window = 50;
