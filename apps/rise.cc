@@ -3,6 +3,10 @@
 #include <malloc.h>
 
 #include <cstdio>
+#include <string>
+
+#include <Eigen/Core>
+#include <opencv2/core/version.hpp>
 
 #include "commands.h"
 
@@ -15,6 +19,11 @@ int main(int argc, char** argv) {
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   CLI::App app{"rise: robust incremental least squares (RISE, Rosen/Kaess/Leonard ICRA 2012) for bundle adjustment"};
   app.require_subcommand(1);
+  // What a bug report needs: rise's version and the libraries' it was built with.
+  app.set_version_flag("--version", std::string("rise ") + RISE_VERSION + " (Eigen " +
+                                        std::to_string(EIGEN_WORLD_VERSION) + "." +
+                                        std::to_string(EIGEN_MAJOR_VERSION) + "." +
+                                        std::to_string(EIGEN_MINOR_VERSION) + ", OpenCV " + CV_VERSION + ")");
   int exit_code = 0;
   rise::app::RegisterBal(&app, &exit_code);
   rise::app::RegisterBench(&app, &exit_code);

@@ -137,6 +137,14 @@ TEST_F(CliTest, HelpExitsZero) {
   EXPECT_TRUE(Contains(r.out, "generate-bal")) << r.out;
 }
 
+TEST_F(CliTest, VersionNamesRiseAndItsLibraries) {
+  const CliResult r = Run({"--version"});
+  EXPECT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_TRUE(StartsWith(r.out, "rise 0.")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "Eigen 3.")) << r.out;
+  EXPECT_TRUE(Contains(r.out, "OpenCV 4.")) << r.out;
+}
+
 TEST_F(CliTest, GenerateBalIsDeterministicAndWritesTruth) {
   const fs::path a = dir_ / "a.bal";
   const fs::path b = dir_ / "b.bal";
