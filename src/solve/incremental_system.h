@@ -98,8 +98,8 @@ class IncrementalSystem {
   // diag(R^T R - J^T J) per column, or empty when unknown (IncrementalInspector).
   virtual Eigen::VectorXd Damping() const = 0;
   // True once the work of folding rows since the last Rebuild passes
-  // `ratio` times what that Rebuild produced (row-sparse: entries rotated
-  // against nonzeros of R), so that reordering now is the cheaper course.
+  // `ratio` times that Rebuild's (row-sparse: about 6 flops per entry
+  // rotated against the Cholesky's sum_j |L_j|^2): reordering is cheaper now.
   virtual bool OrderingStale(double ratio) const {
     (void)ratio;
     return false;
