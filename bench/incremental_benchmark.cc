@@ -118,8 +118,11 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
   }
   std::printf("%s: %d poses, %d edges; one pose per update, relinearize every %d, back-substitution threshold %g, "
               "ordering window %d, reorder work ratio %g, %d thread(s), no robust kernel\n",
-              path.c_str(), graph->num_poses(), graph->num_edges(), relinearize_every, back_substitution_threshold,
-              ordering_window, reorder_work_ratio, threads);
+              path.c_str(), graph->num_poses(), graph->num_edges(), relinearize_every,
+              back_substitution_threshold >= 0.0 ? back_substitution_threshold
+                                                 : IncrementalOptions().back_substitution_threshold.other,
+              ordering_window > 0 ? ordering_window : IncrementalOptions().ordering_window,
+              reorder_work_ratio >= 0.0 ? reorder_work_ratio : IncrementalOptions().reorder_work_ratio, threads);
   OnlineRun runs[2];
   const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
   std::vector<std::array<double, 6>> rise_estimate;
