@@ -84,6 +84,7 @@ Result<PoseGraphRun> SolveIncremental(const PoseGraph& graph, const PoseGraphSol
   o.initial_radius = options.initial_radius;
   o.relinearize_every = options.relinearize_every;
   o.reorder_work_ratio = options.reorder_work_ratio;
+  o.relinearize_model_error = options.relinearize_model_error;
   o.robustification = options.incremental_robustification;
   o.num_threads = options.num_threads;
   if (Status s = o.Validate(); !s.ok()) return s;

@@ -33,7 +33,8 @@ struct PoseGraphSolveOptions {
   // that pose; a new pose starts at the current estimate of its predecessor
   // composed with the odometry (iSAM 1.6's Pose3d_Pose3d_Factor::initialize).
   int relinearize_every = 100;
-  double reorder_work_ratio = 0.0;  // IncrementalOptions::reorder_work_ratio.
+  double reorder_work_ratio = IncrementalOptions().reorder_work_ratio;
+  double relinearize_model_error = IncrementalOptions().relinearize_model_error;
   double initial_radius = 1.0;  // Delta_0 for RISE.
   Robustification incremental_robustification = Robustification::kSqrtCost;
   // Incremental only (batch methods are always SE(3)): kEuler is iSAM 1.6's

@@ -29,7 +29,8 @@ struct PoseGraphArgs {
   std::string information = "auto";
   std::string robustification = "irls";
   int relinearize_every = 100;
-  double reorder_work_ratio = 0.0;
+  double reorder_work_ratio = IncrementalOptions().reorder_work_ratio;
+  double relinearize_model_error = IncrementalOptions().relinearize_model_error;
   std::string parametrization = "se3";
   int max_iterations = 100;
   bool max_iterations_given = false;
@@ -136,6 +137,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   o.max_iterations = args.max_iterations_given ? args.max_iterations : (args.paper_preset ? -1 : args.max_iterations);
   o.relinearize_every = args.relinearize_every;
   o.reorder_work_ratio = args.reorder_work_ratio;
+  o.relinearize_model_error = args.relinearize_model_error;
   o.num_threads = args.threads;
   Result<PoseParametrization> parametrization = ParsePoseParametrization(args.parametrization);
   if (!parametrization.ok()) {
@@ -232,6 +234,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     if (incremental) {
       j["relinearize_every"] = args.relinearize_every;
       j["reorder_work_ratio"] = args.reorder_work_ratio;
+      j["relinearize_model_error"] = args.relinearize_model_error;
       j["parametrization"] = args.parametrization;
       j["updates"] = run->iterations;
       j["update_timing"] = UpdateTimingToJson(run->updates);
@@ -267,9 +270,14 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
   cmd->add_option("--relinearize-every", args->relinearize_every, "incremental relinearization period")
       ->check(CLI::Range(1, 1000000000))
       ->capture_default_str();
+  cmd->add_option("--relinearize-model-error", args->relinearize_model_error,
+                  "rise: also relinearize once the linear model's objective at the estimate is off the true one by "
+                  "this fraction (0: the period only)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--reorder-work-ratio", args->reorder_work_ratio,
-                  "incremental: also relinearize (and reorder) once the Givens work since the last relinearization "
-                  "passes this many times its Cholesky's (1 suits loop closures to old places; 0: the period only)")
+                  "incremental: also relinearize (and reorder) once the Givens work the aging ordering added passes "
+                  "this many times the last relinearization's (0: the period only)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   cmd->add_option("--parametrization",

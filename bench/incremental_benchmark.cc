@@ -108,34 +108,57 @@ void PrintTotals(const char* name, const OnlineRun& run) {
   if (run.failed) std::printf("      %s\n", s.message.c_str());
 }
 
-int PoseGraphBench(const std::string& path, int threads, int relinearize_every, int window, int batch_every,
-                   double back_substitution_threshold, int ordering_window, bool compare_exact,
-                   double reorder_work_ratio, bool rise_only) {
+// The pose-graph run's settings; a negative or zero tuning value means
+// IncrementalOptions' default.
+struct PoseGraphBenchSettings {
+  int threads = 2;
+  int relinearize_every = 100;
+  int window = 250;        // updates per row of the per-update table.
+  int batch_every = 500;   // poses between batch re-solves.
+  double back_substitution_threshold = -1.0;
+  int ordering_window = 0;
+  double reorder_work_ratio = -1.0;
+  double relinearize_model_error = -1.0;
+  bool compare_exact = false;
+  bool rise_only = false;
+
+  // These settings on top of IncrementalOptions' defaults.
+  IncrementalOptions Incremental() const {
+    IncrementalOptions o;
+    o.relinearize_every = relinearize_every;
+    o.num_threads = threads;
+    if (ordering_window > 0) o.ordering_window = ordering_window;
+    if (reorder_work_ratio >= 0.0) o.reorder_work_ratio = reorder_work_ratio;
+    if (relinearize_model_error >= 0.0) o.relinearize_model_error = relinearize_model_error;
+    if (back_substitution_threshold >= 0.0) {
+      o.back_substitution_threshold = {back_substitution_threshold, back_substitution_threshold};
+    }
+    return o;
+  }
+};
+
+int PoseGraphBench(const std::string& path, const PoseGraphBenchSettings& b) {
+  const int threads = b.threads, window = b.window;
   Result<PoseGraph> graph = ReadPoseGraph(path);
   if (!graph.ok()) {
     std::fprintf(stderr, "%s\n", graph.status().message().c_str());
     return 1;
   }
+  const IncrementalOptions settings = b.Incremental();
   std::printf("%s: %d poses, %d edges; one pose per update, relinearize every %d, back-substitution threshold %g, "
-              "ordering window %d, reorder work ratio %g, %d thread(s), no robust kernel\n",
-              path.c_str(), graph->num_poses(), graph->num_edges(), relinearize_every,
-              back_substitution_threshold >= 0.0 ? back_substitution_threshold
-                                                 : IncrementalOptions().back_substitution_threshold.other,
-              ordering_window > 0 ? ordering_window : IncrementalOptions().ordering_window,
-              reorder_work_ratio >= 0.0 ? reorder_work_ratio : IncrementalOptions().reorder_work_ratio, threads);
+              "ordering window %d, reorder work ratio %g, relinearize at model error %g, %d thread(s), no robust "
+              "kernel\n",
+              path.c_str(), graph->num_poses(), graph->num_edges(), settings.relinearize_every,
+              settings.back_substitution_threshold.other, settings.ordering_window, settings.reorder_work_ratio,
+              settings.relinearize_model_error, threads);
+  const bool rise_only = b.rise_only;
   OnlineRun runs[2];
   const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
   std::vector<std::array<double, 6>> rise_estimate;
   for (int m = 0; m < (rise_only ? 1 : 2); ++m) {
     OnlineRunOptions o;
+    o.incremental = settings;
     o.incremental.method = methods[m];
-    o.incremental.relinearize_every = relinearize_every;
-    o.incremental.num_threads = threads;
-    if (ordering_window > 0) o.incremental.ordering_window = ordering_window;
-    if (reorder_work_ratio >= 0.0) o.incremental.reorder_work_ratio = reorder_work_ratio;
-    if (back_substitution_threshold >= 0.0) {
-      o.incremental.back_substitution_threshold = {back_substitution_threshold, back_substitution_threshold};
-    }
     runs[m] = SolvePoseGraphOnline(*graph, o, m == 0 ? &rise_estimate : nullptr);
   }
   std::printf("\n");
@@ -148,19 +171,18 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
   if (!rise_only) PrintGrowth("isam", runs[1]);
   PrintWindows("rise", runs[0], window);
   if (!rise_only) PrintWindows("isam", runs[1], window);
-  if (compare_exact) {
+  if (b.compare_exact) {
     // What the partial back-substitution costs in accuracy, online: RISE
     // again with every row solved, update by update.
     OnlineRunOptions o;
-    o.incremental.relinearize_every = relinearize_every;
-    o.incremental.num_threads = threads;
-    if (ordering_window > 0) o.incremental.ordering_window = ordering_window;
-    if (reorder_work_ratio >= 0.0) o.incremental.reorder_work_ratio = reorder_work_ratio;
+    o.incremental = settings;
     o.incremental.back_substitution_threshold = {0.0, 0.0};
     const OnlineRun exact = SolvePoseGraphOnline(*graph, o);
-    // And the paper's configuration: every row solved, only about the newest pose ordered last.
+    // And the paper's configuration: every row solved, only about the newest
+    // pose ordered last, relinearized at the period only.
     o.incremental.ordering_window = 1;
     o.incremental.reorder_work_ratio = 0.0;
+    o.incremental.relinearize_model_error = 0.0;
     const OnlineRun paper = SolvePoseGraphOnline(*graph, o);
     std::printf("\nrise as in the paper (every row solved, ordering window 1, periodic relinearization only): S = %.6g, %.2f s; default / paper time "
                 "ratio %.3f\n",
@@ -185,7 +207,7 @@ int PoseGraphBench(const std::string& path, int threads, int relinearize_every, 
   // poses, started from RISE's online estimate of them, every batch_every poses.
   std::printf("\nbatch dog-leg re-solve on the first k poses (from RISE's estimate at k) vs RISE's mean update near k\n");
   std::printf("| k | batch solve (s) | iterations | RISE mean update near k (ms) | ratio |\n|---:|---:|---:|---:|---:|\n");
-  for (int k = batch_every; k <= graph->num_poses(); k += batch_every) {
+  for (int k = b.batch_every; k <= graph->num_poses(); k += b.batch_every) {
     Problem p;
     for (int i = 0; i < k; ++i) {
       const double* init = runs[0].failed ? graph->poses[i].data() : rise_estimate[i].data();
@@ -374,17 +396,13 @@ int main(int argc, char** argv) {
                "batch re-solves), BAL camera by camera (RISE vs batch dog-leg)"};
   std::string posegraph;
   std::vector<std::string> bal;
-  int threads = 2, relinearize_every = 100, window = 250, batch_every = 500;
-  double back_substitution_threshold = -1.0;
-  int ordering_window = 0;
-  bool compare_exact = false;
-  double reorder_work_ratio = -1.0;
-  bool rise_only = false;
+  rise::PoseGraphBenchSettings g;
+  int& threads = g.threads;
   rise::BalBenchSettings b;
   app.add_option("--posegraph", posegraph, "pose-graph file (EDGE3 / g2o)");
   app.add_option("--bal", bal, "BAL files");
   app.add_option("--threads", threads)->check(CLI::Range(1, 64))->capture_default_str();
-  app.add_option("--relinearize-every", relinearize_every, "pose graph")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--relinearize-every", g.relinearize_every, "pose graph")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--bal-relinearize-every", b.relinearize_every, "BAL: full relinearization period (default: fluid only)");
   app.add_option("--relinearize-threshold", b.relinearize_threshold, "BAL: fluid relinearization thresholds POINT OTHER")
       ->expected(2);
@@ -403,25 +421,26 @@ int main(int argc, char** argv) {
   app.add_flag("--steps", b.steps, "BAL: print every step");
   bool profile = false;
   app.add_flag("--rebuild-profile", profile, "BAL: time the phases of full relinearizations of the whole problem");
-  app.add_option("--window", window, "updates per row of the per-update table")->check(CLI::PositiveNumber)->capture_default_str();
-  app.add_option("--batch-every", batch_every, "poses between batch re-solves")->check(CLI::PositiveNumber)->capture_default_str();
-  app.add_option("--back-substitution-threshold", back_substitution_threshold,
+  app.add_option("--window", g.window, "updates per row of the per-update table")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--batch-every", g.batch_every, "poses between batch re-solves")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--back-substitution-threshold", g.back_substitution_threshold,
                  "pose graph: partial back-substitution threshold (default: IncrementalOptions')");
-  app.add_option("--ordering-window", ordering_window,
+  app.add_option("--ordering-window", g.ordering_window,
                  "pose graph: updates whose variables a relinearization orders last (default: IncrementalOptions')");
-  app.add_option("--reorder-work-ratio", reorder_work_ratio,
-                 "pose graph: entries rotated / nonzeros of R that trigger an early relinearization (default: "
-                 "IncrementalOptions')");
-  app.add_flag("--rise-only", rise_only, "pose graph: RISE alone (no iSAM run, no batch re-solves)");
-  app.add_flag("--compare-exact", compare_exact,
+  app.add_option("--reorder-work-ratio", g.reorder_work_ratio,
+                 "pose graph: Givens work beyond the first updates', in rebuilds, that triggers an early "
+                 "relinearization (default: IncrementalOptions')");
+  app.add_option("--relinearize-model-error", g.relinearize_model_error,
+                 "pose graph: relative error of the linear model's objective that triggers a relinearization "
+                 "(default: IncrementalOptions')");
+  app.add_flag("--rise-only", g.rise_only, "pose graph: RISE alone (no iSAM run, no batch re-solves)");
+  app.add_flag("--compare-exact", g.compare_exact,
                "pose graph: RISE again with every row back-substituted (the online objective's gap to it), and "
                "as in the paper (also ordering window 1)");
   CLI11_PARSE(app, argc, argv);
   b.threads = threads;
   int rc = 0;
-  if (!posegraph.empty()) rc |= rise::PoseGraphBench(posegraph, threads, relinearize_every, window, batch_every,
-                                                     back_substitution_threshold, ordering_window,
-                                                     compare_exact, reorder_work_ratio, rise_only);
+  if (!posegraph.empty()) rc |= rise::PoseGraphBench(posegraph, g);
   if (!bal.empty()) {
     std::printf("BAL camera by camera, %d thread(s): batch dog-leg vs RISE online (%s), pseudo-Huber b = 1\n\n", threads,
                 b.isam ? "iSAM" : "RISE");

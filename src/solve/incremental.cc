@@ -216,6 +216,7 @@ void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
   st.factor_objective_lin.resize(m, 0.0);
   st.stamp.resize(m, 0);
   st.first_new_factor = st.known_factors;
+  for (int f = st.first_new_factor; f < m; ++f) st.residual_rows += problem_.factor(f).residual_dim();
   st.known_factors = m;
   (void)u;
 }
@@ -228,9 +229,10 @@ bool IncrementalSolver::PlanRelinearization(bool force, std::vector<int>* variab
   State& st = *state_;
   const bool periodic = options_.relinearize_every > 0 && st.updates % options_.relinearize_every == 0;
   const bool reorder = st.system->OrderingStale(options_.reorder_work_ratio);
-  const bool full = force || periodic || reorder || st.moved_by_caller || st.stale;
+  const bool full = force || periodic || reorder || st.moved_by_caller || st.stale || st.model_stale;
   st.moved_by_caller = false;
   st.stale = false;
+  st.model_stale = false;
   if (full || !st.system->fluid()) return full;
   ++st.stamp_value;
   for (int v = 0; v < st.first_new_variable; ++v) {
@@ -624,6 +626,16 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
   }
   if (!std::isfinite(objective_)) return Status::Numerical("the objective is not finite at the estimate");
   u->objective = objective_;
+  if (u->accepted && !p->degenerate && policy.reject && !st.system->fluid() && options_.relinearize_model_error > 0.0 &&
+      options_.robustification == Robustification::kSqrtCost && options_.regularization == 0.0) {
+    // |r + J h|^2 = |e|^2 + |d - R h|^2 with |r|^2 = S(x_lin) = |e|^2 + |d|^2,
+    // so S(x_lin) - predicted is the model's S at the estimate.
+    constexpr double kExactFitPerRow = 1e-16;
+    const double error = std::abs(p->actual - p->predicted);
+    const double floor = kExactFitPerRow * static_cast<double>(st.residual_rows);
+    st.model_stale = error > options_.relinearize_model_error * std::max(objective_, floor);
+    u->model_stale = st.model_stale;
+  }
   return Status::Ok();
 }
 

@@ -29,6 +29,8 @@ Status IncrementalOptions::Validate() const {
     os << "IncrementalOptions::max_radius = " << max_radius << ": must be >= initial_radius";
   } else if (relinearize_every < 0) {
     os << "IncrementalOptions::relinearize_every = " << relinearize_every << ": must be >= 0";
+  } else if (!(relinearize_model_error >= 0.0) || !std::isfinite(relinearize_model_error)) {
+    os << "IncrementalOptions::relinearize_model_error = " << relinearize_model_error << ": must be finite and >= 0";
   } else if (!(reorder_work_ratio >= 0.0) || !std::isfinite(reorder_work_ratio)) {
     os << "IncrementalOptions::reorder_work_ratio = " << reorder_work_ratio << ": must be finite and >= 0";
   } else if (ordering_window < 1) {

@@ -64,6 +64,8 @@ struct IncrementalSolver::State {
   std::vector<char> marked;       // per variable: moved by SetValues; its factors relinearize next.
   bool moved_by_caller = false;   // SetValues under a system that relinearizes only fully.
   bool stale = false;             // RefineInBatch moved everything: relinearize fully next.
+  bool model_stale = false;       // the last update's model missed S (relinearize_model_error).
+  long long residual_rows = 0;    // sum of the incorporated factors' residual dimensions.
   std::vector<int> last_moved;    // per variable (IncrementalSolver::last_moved).
   std::vector<int> stamp;         // per factor: scratch for deduplication.
   int stamp_value = 0;

@@ -162,14 +162,21 @@ class RowSparseSystem final : public IncrementalSystem {
     }
     const Eigen::VectorXd d = n > 0 ? Eigen::VectorXd(L.triangularView<Eigen::Lower>().solve(b)) : Eigen::VectorXd();
     R_.AssignFromLowerTriangular(L, d);
-    rotated_at_rebuild_ = R_.entries_rotated();
-    // Cholesky's flop count, sum over columns of (nonzeros in L's column)^2:
-    // the work a reordered refactorization costs.
-    factor_flops_ = 0.0;
+    // What this rebuild cost, in rotated entries of R (a Givens pass's unit
+    // of work, about 8 ns each here): Cholesky's flops, sum_j |L_j|^2, at
+    // about 1/24 of an entry each (CHOLMOD's supernodes), and the assembly
+    // of J^T J and L at about 7.5 entries per nonzero. Fitted to the
+    // rebuilds of sphere2500, torus3D and parking-garage within -45%/+50%
+    // (docs/benchmarks.md); counted, not timed, so runs stay deterministic.
+    double flops = 0.0;
     for (int j = 0; j < L.outerSize(); ++j) {
       const double c = static_cast<double>(L.outerIndexPtr()[j + 1] - L.outerIndexPtr()[j]);
-      factor_flops_ += c * c;
+      flops += c * c;
     }
+    rebuild_cost_ = flops / 24.0 + 7.5 * static_cast<double>(L.nonZeros() + static_cast<long long>(triplets.size()));
+    folds_since_rebuild_ = 0;
+    baseline_fold_work_ = 0.0;
+    excess_fold_work_ = 0.0;
     g_ = -b;  // = -R^T d (eq. 29), exactly so when undamped.
     u->rows_touched = n;
     u->factor_time_s += t_factor.ElapsedSeconds();
@@ -235,15 +242,15 @@ class RowSparseSystem final : public IncrementalSystem {
     }
     u->linearize_time_s += t_lin.ElapsedSeconds();
     Timer t_factor;
+    const long long rotated_before = R_.entries_rotated();
     for (size_t i = 0; i < rows.size(); ++i) u->rows_touched += R_.AddRow(rows[i], rhs[i]);
     u->factor_time_s += t_factor.ElapsedSeconds();
+    CountFoldWork(static_cast<double>(R_.entries_rotated() - rotated_before));
     return Status::Ok();
   }
 
   bool OrderingStale(double ratio) const override {
-    // A rotation costs about 6 flops per entry it writes.
-    return ratio > 0.0 && factor_flops_ > 0.0 &&
-           6.0 * static_cast<double>(R_.entries_rotated() - rotated_at_rebuild_) > ratio * factor_flops_;
+    return ratio > 0.0 && rebuild_cost_ > 0.0 && excess_fold_work_ > ratio * rebuild_cost_;
   }
 
   bool UpdateStepVectors(const Eigen::VectorXd& q, const Eigen::VectorXd& tolerance, bool with_Rq, int num_threads,
@@ -281,8 +288,24 @@ class RowSparseSystem final : public IncrementalSystem {
  private:
   SystemSettings settings_;
   SquareRootFactor R_;
-  long long rotated_at_rebuild_ = 0;
-  double factor_flops_ = 0.0;
+  // Ski rental on the ordering: a rebuild pays off once the Givens work
+  // that the aging ordering added (each update's work beyond what the first
+  // updates after the rebuild cost) passes what the rebuild cost. Total work
+  // would not do: on ring graphs (torus3D) a fresh ordering leaves each
+  // update nearly as expensive, so it would rebuild for nothing.
+  void CountFoldWork(double work) {
+    ++folds_since_rebuild_;
+    if (folds_since_rebuild_ <= kBaselineFolds) {
+      baseline_fold_work_ += (work - baseline_fold_work_) / folds_since_rebuild_;
+    } else {
+      excess_fold_work_ += std::max(0.0, work - baseline_fold_work_);
+    }
+  }
+  static constexpr int kBaselineFolds = 5;
+  double rebuild_cost_ = 0.0;  // rotated-entry units.
+  int folds_since_rebuild_ = 0;
+  double baseline_fold_work_ = 0.0;  // mean work of the first kBaselineFolds folds.
+  double excess_fold_work_ = 0.0;
   Eigen::VectorXd g_;
   std::vector<int> col_start_;  // per variable: first column in R, -1 when constant.
 };

@@ -160,26 +160,27 @@ TEST(IncrementalTest, GradientAndFactorMatchBatchLinearizationAfterGivensUpdates
 }
 
 TEST(IncrementalTest, GivensWorkBeyondARefactorizationReordersBeforeThePeriod) {
-  // Loop closures 40 poses back, with only the newest pose held last by the
-  // ordering: their Givens paths run through most of R until it is
-  // reordered. With reorder_work_ratio 1 the solver relinearizes once the
-  // rotations since the last relinearization cost what one refactorization
-  // did; without it, only every 50 updates.
-  const PoseChain c = MakeChain(200, 40, 1.0, 4);
+  // Loop closures 80 poses back, with only the newest pose held last by the
+  // ordering: as poses are appended, their Givens paths through R grow
+  // until it is reordered. With reorder_work_ratio 1 the solver
+  // relinearizes once the work beyond the first updates' has cost what the
+  // last relinearization did; without it, only every 100 updates.
+  const PoseChain c = MakeChain(300, 80, 1.0, 4);
   long long rotated[2] = {0, 0};
   int early[2] = {0, 0};
   double objective[2] = {0.0, 0.0};
   for (int run = 0; run < 2; ++run) {
     IncrementalOptions o;
-    o.relinearize_every = 50;
+    o.relinearize_every = 100;
     o.ordering_window = 1;
+    o.relinearize_model_error = 0.0;  // only the work rule under test relinearizes early.
     o.reorder_work_ratio = run == 0 ? 0.0 : 1.0;
     IncrementalSolver rise(o);
-    for (int k = 0; k < 200; ++k) {
+    for (int k = 0; k < 300; ++k) {
       Feed(c, k, k + 1, RobustKernel(), &rise, /*from_estimate=*/true);
       const UpdateSummary u = rise.Update();
       ASSERT_FALSE(u.failed) << u.message;
-      if (u.relinearized && u.update % 50 != 0) ++early[run];
+      if (u.relinearized && u.update % 100 != 0) ++early[run];
       if (!u.relinearized) rotated[run] += u.rows_touched;
     }
     for (int i = 0; i < 5; ++i) ASSERT_FALSE(rise.Relinearize().failed);
@@ -190,6 +191,67 @@ TEST(IncrementalTest, GivensWorkBeyondARefactorizationReordersBeforeThePeriod) {
   EXPECT_LT(rotated[1], rotated[0]);
   // The same optimum either way.
   EXPECT_NEAR(objective[1], objective[0], 1e-8 * objective[0]);
+}
+
+TEST(IncrementalTest, SteadyGivensWorkNeverReorders) {
+  // Loop closures 5 poses back: every update costs about the same whatever
+  // the ordering's age, so the rule (work beyond the first updates', not
+  // total work) never relinearizes early, however cheap a rebuild would be.
+  const PoseChain c = MakeChain(300, 5, 1.0, 4);
+  IncrementalOptions o;
+  o.relinearize_model_error = 0.0;
+  o.reorder_work_ratio = 1.0;
+  IncrementalSolver rise(o);
+  for (int k = 0; k < 300; ++k) {
+    Feed(c, k, k + 1, RobustKernel(), &rise, /*from_estimate=*/true);
+    const UpdateSummary u = rise.Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    EXPECT_EQ(u.relinearized, u.update % o.relinearize_every == 0) << "update " << u.update;
+  }
+}
+
+TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
+  // 18 degrees per pose and loop closures every 20: each closure moves much
+  // of the chain, and the model linearized before it mispredicts S after it.
+  // With relinearize_model_error the next update relinearizes; without, the
+  // estimate stays a step from a stale point until the period (never here).
+  const PoseChain c = MakeChain(120, 20, 1.0, 3);
+  Problem batch;
+  FillBatch(c, RobustKernel(), &batch);
+  DogLegOptions d = DogLegOptions::PaperPreset();
+  d.settings.stop.max_iterations = 200;
+  d.settings.stop.gradient_tolerance = 1e-10;
+  d.settings.robustification = Robustification::kSqrtCost;
+  ASSERT_TRUE(SolveDogLeg(d, &batch).IsSolutionUsable());
+  const double optimum = batch.Objective();
+  double objective[2] = {0.0, 0.0};
+  int early[2] = {0, 0};
+  for (int run = 0; run < 2; ++run) {
+    IncrementalOptions o;
+    o.relinearize_every = 1000;
+    o.reorder_work_ratio = 0.0;  // only the model's error relinearizes.
+    o.relinearize_model_error = run == 0 ? 0.0 : 1e-3;
+    IncrementalSolver rise(o);
+    for (int k = 0; k < 120; ++k) {
+      Feed(c, k, k + 1, RobustKernel(), &rise, /*from_estimate=*/true);
+      ASSERT_FALSE(rise.Update().failed);
+    }
+    const std::vector<UpdateSummary>& updates = rise.updates();
+    for (size_t k = 1; k < updates.size(); ++k) {
+      if (run == 0) {
+        EXPECT_FALSE(updates[k - 1].model_stale);
+      }
+      // A stale model is relinearized at the next update, and only then early.
+      EXPECT_EQ(updates[k].relinearized, updates[k - 1].model_stale) << "update " << updates[k].update;
+      early[run] += updates[k].relinearized ? 1 : 0;
+    }
+    objective[run] = rise.objective();
+  }
+  EXPECT_EQ(early[0], 0);
+  EXPECT_GT(early[1], 0);
+  EXPECT_GE(objective[1], optimum * (1.0 - 1e-9));
+  // Fresher linearizations end far closer to the optimum.
+  EXPECT_LT(objective[1] - optimum, 0.1 * (objective[0] - optimum));
 }
 
 TEST(IncrementalTest, RiseStaysNearBatchOptimumOnline) {
@@ -308,7 +370,9 @@ TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtIni
 TEST(IncrementalTest, SetValuesMovesTheEstimateAndForcesARelinearization) {
   const PoseChain c = MakeChain(30, 10, 1.0, 7);
   IncrementalOptions o;
-  o.relinearize_every = 1000;  // only SetValues relinearizes.
+  o.relinearize_every = 1000;  // only SetValues relinearizes:
+  o.relinearize_model_error = 0.0;
+  o.reorder_work_ratio = 0.0;
   IncrementalSolver rise(o);
   Feed(c, 0, 20, PseudoHuber(), &rise);
   ASSERT_FALSE(rise.Update().relinearized);

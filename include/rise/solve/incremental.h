@@ -59,14 +59,26 @@ struct IncrementalOptions {
   int relinearize_every = 100;
   IncrementalOrdering ordering = IncrementalOrdering::kConstrainedColamd;  // kRowSparse only.
   // kRowSparse: relinearize (and so reorder) before the period is up once the
-  // Givens passes since the last relinearization have cost this many times
-  // that relinearization's Cholesky (about 6 flops per rotated entry against
-  // sum_j |L_j|^2): new rows then land far from where the ordering put the
-  // end of R, as loop closures to old places do (1: the ski-rental rule).
-  // 0, the default: only every relinearize_every updates (the paper). 1
-  // halved parking-garage's time and brought it within 1e-5 of batch, but
-  // cost torus3D 30% (docs/benchmarks.md).
+  // Givens work that the aging ordering added since the last relinearization
+  // (each update's rotated entries beyond the mean of the first five after
+  // it) passes this many times what that relinearization cost (counted:
+  // Cholesky flops and assembled nonzeros, in rotated-entry units). Loop
+  // closures to old places land far from the end of R; a fresh ordering
+  // brings their paths back (1: the ski-rental rule). 0, the default: the
+  // period only (the paper). With relinearize_model_error 1e-3, 1 brings
+  // parking-garage within 1e-4 of batch in 0.6-0.75x the time; it does not
+  // pay on short-range loops (docs/benchmarks.md).
   double reorder_work_ratio = 0.0;
+  // kRowSparse, RISE, kSqrtCost: relinearize at the next update once the
+  // linear model's S at the accepted estimate, S(x_lin) - (|d|^2 - |d - R h|^2),
+  // is off the true S by more than this fraction of S (floored at an exact
+  // fit's 1e-16 per residual row). A loop closure that moves much of the
+  // graph leaves the model stale until the period is up. 0, the default:
+  // the period only (the paper). 1e-3 costs sphere2500 and torus3D nothing
+  // and lowers their cost, but with a robust kernel it fires at most updates
+  // (rise spheres: 4x the time for a 12% lower S). The fluid kSchur system
+  // has relinearize_threshold instead.
+  double relinearize_model_error = 0.0;
   // kConstrainedColamd: the variables touched by the factors of this many
   // latest updates are ordered last (1: about the newest only, the paper's).
   int ordering_window = 50;
@@ -133,6 +145,7 @@ struct UpdateSummary {
   int new_variables = 0;
   int new_factors = 0;
   bool relinearized = false;
+  bool model_stale = false;  // RISE: the linear model missed S by relinearize_model_error; the next update relinearizes.
   bool damped = false;       // the relinearization needed damping (RISE only).
   int rows_touched = 0;      // rows of R rotated by Givens (all rows on a relinearization).
   int rows_solved = 0;       // kRowSparse: rows of R back-substituted (all rows on a full solve).
