@@ -75,9 +75,9 @@ struct IncrementalOptions {
   // fit's 1e-16 per residual row). A loop closure that moves much of the
   // graph leaves the model stale until the period is up. 0, the default:
   // the period only (the paper). 1e-3 costs sphere2500 and torus3D nothing
-  // and lowers their cost, but with a robust kernel it fires at most updates
-  // (rise spheres: 4x the time for a 12% lower S). The fluid kSchur system
-  // has relinearize_threshold instead.
+  // and lowers their cost; on rise spheres' kernelized instances (with
+  // reorder_work_ratio 1; not measured apart) it cost 4x the time for a 12%
+  // lower S. The fluid kSchur system has relinearize_threshold instead.
   double relinearize_model_error = 0.0;
   // kConstrainedColamd: the variables touched by the factors of this many
   // latest updates are ordered last (1: about the newest only, the paper's).
