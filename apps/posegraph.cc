@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "rise/core/statistics.h"
 #include "rise/core/timer.h"
 #include "rise/io/atomic_file.h"
 #include "rise/io/pose_graph.h"
@@ -56,14 +57,6 @@ std::string UpdateRow(const UpdateSummary& u) {
                 u.failed ? "  FAILED: " : "",
                 u.failed ? u.message.c_str() : "");
   return buf;
-}
-
-// Nearest-rank percentile of the (unsorted) sample; 0 when empty.
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t k = static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5);
-  return v[std::min(k, v.size() - 1)];
 }
 
 // Per-update time as the graph grows: the updates between relinearizations

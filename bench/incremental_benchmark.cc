@@ -12,6 +12,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "rise/core/statistics.h"
 #include "rise/core/timer.h"
 #include "rise/io/bal.h"
 #include "rise/io/pose_graph.h"
@@ -30,13 +31,6 @@ struct Window {
   int gauss_newton = 0;  // updates whose step was h_gn (the others move every variable).
   double givens = 0.0, solve = 0.0, evaluate = 0.0, linearize = 0.0;  // summed over Givens updates.
 };
-
-double Percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5));
-  return v[k];
-}
 
 // Per window: the updates between relinearizations (median, 95th percentile,
 // and what each touched on average), and the relinearizations apart.
@@ -284,13 +278,6 @@ struct BalBenchSettings {
   std::vector<int> constant_cameras;
   bool steps = false;  // print every step.
 };
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 // Batch dog-leg and the online feed on one BAL file, in one process: the
 // issue's measures (final cost gap, total time ratio, median camera update

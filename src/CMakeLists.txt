@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: BSD-3-Clause
 rise_add_library(core
-  SRCS core/check.cc core/so3.cc core/camera.cc core/parallel.cc core/se3.cc core/triangulation.cc
+  SRCS core/check.cc core/so3.cc core/camera.cc core/parallel.cc core/se3.cc core/triangulation.cc core/statistics.cc
   DEPS Eigen3::Eigen Threads::Threads)
 
 rise_add_library(model

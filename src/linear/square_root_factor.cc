@@ -180,7 +180,9 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
   if (all_changed_) {
     *h = Solve();
     *propagated = *h;
-    for (int i = 0; i < n; ++i) changed_columns->push_back(i);
+    if (changed_columns != nullptr) {
+      for (int i = 0; i < n; ++i) changed_columns->push_back(i);
+    }
     return n;
   }
   queued_.resize(n, 0);
@@ -210,7 +212,7 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
     }
     const double old = (*h)[i];
     (*h)[i] = hi;
-    if (!(hi == old)) changed_columns->push_back(i);
+    if (changed_columns != nullptr && !(hi == old)) changed_columns->push_back(i);
     if (!(std::abs(hi - (*propagated)[i]) <= tolerance[i])) {
       (*propagated)[i] = hi;
       for (int r : column_rows_[i]) push(r);

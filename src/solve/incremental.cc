@@ -216,7 +216,10 @@ void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
   st.factor_objective_lin.resize(m, 0.0);
   st.stamp.resize(m, 0);
   st.first_new_factor = st.known_factors;
-  for (int f = st.first_new_factor; f < m; ++f) st.residual_rows += problem_.factor(f).residual_dim();
+  for (int f = st.first_new_factor; f < m; ++f) {
+    st.residual_rows += problem_.factor(f).residual_dim();
+    if (problem_.kernel(f).type != LossType::kNone) ++st.robust_factors;
+  }
   st.known_factors = m;
   (void)u;
 }
@@ -627,7 +630,8 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
   if (!std::isfinite(objective_)) return Status::Numerical("the objective is not finite at the estimate");
   u->objective = objective_;
   if (u->accepted && !p->degenerate && policy.reject && !st.system->fluid() && options_.relinearize_model_error > 0.0 &&
-      options_.robustification == Robustification::kSqrtCost && options_.regularization == 0.0) {
+      options_.robustification == Robustification::kSqrtCost && options_.regularization == 0.0 &&
+      st.robust_factors == 0) {
     // |r + J h|^2 = |e|^2 + |d - R h|^2 with |r|^2 = S(x_lin) = |e|^2 + |d|^2,
     // so S(x_lin) - predicted is the model's S at the estimate.
     constexpr double kExactFitPerRow = 1e-16;

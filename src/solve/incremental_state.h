@@ -66,6 +66,7 @@ struct IncrementalSolver::State {
   bool stale = false;             // RefineInBatch moved everything: relinearize fully next.
   bool model_stale = false;       // the last update's model missed S (relinearize_model_error).
   long long residual_rows = 0;    // sum of the incorporated factors' residual dimensions.
+  int robust_factors = 0;         // incorporated factors with a robust kernel.
   std::vector<int> last_moved;    // per variable (IncrementalSolver::last_moved).
   std::vector<int> stamp;         // per factor: scratch for deduplication.
   int stamp_value = 0;

@@ -265,7 +265,6 @@ class RowSparseSystem final : public IncrementalSystem {
     extend(&sv->propagated);
     extend(&sv->q);
     extend(&sv->Rq);
-    sv->changed_h.clear();
     std::vector<int> changed_q;
     if (with_Rq && !R_.all_rows_changed()) {
       for (int j = 0; j < n; ++j) {
@@ -275,12 +274,11 @@ class RowSparseSystem final : public IncrementalSystem {
     // The two are independent: with two threads R q runs beside the solve.
     ParallelFor(with_Rq ? 2 : 1, num_threads, [&](int begin, int end, int) {
       for (int task = begin; task < end; ++task) {
-        if (task == 0) sv->rows_solved = R_.SolveChanged(tolerance, &sv->h_gn, &sv->propagated, &sv->changed_h);
-        else sv->rows_multiplied = R_.MultiplyChanged(q, sv->q, changed_q, &sv->Rq);
+        if (task == 0) sv->rows_solved = R_.SolveChanged(tolerance, &sv->h_gn, &sv->propagated, nullptr);
+        else R_.MultiplyChanged(q, sv->q, changed_q, &sv->Rq);
       }
     });
     if (with_Rq) sv->q = q;
-    else sv->rows_multiplied = 0;
     R_.ClearChangedRows();
     return true;
   }

@@ -60,9 +60,7 @@ struct StepVectors {
   Eigen::VectorXd h_gn;        // R^-1 d, up to the back-substitution tolerance.
   Eigen::VectorXd propagated;  // per column: the h_gn its reading rows were last solved with.
   Eigen::VectorXd q, Rq;       // the q that Rq holds R q for.
-  std::vector<int> changed_h;  // columns whose h_gn the last call changed.
   int rows_solved = 0;         // rows back-substituted by the last call.
-  int rows_multiplied = 0;     // rows of R q the last call visited.
 };
 
 // The linear model of the incremental solver at its linearization point: a

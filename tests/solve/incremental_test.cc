@@ -252,6 +252,20 @@ TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
   EXPECT_GE(objective[1], optimum * (1.0 - 1e-9));
   // Fresher linearizations end far closer to the optimum.
   EXPECT_LT(objective[1] - optimum, 0.1 * (objective[0] - optimum));
+
+  // Under a kernel the rescaled residuals are nonlinear at the kernel's
+  // scale whatever the linearization's age: the test stays off.
+  IncrementalOptions o;
+  o.relinearize_every = 1000;
+  o.reorder_work_ratio = 0.0;
+  ASSERT_GT(o.relinearize_model_error, 0.0);  // the default.
+  IncrementalSolver robust(o);
+  for (int k = 0; k < 120; ++k) {
+    Feed(c, k, k + 1, PseudoHuber(), &robust, /*from_estimate=*/true);
+    const UpdateSummary u = robust.Update();
+    ASSERT_FALSE(u.failed);
+    EXPECT_FALSE(u.model_stale) << "update " << u.update;
+  }
 }
 
 TEST(IncrementalTest, RiseStaysNearBatchOptimumOnline) {

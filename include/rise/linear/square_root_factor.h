@@ -103,7 +103,8 @@ class SquareRootFactor final : public SquareRootInformation {
   // so, from the last row up, is every row that reads an h_j whose value
   // moved by more than tolerance[j] since the rows reading it were last
   // solved (propagated[j] holds that value). tolerance 0 reproduces Solve()
-  // exactly. Columns whose h changed are appended to *changed_columns.
+  // exactly. Columns whose h changed are appended to *changed_columns
+  // (unless null).
   // Returns the number of rows solved. h and propagated are of size().
   int SolveChanged(const Eigen::VectorXd& tolerance, Eigen::VectorXd* h, Eigen::VectorXd* propagated,
                    std::vector<int>* changed_columns) const;

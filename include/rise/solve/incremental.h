@@ -64,21 +64,23 @@ struct IncrementalOptions {
   // it) passes this many times what that relinearization cost (counted:
   // Cholesky flops and assembled nonzeros, in rotated-entry units). Loop
   // closures to old places land far from the end of R; a fresh ordering
-  // brings their paths back (1: the ski-rental rule). 0, the default: the
-  // period only (the paper). With relinearize_model_error 1e-3, 1 brings
-  // parking-garage within 1e-4 of batch in 0.6-0.75x the time; it does not
-  // pay on short-range loops (docs/benchmarks.md).
-  double reorder_work_ratio = 0.0;
-  // kRowSparse, RISE, kSqrtCost: relinearize at the next update once the
-  // linear model's S at the accepted estimate, S(x_lin) - (|d|^2 - |d - R h|^2),
-  // is off the true S by more than this fraction of S (floored at an exact
-  // fit's 1e-16 per residual row). A loop closure that moves much of the
-  // graph leaves the model stale until the period is up. 0, the default:
-  // the period only (the paper). 1e-3 costs sphere2500 and torus3D nothing
-  // and lowers their cost; on rise spheres' kernelized instances (with
-  // reorder_work_ratio 1; not measured apart) it cost 4x the time for a 12%
-  // lower S. The fluid kSchur system has relinearize_threshold instead.
-  double relinearize_model_error = 0.0;
+  // brings their paths back (1: the ski-rental rule). 0: the period only
+  // (the paper). 1 took parking-garage from 27 s to 16 s and left
+  // sphere2500 and torus3D as they were; on short-range loops it can cost
+  // (docs/benchmarks.md).
+  double reorder_work_ratio = 1.0;
+  // kRowSparse, RISE, kSqrtCost, no robust kernel: relinearize at the next
+  // update once the linear model's S at the accepted estimate,
+  // S(x_lin) - (|d|^2 - |d - R h|^2), is off the true S by more than this
+  // fraction of S (floored at an exact fit's 1e-16 per residual row). A loop
+  // closure that moves much of the graph leaves the model stale until the
+  // period is up; this brings parking-garage within 1e-4 of batch. Under a
+  // kernel the rescaled residual is itself nonlinear at the kernel's scale,
+  // so the model misses S whatever its age (rise spheres relinearized at
+  // most updates, 4x the time): the test is off for problems with kernels.
+  // 0: the period only (the paper). The fluid kSchur system has
+  // relinearize_threshold instead.
+  double relinearize_model_error = 1e-3;
   // kConstrainedColamd: the variables touched by the factors of this many
   // latest updates are ordered last (1: about the newest only, the paper's).
   int ordering_window = 50;
