@@ -102,7 +102,7 @@ Status BlockJacobian::Evaluate(const Problem& problem, int num_threads, Robustif
     std::ostringstream os;
     os << "factor " << f << " (";
     for (int s = 0; s < num_slots(f); ++s) os << (s ? ", " : "") << problem.VariableName(slot_variable(f, s));
-    os << ") has an undefined or non-finite residual at the current estimate";
+    os << ") has an undefined or non-finite residual or Jacobian at the current estimate";
     return Status::Numerical(os.str());
   }
   return Status::Ok();

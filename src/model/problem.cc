@@ -112,6 +112,16 @@ bool Problem::Linearize(int i,
   double s = 0.0;
   for (int r = 0; r < k; ++r) s += residual[r] * residual[r];
   if (!std::isfinite(s)) return false;
+  if (jacobians != nullptr) {
+    // A NaN in J would reach R or J^T J and surface as a "singular" system,
+    // far from the factor that produced it.
+    for (int j = 0; j < n; ++j) {
+      if (jac[j] == nullptr) continue;
+      for (int e = 0; e < k * cols[j]; ++e) {
+        if (!std::isfinite(jac[j][e])) return false;
+      }
+    }
+  }
   entry.kernel.Robustify(k, residual, n, jacobians != nullptr ? jac : nullptr, cols, how);
   return true;
 }

@@ -129,6 +129,12 @@ UpdateSummary IncrementalSolver::Fail(const std::string& message, UpdateSummary 
   u.objective = objective_;
   summary_.termination = TerminationType::kFailure;
   summary_.message = "update " + std::to_string(u.update) + ": " + message;
+  if (summary_.iterations <= 0) {
+    // Nothing recorded: the estimate is still the initial one.
+    summary_.iterations = 0;
+    summary_.initial_cost = 0.5 * problem_.Objective(options_.num_threads);
+    summary_.final_cost = summary_.initial_cost;
+  }
   summary_.total_time_s += u.time_s;
   updates_.push_back(u);
   return u;
@@ -585,8 +591,15 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
   State& st = *state_;
   const MethodPolicy policy = PolicyOf(options_.method);
   if (!policy.reject) {
-    if (!p->finite || !std::isfinite(p->objective)) {
-      return Status::Numerical("early termination: the Gauss-Newton step made the estimate non-finite");
+    if (!p->finite) return Status::Numerical("early termination: the Gauss-Newton step made the estimate non-finite");
+    if (!std::isfinite(p->objective)) {
+      // Name the factor: the estimate is finite, the model left its domain.
+      int f = 0;
+      while (f + 1 < static_cast<int>(p->trial.size()) && std::isfinite(p->trial[f])) ++f;
+      std::string vars;
+      for (int v : problem_.factor(f).variables()) vars += (vars.empty() ? "" : ", ") + problem_.VariableName(v);
+      return Status::Numerical("early termination: factor " + std::to_string(f) + " (" + vars +
+                               ") is undefined or not finite at the Gauss-Newton step's estimate");
     }
     u->accepted = true;
   } else {

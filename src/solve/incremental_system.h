@@ -95,9 +95,10 @@ class IncrementalSystem {
   virtual void set_regularization(double regularization) = 0;
   // diag(R^T R - J^T J) per column, or empty when unknown (IncrementalInspector).
   virtual Eigen::VectorXd Damping() const = 0;
-  // True once the work of folding rows since the last Rebuild passes
-  // `ratio` times that Rebuild's (row-sparse: about 6 flops per entry
-  // rotated against the Cholesky's sum_j |L_j|^2): reordering is cheaper now.
+  // True once the folding work that the aging ordering added since the last
+  // Rebuild passes `ratio` times that Rebuild's cost (row-sparse: rotated
+  // entries beyond the first folds' mean, against Cholesky flops and
+  // assembled nonzeros in the same unit): reordering is cheaper now.
   virtual bool OrderingStale(double ratio) const {
     (void)ratio;
     return false;

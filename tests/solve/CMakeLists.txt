@@ -10,3 +10,4 @@ rise_add_test(NAME solve/bal_regression_test SRCS bal_regression_test.cc
 set_tests_properties(solve/bal_regression_test PROPERTIES LABELS "heavy")
 rise_add_test(NAME solve/incremental_test SRCS incremental_test.cc DEPS rise::rise)
 rise_add_test(NAME solve/incremental_invariants_test SRCS incremental_invariants_test.cc DEPS rise::rise)
+rise_add_test(NAME solve/numerical_fault_test SRCS numerical_fault_test.cc DEPS rise::rise)

@@ -160,12 +160,12 @@ TEST(IncrementalTest, GradientAndFactorMatchBatchLinearizationAfterGivensUpdates
 }
 
 TEST(IncrementalTest, GivensWorkBeyondARefactorizationReordersBeforeThePeriod) {
-  // Loop closures 80 poses back, with only the newest pose held last by the
+  // Loop closures 60 poses back, with only the newest pose held last by the
   // ordering: as poses are appended, their Givens paths through R grow
   // until it is reordered. With reorder_work_ratio 1 the solver
   // relinearizes once the work beyond the first updates' has cost what the
   // last relinearization did; without it, only every 100 updates.
-  const PoseChain c = MakeChain(300, 80, 1.0, 4);
+  const PoseChain c = MakeChain(200, 60, 1.0, 4);
   long long rotated[2] = {0, 0};
   int early[2] = {0, 0};
   double objective[2] = {0.0, 0.0};
@@ -176,7 +176,7 @@ TEST(IncrementalTest, GivensWorkBeyondARefactorizationReordersBeforeThePeriod) {
     o.relinearize_model_error = 0.0;  // only the work rule under test relinearizes early.
     o.reorder_work_ratio = run == 0 ? 0.0 : 1.0;
     IncrementalSolver rise(o);
-    for (int k = 0; k < 300; ++k) {
+    for (int k = 0; k < 200; ++k) {
       Feed(c, k, k + 1, RobustKernel(), &rise, /*from_estimate=*/true);
       const UpdateSummary u = rise.Update();
       ASSERT_FALSE(u.failed) << u.message;

@@ -67,7 +67,8 @@ class Problem {
   // Robustified residual of factor i at `parameters` (a full snapshot, or
   // this->parameters() when null) and, if jacobians != nullptr, its Jacobian
   // blocks; jacobians[j] is skipped when null or variable j is constant.
-  // Returns false when the residual is undefined or not finite.
+  // Returns false when the residual is undefined or not finite, or a
+  // requested Jacobian block is not finite.
   bool Linearize(int i,
                  double* residual,
                  double* const* jacobians,

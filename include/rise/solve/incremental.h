@@ -65,9 +65,9 @@ struct IncrementalOptions {
   // Cholesky flops and assembled nonzeros, in rotated-entry units). Loop
   // closures to old places land far from the end of R; a fresh ordering
   // brings their paths back (1: the ski-rental rule). 0: the period only
-  // (the paper). 1 took parking-garage from 27 s to 16 s and left
-  // sphere2500 and torus3D as they were; on short-range loops it can cost
-  // (docs/benchmarks.md).
+  // (the paper). With the model test below, 1 took parking-garage from
+  // 19.6 s to 15.8 s and left sphere2500 and torus3D as they were; on
+  // short-range loops it can cost (docs/benchmarks.md).
   double reorder_work_ratio = 1.0;
   // kRowSparse, RISE, kSqrtCost, no robust kernel: relinearize at the next
   // update once the linear model's S at the accepted estimate,
