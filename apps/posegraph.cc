@@ -264,8 +264,8 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
       ->check(CLI::Range(1, 1000000000))
       ->capture_default_str();
   cmd->add_option("--relinearize-model-error", args->relinearize_model_error,
-                  "rise: also relinearize once the linear model's objective at the estimate is off the true one by "
-                  "this fraction (0: the period only)")
+                  "rise, no --loss: also relinearize once the linear model's objective at the estimate is off the "
+                  "true one by this fraction (0: the period only)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   cmd->add_option("--reorder-work-ratio", args->reorder_work_ratio,

@@ -595,7 +595,10 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
     if (!std::isfinite(p->objective)) {
       // Name the factor: the estimate is finite, the model left its domain.
       int f = 0;
-      while (f + 1 < static_cast<int>(p->trial.size()) && std::isfinite(p->trial[f])) ++f;
+      while (f < static_cast<int>(p->trial.size()) && std::isfinite(p->trial[f])) ++f;
+      if (f == static_cast<int>(p->trial.size())) {
+        return Status::Numerical("early termination: the objective overflows at the Gauss-Newton step's estimate");
+      }
       std::string vars;
       for (int v : problem_.factor(f).variables()) vars += (vars.empty() ? "" : ", ") + problem_.VariableName(v);
       return Status::Numerical("early termination: factor " + std::to_string(f) + " (" + vars +
