@@ -2,7 +2,6 @@
 #include "rise/linear/block_jacobian.h"
 
 #include <atomic>
-#include <sstream>
 
 #include "rise/core/check.h"
 #include "rise/core/parallel.h"
@@ -98,12 +97,8 @@ Status BlockJacobian::Evaluate(const Problem& problem, int num_threads, Robustif
     }
   });
   if (first_failure.load() < m) {
-    const int f = first_failure.load();
-    std::ostringstream os;
-    os << "factor " << f << " (";
-    for (int s = 0; s < num_slots(f); ++s) os << (s ? ", " : "") << problem.VariableName(slot_variable(f, s));
-    os << ") has an undefined or non-finite residual or Jacobian at the current estimate";
-    return Status::Numerical(os.str());
+    return Status::Numerical(problem.FactorDescription(first_failure.load()) +
+                             " has an undefined or non-finite residual or Jacobian at the current estimate");
   }
   return Status::Ok();
 }

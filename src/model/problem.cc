@@ -47,6 +47,13 @@ std::string Problem::VariableName(int variable) const {
   return std::string(kRoleNames[static_cast<int>(v.role)]) + " " + std::to_string(v.role_index);
 }
 
+std::string Problem::FactorDescription(int factor) const {
+  std::string s = "factor " + std::to_string(factor) + " (";
+  const std::vector<int>& vars = factors_[factor].factor->variables();
+  for (size_t k = 0; k < vars.size(); ++k) s += (k ? ", " : "") + VariableName(vars[k]);
+  return s + ")";
+}
+
 void Problem::set_parameters(const std::vector<double>& p) {
   RISE_CHECK(p.size() == parameters_.size()) << p.size() << " vs " << parameters_.size();
   parameters_ = p;

@@ -599,10 +599,8 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
       if (f == static_cast<int>(p->trial.size())) {
         return Status::Numerical("early termination: the objective overflows at the Gauss-Newton step's estimate");
       }
-      std::string vars;
-      for (int v : problem_.factor(f).variables()) vars += (vars.empty() ? "" : ", ") + problem_.VariableName(v);
-      return Status::Numerical("early termination: factor " + std::to_string(f) + " (" + vars +
-                               ") is undefined or not finite at the Gauss-Newton step's estimate");
+      return Status::Numerical("early termination: " + problem_.FactorDescription(f) +
+                               " is undefined or not finite at the Gauss-Newton step's estimate");
     }
     u->accepted = true;
   } else {

@@ -457,10 +457,8 @@ Status LinearizeFactors(const Problem& problem,
   });
   for (int i = 0; i < n; ++i) {
     if (!ok[i]) {
-      std::string vars;
-      for (int v : problem.factor(ids[i]).variables()) vars += (vars.empty() ? "" : ", ") + problem.VariableName(v);
-      return Status::Numerical("factor " + std::to_string(ids[i]) + " (" + vars +
-                               ") has an undefined or non-finite residual or Jacobian at the linearization point");
+      return Status::Numerical(problem.FactorDescription(ids[i]) +
+                               " has an undefined or non-finite residual or Jacobian at the linearization point");
     }
   }
   return Status::Ok();

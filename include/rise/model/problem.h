@@ -53,6 +53,8 @@ class Problem {
   const std::vector<int>& factors_of(int variable) const { return variables_[variable].factors; }
   // "camera 3", "point 17", "pose 4" (index among variables of the same role).
   std::string VariableName(int variable) const;
+  // "factor 12 (camera 3, point 17)": how errors name a factor to the user.
+  std::string FactorDescription(int factor) const;
 
   const double* values(int variable) const { return &parameters_[variables_[variable].offset]; }
   double* mutable_values(int variable) { return &parameters_[variables_[variable].offset]; }
