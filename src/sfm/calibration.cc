@@ -43,6 +43,15 @@ bool ReadNumbers(const cv::FileNode& node, std::vector<double>* out, std::string
       *why = "a matrix with " + std::to_string(m.channels()) + " channels";
       return false;
     }
+    // OpenCV clamps each entry to an 8- or 16-bit type's range while reading
+    // (dt: u turns fx = 520 into 255), so such a matrix cannot be trusted.
+    if (m.depth() == CV_8U || m.depth() == CV_8S || m.depth() == CV_16U || m.depth() == CV_16S) {
+      static const char* const kNames[] = {"u (8-bit unsigned)", "c (8-bit signed)", "w (16-bit unsigned)",
+                                           "s (16-bit signed)"};
+      *why = std::string("a matrix of dt ") + kNames[m.depth()] +
+             ", whose entries OpenCV clamps to that type's range while reading (store it as dt: d)";
+      return false;
+    }
     m.convertTo(m, CV_64F);
     for (int r = 0; r < m.rows; ++r) {
       for (int c = 0; c < m.cols; ++c) out->push_back(m.at<double>(r, c));

@@ -131,6 +131,11 @@ TEST_F(CalibrationTest, BadFilesNameTheFileAndTheNode) {
       {"k_rows.yaml", Yaml("500, 0, 320, 0, 500, 240", "0, 0, 0, 0"), "'camera_matrix': expected a 3x3 matrix, found a matrix node OpenCV cannot read"},
       {"k_form.yaml", Yaml("500, 0, 320, 0, -500, 240, 0, 0, 1", "0, 0, 0, 0"), "fx, fy > 0"},
       {"skew.yaml", Yaml("500, 2, 320, 0, 500, 240, 0, 0, 1", "0, 0, 0, 0"), "skew"},
+      // dt: u reads fx = 520 as 255 (OpenCV saturates): refused, not used.
+      {"dt_u.yaml",
+       "%YAML:1.0\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: u\n   data: [ 520, 0, 100, 0, 520, 90, "
+       "0, 0, 1 ]\ndistortion_coefficients: [0, 0, 0, 0]\n",
+       "dt u (8-bit unsigned)"},
       {"d_size.yaml", Yaml(kGoodK, "0.1, 0.2, 0.3"), "at least 4 entries"},
       {"d_string.yaml", "%YAML:1.0\ncamera_matrix: [500, 0, 320, 0, 500, 240, 0, 0, 1]\ndistortion_coefficients: none\n",
        "'distortion_coefficients': expected 4 or 5 numbers, found a string"},

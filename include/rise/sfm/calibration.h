@@ -22,7 +22,9 @@ struct CameraCalibration {
 // calibration sample): `camera_matrix` (3x3, fx, fy > 0, zero skew) and
 // `distortion_coefficients` (k1 k2 p1 p2 [k3 [more]]: 4 entries mean k3 = 0;
 // entries past k3 must be zero, rise's model has 5), optional `image_width`
-// and `image_height`. Errors name the file and the missing or invalid node.
+// and `image_height`. Matrices stored as 8- or 16-bit integers (dt u, c, w, s)
+// are refused: OpenCV clamps their entries while reading. Errors name the file
+// and the missing or invalid node.
 Result<CameraCalibration> ReadCalibration(const std::filesystem::path& path);
 
 // COLMAP's default for an unknown camera: f = 1.2 max(width, height), the
