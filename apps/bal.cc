@@ -82,10 +82,9 @@ struct BalArgs {
 int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& bal, const Summary& summary,
             double read_time, const nlohmann::json* online_steps) {
   const char* kCmd = "bal";
-  if (!args.quiet) {
-    for (const std::string& w : summary.warnings) std::cout << "warning: " << w << "\n";
-    std::cout << summary.BriefReport() << std::endl;
-  }
+  // Printed with --quiet too: it drops the progress, not the result.
+  for (const std::string& w : summary.warnings) std::cout << "warning: " << w << "\n";
+  std::cout << summary.BriefReport() << std::endl;
   if (!summary.IsSolutionUsable()) {
     PrintError(kCmd, summary.method + " failed: " + summary.message + " (no output written)");
     return 1;
@@ -206,6 +205,7 @@ int RunBal(const BalArgs& args) {
     PrintError(kCmd, "--loss-scale " + std::to_string(args.loss_scale) + ": must be finite and > 0");
     return 2;
   }
+  if (!OutputsWritable(kCmd, {{"--output", args.output}, {"--ply", args.ply}, {"--report", args.report}})) return 1;
   SolverChoice choice = args.choice;
   if (args.linear_solver == "sparse-qr") {
     choice.linear_solver = LinearSolverType::kSparseQr;
@@ -311,7 +311,7 @@ void RegisterBal(CLI::App* app, int* exit_code) {
   cmd->add_option("--output", args->output, "write the refined problem as BAL");
   cmd->add_option("--ply", args->ply, "write points and camera centres as PLY");
   cmd->add_option("--report", args->report, "write a JSON report");
-  cmd->add_flag("--quiet", args->quiet, "no per-iteration table");
+  cmd->add_flag("--quiet", args->quiet, "no progress (header and per-iteration table); the result line stays");
   cmd->callback([args, exit_code, max_it] {
     args->max_iterations_given = max_it->count() > 0;
     *exit_code = RunBal(*args);
@@ -336,13 +336,15 @@ void RegisterGenerateBal(CLI::App* app, int* exit_code) {
       *exit_code = 2;
       return;
     }
-    const SyntheticBal scene = MakeSyntheticBal(*options);
-    Status s = WriteBal(scene.problem, *output);
-    if (s.ok() && !truth->empty()) s = WriteBal(scene.truth, *truth);
-    if (!s.ok()) {
-      PrintError("generate-bal", s.message());
+    if (!OutputsWritable("generate-bal", {{"OUTPUT", *output}, {"--truth", *truth}})) {
       *exit_code = 1;
+      return;
     }
+    const SyntheticBal scene = MakeSyntheticBal(*options);
+    FileTransaction outputs;  // both files or neither
+    Status s = WriteBal(scene.problem, *output, &outputs);
+    if (s.ok() && !truth->empty()) s = WriteBal(scene.truth, *truth, &outputs);
+    *exit_code = CommitOutputs("generate-bal", s, &outputs);
   });
 }
 

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -45,6 +46,10 @@ void PrintError(const std::string& command, const std::string& message);
 // failure alike: commits `outputs` unless staging them failed (`staged`),
 // prints the staging or commit error, and returns the exit code (0, or 1).
 int CommitOutputs(const std::string& command, Status staged, FileTransaction* outputs);
+
+// Checked before any input is read: each (option, path) with a non-empty path
+// must be writable (CheckWritable). Prints the first failure and returns false.
+bool OutputsWritable(const std::string& command, const std::vector<std::pair<std::string, std::string>>& outputs);
 
 }  // namespace rise::app
 

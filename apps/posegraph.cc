@@ -141,6 +141,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   const InformationConvention convention = args.information == "sqrt"   ? InformationConvention::kSquareRoot
                                            : args.information == "info" ? InformationConvention::kInformation
                                                                         : InformationConvention::kAuto;
+  if (!OutputsWritable(kCmd, {{"--output", args.output}, {"--report", args.report}})) return 1;
 
   const Timer timer;
   Result<PoseGraph> graph = ReadPoseGraph(args.input, convention);
@@ -178,7 +179,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     PrintError(kCmd, run.status().message());
     return 2;
   }
-  if (!args.quiet) {
+  {  // Printed with --quiet too: it drops the progress, not the result.
     for (const std::string& w : run->summary.warnings) std::cout << "warning: " << w << "\n";
     char buf[512];
     std::snprintf(buf,
@@ -295,7 +296,7 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--report", args->report, "write a JSON report");
   cmd->add_option("--output", args->output, "write the solved graph as g2o (VERTEX_SE3:QUAT + EDGE_SE3:QUAT)");
-  cmd->add_flag("--quiet", args->quiet, "only errors");
+  cmd->add_flag("--quiet", args->quiet, "no progress (header, per-iteration or per-update lines); the result line stays");
   cmd->callback([args, exit_code, max_it] {
     args->max_iterations_given = max_it->count() > 0;
     *exit_code = RunPoseGraph(*args);

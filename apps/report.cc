@@ -82,6 +82,17 @@ ErrorStats DescribeErrors(std::vector<double> errors) {
   return s;
 }
 
+bool OutputsWritable(const std::string& command, const std::vector<std::pair<std::string, std::string>>& outputs) {
+  for (const auto& [option, path] : outputs) {
+    if (path.empty()) continue;
+    if (Status s = CheckWritable(path); !s.ok()) {
+      PrintError(command, option + ": " + s.message());
+      return false;
+    }
+  }
+  return true;
+}
+
 int CommitOutputs(const std::string& command, Status staged, FileTransaction* outputs) {
   if (staged.ok()) staged = outputs->Commit();
   if (!staged.ok()) {

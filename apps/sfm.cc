@@ -115,11 +115,30 @@ int RunSfm(const SfmArgs& args) {
     return 2;
   }
 
-  // ---- input (errors exit 1, nothing written) ----
+  // ---- outputs checked before any work (errors exit 1) ----
   std::error_code ec;
+  const bool folder = fs::is_directory(args.input, ec);
+  if (!args.output.empty()) {
+    if (fs::exists(args.output, ec) && !fs::is_directory(args.output, ec)) {
+      PrintError(kCmd, "--output " + args.output + ": exists and is not a folder");
+      return 1;
+    }
+    // Written into the image folder, tracks.png would be read as a view by
+    // the next run over the same folder.
+    if (folder && fs::equivalent(args.output, args.input, ec)) {
+      PrintError(kCmd, "--output " + args.output + ": is the image folder itself; choose another folder (a subfolder is fine)");
+      return 1;
+    }
+    if (Status s = CheckWritableFolder(args.output); !s.ok()) {
+      PrintError(kCmd, "--output: " + s.message());
+      return 1;
+    }
+  }
+  if (!OutputsWritable(kCmd, {{"--report", args.report}})) return 1;
+
+  // ---- input (errors exit 1, nothing written) ----
   std::vector<fs::path> files;
   cv::VideoCapture video;
-  const bool folder = fs::is_directory(args.input, ec);
   if (folder) {
     for (const fs::directory_entry& e : fs::directory_iterator(args.input, ec)) {
       if (e.is_regular_file(ec) && IsImageFile(e.path())) files.push_back(e.path());
@@ -152,10 +171,6 @@ int RunSfm(const SfmArgs& args) {
       return 1;
     }
     sfm.SetCalibration(*calib);
-  }
-  if (!args.output.empty() && fs::exists(args.output, ec) && !fs::is_directory(args.output, ec)) {
-    PrintError(kCmd, "--output " + args.output + ": exists and is not a folder");
-    return 1;
   }
 
   // ---- views ----
@@ -366,7 +381,7 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   cmd->add_option("--output", args->output,
                   "folder for points.ply, cameras.txt, images.txt, points3D.txt (COLMAP), model.bal, tracks.png, report.json");
   cmd->add_option("--report", args->report, "write the JSON report here too");
-  cmd->add_flag("--quiet", args->quiet, "no per-view lines");
+  cmd->add_flag("--quiet", args->quiet, "no progress (header and per-view lines); the result line stays");
   cmd->callback([args, exit_code] { *exit_code = RunSfm(*args); });
 }
 

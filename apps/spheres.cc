@@ -443,6 +443,7 @@ int RunSpheres(const SpheresArgs& args) {
     plot_script = *script;
     plot_python = *python;
   }
+  if (!OutputsWritable(kCmd, {{"--report", args.report}, {"--csv", args.csv}, {"--plot", args.plot}})) return 1;
   FileTransaction outputs;
   if (!args.write_instances.empty()) {
     std::error_code ec;

@@ -36,7 +36,39 @@ void SyncFile(const fs::path& tmp) {
   ::close(fd);
 }
 
+Status WritableFolder(const fs::path& shown, const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::exists(dir, ec)) return Status::IoError(shown.string() + ": cannot write: folder '" + dir.string() + "' does not exist");
+  if (!fs::is_directory(dir, ec)) return Status::IoError(shown.string() + ": cannot write: '" + dir.string() + "' is not a folder");
+  if (::access(dir.c_str(), W_OK | X_OK) != 0) {
+    return Status::IoError(shown.string() + ": cannot write in folder '" + dir.string() + "': " + std::strerror(errno));
+  }
+  return Status::Ok();
+}
+
 }  // namespace
+
+Status CheckWritable(const fs::path& path) {
+  std::error_code ec;
+  if (path.empty()) return Status::IoError("cannot write: empty file name");
+  if (fs::is_directory(path, ec)) return Status::IoError(path.string() + ": cannot write: is a folder");
+  const fs::path dir = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  return WritableFolder(path, dir);
+}
+
+Status CheckWritableFolder(const fs::path& dir) {
+  std::error_code ec;
+  if (dir.empty()) return Status::IoError("cannot write: empty folder name");
+  fs::path existing = fs::absolute(dir, ec);
+  if (ec) return Status::IoError(dir.string() + ": cannot write: " + ec.message());
+  while (!fs::exists(existing, ec) && existing.has_parent_path() && existing.parent_path() != existing) {
+    existing = existing.parent_path();
+  }
+  if (fs::exists(existing, ec) && !fs::is_directory(existing, ec)) {
+    return Status::IoError(dir.string() + ": cannot write: '" + existing.string() + "' is not a folder");
+  }
+  return WritableFolder(dir, existing);
+}
 
 Status FileTransaction::AddText(const fs::path& path, const std::string& text, bool binary) {
   return Add(

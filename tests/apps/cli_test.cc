@@ -255,9 +255,11 @@ TEST_P(CliSolverTest, RunsOnGeneratedFile) {
                            report.string(), "--output", output.string()});
   ASSERT_EQ(r.exit_code, 0) << Describe(r);
   EXPECT_EQ(r.err, "");
-  // --quiet: no iteration table (neither header nor rows).
+  // --quiet: no iteration table (neither header nor rows), but the result line.
   EXPECT_FALSE(Contains(r.out, "|gradient|")) << r.out;
   for (const std::string& line : Lines(r.out)) EXPECT_FALSE(StartsWith(line, "   1  ")) << r.out;
+  EXPECT_TRUE(Contains(r.out, " -> ")) << r.out;
+  EXPECT_TRUE(Contains(r.out, " iterations (")) << r.out;
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(ReadFile(report));
@@ -875,6 +877,48 @@ TEST_F(CliTest, SfmOutputThatIsAFileIsRefusedAndKept) {
   EXPECT_EQ(r.exit_code, 1) << Describe(r);
   EXPECT_TRUE(Contains(r.err, "not a folder")) << r.err;
   EXPECT_EQ(ReadFile(out), "precious");
+}
+
+// Outputs are checked before any input is read or solved: an unwritable path
+// costs nothing, names the option and the folder, and prints no progress.
+TEST_F(CliTest, OutputsAreCheckedBeforeAnyWork) {
+  const fs::path missing = dir_ / "no_such_dir";
+  const fs::path input = Generate();
+  const auto expect_refused = [&](const std::vector<std::string>& args, const std::string& option) {
+    SCOPED_TRACE(args[0] + " " + option);
+    const CliResult r = Run(args);
+    EXPECT_EQ(r.exit_code, 1) << Describe(r);
+    EXPECT_EQ(r.out, "") << "work was done before the check";
+    ASSERT_EQ(Lines(r.err).size(), 1u) << Describe(r);
+    EXPECT_TRUE(Contains(r.err, option + ": ")) << r.err;
+    EXPECT_TRUE(Contains(r.err, "no_such_dir' does not exist")) << r.err;
+  };
+  // The input does not exist either: the output is what is reported, first.
+  expect_refused({"bal", (dir_ / "absent.bal").string(), "--report", (missing / "r.json").string()}, "--report");
+  expect_refused({"bal", input.string(), "--ply", (missing / "p.ply").string()}, "--ply");
+  expect_refused({"posegraph", (dir_ / "absent.g2o").string(), "--output", (missing / "g.g2o").string()}, "--output");
+  expect_refused(SmallSpheres({"--instances", "1", "--methods", "dogleg", "--csv", (missing / "c.csv").string()}),
+                 "--csv");
+  expect_refused({"sfm", (dir_ / "absent").string(), "--report", (missing / "r.json").string()}, "--report");
+  // generate-bal writes both files or neither.
+  const fs::path out = dir_ / "scene2.bal";
+  expect_refused({"generate-bal", out.string(), "--truth", (missing / "t.bal").string()}, "--truth");
+  EXPECT_FALSE(fs::exists(out));
+  // A folder where a file is expected.
+  const CliResult folder = Run({"bal", input.string(), "--output", dir_.string()});
+  EXPECT_EQ(folder.exit_code, 1) << Describe(folder);
+  EXPECT_TRUE(Contains(folder.err, "is a folder")) << folder.err;
+}
+
+// `rise sfm DIR --output DIR` would make the next run read its own tracks.png
+// as a view: refused before any work; a subfolder of the images is fine.
+TEST_F(CliTest, SfmOutputInTheImageFolderIsRefused) {
+  const fs::path seq = WriteSequence(dir_);
+  const std::set<std::string> before = ListDir(seq);
+  const CliResult r = Run({"sfm", seq.string(), "--output", seq.string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_TRUE(Contains(r.err, "is the image folder itself")) << r.err;
+  EXPECT_EQ(ListDir(seq), before);
 }
 
 TEST_F(CliTest, BenchSfmWithoutColmapSaysHowToGetIt) {

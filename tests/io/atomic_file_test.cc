@@ -152,6 +152,31 @@ TEST_F(AtomicFileTest, DirectoryAsTargetFailsAndStaysADirectory) {
   EXPECT_EQ(Entries(), std::vector<std::string>{"sub"});
 }
 
+// The commands call these before any work, so their messages must say what
+// is missing; they never create anything.
+TEST_F(AtomicFileTest, WritableChecksNameWhatIsMissing) {
+  EXPECT_TRUE(CheckWritable(dir_ / "new.txt").ok());
+  const Status missing = CheckWritable(dir_ / "absent" / "x.txt");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.message().find("absent' does not exist"), std::string::npos) << missing.message();
+  const Status folder = CheckWritable(dir_);
+  ASSERT_FALSE(folder.ok());
+  EXPECT_NE(folder.message().find("is a folder"), std::string::npos) << folder.message();
+  std::ofstream(dir_ / "file") << "x";
+  const Status under_file = CheckWritable(dir_ / "file" / "x.txt");
+  ASSERT_FALSE(under_file.ok());
+  EXPECT_NE(under_file.message().find("is not a folder"), std::string::npos) << under_file.message();
+  EXPECT_FALSE(CheckWritable("").ok());
+
+  // A folder to be created: its nearest existing ancestor decides.
+  EXPECT_TRUE(CheckWritableFolder(dir_).ok());
+  EXPECT_TRUE(CheckWritableFolder(dir_ / "a" / "b").ok());
+  const Status folder_under_file = CheckWritableFolder(dir_ / "file" / "out");
+  ASSERT_FALSE(folder_under_file.ok());
+  EXPECT_NE(folder_under_file.message().find("is not a folder"), std::string::npos) << folder_under_file.message();
+  EXPECT_EQ(Entries(), std::vector<std::string>{"file"});
+}
+
 TEST_F(AtomicFileTest, KeepsPermissionsOfReplacedFile) {
   const fs::path p = dir_ / "out.txt";
   std::ofstream(p) << "old";

@@ -13,6 +13,14 @@
 
 namespace rise {
 
+// Whether `path` can be written before any work is spent on it: its folder
+// exists and is writable and `path` is not a folder. IoError "path: cannot
+// write: ..." naming what is missing otherwise.
+Status CheckWritable(const std::filesystem::path& path);
+// The same for an output folder that is created if missing: `dir` is a
+// writable folder, or its nearest existing ancestor is.
+Status CheckWritableFolder(const std::filesystem::path& dir);
+
 // Calls write(stream) on a temporary file in path's directory, then renames it
 // onto `path`. If write returns an error, the stream fails, or the rename
 // fails, the temporary is removed and `path` is left exactly as it was.
