@@ -30,6 +30,10 @@ int RunBenchBal(const BenchArgs& args) {
   RobustKernel kernel;
   kernel.type = *loss;
   kernel.scale = args.loss_scale;
+  if (Status s = kernel.Validate(); !s.ok()) {
+    PrintError("bench", "--loss-scale " + std::to_string(args.loss_scale) + ": must be finite and > 0");
+    return 2;
+  }
   std::printf("loss %s (scale %g), threads %d, max iterations %d, best of %d\n\n", args.loss.c_str(),
               args.loss_scale, args.threads, args.max_iterations, args.repetitions);
   std::printf("| problem | solver | initial cost | final cost | vs ceres-lm | iterations | wall time (s) | time / ceres-lm | termination |\n");

@@ -96,11 +96,12 @@ Status SphereOptions::Validate() const {
   static const char* const kNames[6] = {"x", "y", "z", "yaw", "pitch", "roll"};
   for (int k = 0; k < 6; ++k) {
     // The information is diag(1 / sigma), so a zero sigma is invalid even
-    // without noise; 1e-150 keeps 1 / sigma^2 finite.
-    if (!(sigmas[k] >= 1e-150) || !std::isfinite(sigmas[k])) {
+    // without noise; [1e-150, 1e150] keeps 1 / sigma^2 finite and normal
+    // (beyond 1e154 it underflows to 0 and the information is singular).
+    if (!(sigmas[k] >= 1e-150 && sigmas[k] <= 1e150)) {
       return bad(std::string("sigmas[") + std::to_string(k) + "] (" + kNames[k] + ")",
                  sigmas[k],
-                 "must be finite and >= 1e-150");
+                 "must be in [1e-150, 1e150]");
     }
   }
   return Status::Ok();

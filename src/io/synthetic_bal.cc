@@ -127,8 +127,11 @@ Status SyntheticBalOptions::Validate() const {
   if (!(focal_px > 0.0 && focal_px <= kMaxFocalPx)) {
     return Status::InvalidArgument(Field("focal_px", focal_px) + ": must be in (0, 1e4]");
   }
-  if (!std::isfinite(k1) || !std::isfinite(k2)) {
-    return Status::InvalidArgument(Field("k1", k1) + ", k2 = " + std::to_string(k2) + ": must be finite");
+  // Beyond |k| = 1 the radial polynomial folds the 640 x 480 image over
+  // (1 + k1 r^2 + k2 r^4 <= 0 inside it) or throws every point out of it, and
+  // no placement of points is seen twice: the generator would draw forever.
+  if (!(std::abs(k1) <= 1.0) || !(std::abs(k2) <= 1.0)) {
+    return Status::InvalidArgument(Field("k1", k1) + ", k2 = " + std::to_string(k2) + ": must be in [-1, 1]");
   }
   return Status::Ok();
 }

@@ -4,7 +4,9 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <limits>
 #include <map>
+#include <string>
 #include <utility>
 
 #include <Eigen/Dense>
@@ -33,6 +35,17 @@ struct Prepared {
 
 // Runs just before a step; returns the points it visited and moved.
 using PrepareStep = std::function<Prepared()>;
+
+// A run that did nothing because the options are invalid: failed, saying why.
+bool InvalidOptions(const OnlineRunOptions& options, OnlineRun* run) {
+  const Status s = options.Validate();
+  if (s.ok()) return false;
+  run->failed = true;
+  run->summary.termination = TerminationType::kFailure;
+  run->summary.message = "invalid options: " + s.message();
+  run->objective = std::numeric_limits<double>::quiet_NaN();
+  return true;
+}
 
 Prepared RunPrepare(const PrepareStep& prepare) {
   if (!prepare) return Prepared();
@@ -177,6 +190,7 @@ bool TriangulateBal(const std::vector<const double*>& cameras, const std::vector
 OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& options,
                                std::vector<std::array<double, 6>>* poses_out) {
   OnlineRun run;
+  if (InvalidOptions(options, &run)) return run;
   IncrementalSolver solver(options.incremental);
   const int n = graph.num_poses();
   std::vector<std::vector<int>> edges_ending_at(n);
@@ -242,6 +256,7 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
 
 OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options, BalProblem* estimate) {
   OnlineRun run;
+  if (InvalidOptions(options, &run)) return run;
   IncrementalSolver solver(options.incremental);
   const int num_cameras = bal.num_cameras(), num_points = bal.num_points();
   std::vector<std::vector<int>> obs_of_camera(num_cameras), obs_of_point(num_points);
@@ -488,6 +503,30 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
     }
   }
   return run;
+}
+
+Status OnlineRunOptions::Validate() const {
+  if (Status s = incremental.Validate(); !s.ok()) return s;
+  if (Status s = kernel.Validate(); !s.ok()) return s;
+  const auto bad = [](const std::string& field, double value, const char* expected) {
+    return Status::InvalidArgument("OnlineRunOptions::" + field + " = " + std::to_string(value) + ": " + expected);
+  };
+  if (final_relinearizations < 0) return bad("final_relinearizations", final_relinearizations, "must be >= 0");
+  if (!(final_tolerance >= 0.0) || !std::isfinite(final_tolerance)) {
+    return bad("final_tolerance", final_tolerance, "must be finite and >= 0");
+  }
+  if (final_round_iterations < 1) return bad("final_round_iterations", final_round_iterations, "must be >= 1");
+  // < 0 keeps incremental.regularization; otherwise the same range it has.
+  if (!std::isfinite(final_regularization) || final_regularization >= 1.0) {
+    return bad("final_regularization", final_regularization, "must be < 1 (negative: keep incremental.regularization)");
+  }
+  if (!(retriangulate_min_gain >= 0.0) || !std::isfinite(retriangulate_min_gain)) {
+    return bad("retriangulate_min_gain", retriangulate_min_gain, "must be finite and >= 0");
+  }
+  if (!(retriangulate_min_objective >= 0.0) || !std::isfinite(retriangulate_min_objective)) {
+    return bad("retriangulate_min_objective", retriangulate_min_objective, "must be finite and >= 0");
+  }
+  return Status::Ok();
 }
 
 OnlineRunOptions BalOnlineDefaults(IncrementalMethod method) {

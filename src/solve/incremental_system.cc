@@ -134,6 +134,9 @@ class RowSparseSystem final : public IncrementalSystem {
     A.makeCompressed();
     if (settings_.regularization > 0.0) {
       for (int i = 0; i < n; ++i) A.coeffRef(i, i) *= 1.0 + settings_.regularization;
+      // coeffRef inserts the diagonal of a column no factor touches yet
+      // (a variable added before its factors), which uncompresses A.
+      A.makeCompressed();
     }
     u->linearize_time_s += t_lin.ElapsedSeconds();
 

@@ -413,6 +413,7 @@ TEST_F(CliTest, UsageErrorsExitTwoAndWriteNothing) {
       {"bal", input.string(), "--loss-scale", "-1"},
       {"bal", input.string(), "--loss-scale=-1"},
       {"bal", input.string(), "--loss-scale", "0"},
+      {"bench", "bal", input.string(), "--loss-scale", "0"},
       {"bal", input.string(), "--threads", "0"},
       {"bal", input.string(), "--loss", "l2"},
       {"bal", input.string(), "--linear-solver", "dense"},

@@ -240,6 +240,12 @@ TEST_F(SphereGeneratorTest, ValidateNamesTheField) {
   options = SphereOptions();
   options.sigmas[4] = 0.0;
   EXPECT_NE(options.Validate().message().find("sigmas[4] (pitch)"), std::string::npos);
+  // 1 / sigma^2 underflows to 0 beyond about 1e154: a singular information
+  // that the generator's factorization would abort on.
+  options = SphereOptions();
+  options.sigmas[0] = 1e170;
+  EXPECT_NE(options.Validate().message().find("must be in [1e-150, 1e150]"), std::string::npos)
+      << options.Validate().message();
   options = SphereOptions();
   options.start_radius = 60.0;
   EXPECT_FALSE(options.Validate().ok());

@@ -162,6 +162,30 @@ TEST(SyntheticBal, ValidateNamesTheField) {
   options = SyntheticBalOptions();
   options.focal_px = -1.0;
   EXPECT_EQ(options.Validate().code(), Status::Code::kInvalidArgument);
+  // k1 = 1e12 passed the old finiteness check, then the generator drew
+  // points forever and aborted: now refused.
+  options = SyntheticBalOptions();
+  options.k1 = 1e12;
+  EXPECT_NE(options.Validate().message().find("must be in [-1, 1]"), std::string::npos) << options.Validate().message();
+}
+
+// Every distortion Validate accepts still generates: the corners of the range.
+TEST(SyntheticBal, ExtremeAcceptedDistortionsGenerate) {
+  for (const double k1 : {-1.0, 1.0}) {
+    for (const double k2 : {-1.0, 1.0}) {
+      SyntheticBalOptions options;
+      options.k1 = k1;
+      options.k2 = k2;
+      options.focal_px = 1500.0;
+      ASSERT_TRUE(options.Validate().ok());
+      const SyntheticBal s = MakeSyntheticBal(options);
+      EXPECT_EQ(s.truth.num_points(), options.num_points) << k1 << " " << k2;
+      for (const BalObservation& o : s.truth.observations) {
+        EXPECT_LE(std::abs(o.x), 320.0);
+        EXPECT_LE(std::abs(o.y), 240.0);
+      }
+    }
+  }
 }
 
 }  // namespace

@@ -18,7 +18,7 @@ struct SyntheticBalOptions {
   double camera_perturbation = 0.02;  // initial rotation (rad) and translation noise (scene units).
   double point_perturbation = 0.05;   // initial point noise (scene units).
   double focal_px = 500.0;
-  double k1 = -0.05;  // distortion in normalised-coordinate units (BAL's).
+  double k1 = -0.05;  // distortion in normalised-coordinate units (BAL's); |k1|, |k2| <= 1.
   double k2 = 0.01;
   std::uint64_t seed = 1;
 

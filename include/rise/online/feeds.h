@@ -74,6 +74,10 @@ struct OnlineRunOptions {
   // estimate drifts away from (gauge), and enter far from it.
   bool register_cameras = false;
   FeedCallback progress;  // called after every step.
+
+  // InvalidArgument naming the first bad field (incremental's included).
+  // The Solve*Online functions check it and return a failed run, never abort.
+  Status Validate() const;
 };
 
 struct OnlineRun {
