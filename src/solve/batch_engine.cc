@@ -3,11 +3,20 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
+#include <utility>
+#include <vector>
 
 #include "rise/core/timer.h"
 
 namespace rise::internal {
+namespace {
+
+// How far above its kind's median norm a variable is named as out of range.
+constexpr double kOutOfRangeFactor = 1e6;
+
+}  // namespace
 
 BatchEngine::BatchEngine(Problem* problem, const BatchSettings& settings)
     : problem_(problem),
@@ -113,6 +122,26 @@ double BatchEngine::ParameterNorm() const {
   return std::sqrt(sq);
 }
 
+bool BatchEngine::StepWithinRelativeTolerance(const Eigen::VectorXd& h, double eps2, std::string* largest) const {
+  double worst = 0.0;
+  int worst_variable = -1;
+  for (int v = 0; v < problem_->num_variables(); ++v) {
+    const int offset = layout_.offset[v];
+    if (offset < 0) continue;
+    const int dim = problem_->dim(v);
+    const double step = h.segment(offset, dim).norm();
+    const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), dim).norm();
+    const double ratio = step / (eps2 * (x + eps2));
+    if (!(ratio <= worst)) {  // NaN steps count as the worst
+      worst = std::isnan(ratio) ? std::numeric_limits<double>::infinity() : ratio;
+      worst_variable = v;
+    }
+  }
+  if (worst <= 1.0) return true;
+  if (largest != nullptr && worst_variable >= 0) *largest = problem_->VariableName(worst_variable);
+  return false;
+}
+
 std::vector<std::string> BatchEngine::StructureWarnings() const {
   std::vector<std::string> warnings;
   int weak = 0, unobserved = 0;
@@ -134,6 +163,37 @@ std::vector<std::string> BatchEngine::StructureWarnings() const {
   }
   if (unobserved > 0) {
     warnings.push_back(std::to_string(unobserved) + " free variables are touched by no factor: they do not move");
+  }
+  // A value far out of its kind's range (a point 1e200 away, a focal length
+  // of 1e12) leaves its own factors flat or dominant; the solve goes on, but
+  // the user should know which one it is.
+  std::vector<std::vector<std::pair<double, int>>> norms_by_role(4);
+  for (int v = 0; v < problem_->num_variables(); ++v) {
+    if (layout_.offset[v] < 0) continue;
+    const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), problem_->dim(v)).norm();
+    norms_by_role[static_cast<int>(problem_->role(v))].emplace_back(x, v);
+  }
+  for (std::vector<std::pair<double, int>>& norms : norms_by_role) {
+    if (norms.size() < 3) continue;
+    std::vector<double> sorted;
+    for (const auto& [x, v] : norms) sorted.push_back(x);
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double median = std::max(sorted[sorted.size() / 2], 1.0);
+    int count = 0;
+    std::pair<double, int> largest{0.0, -1};
+    for (const auto& entry : norms) {
+      if (entry.first > kOutOfRangeFactor * median) {
+        ++count;
+        largest = std::max(largest, entry);
+      }
+    }
+    if (count > 0) {
+      std::ostringstream os;
+      os << count << " variable(s) out of their kind's range: " << problem_->VariableName(largest.second)
+         << " has |x| = " << largest.first << " against a median of " << median
+         << " (convergence is tested per variable, but check this value)";
+      warnings.push_back(os.str());
+    }
   }
   return warnings;
 }

@@ -81,10 +81,9 @@ class Run {
       }
       return false;
     }
-    const double x_norm = engine_.ParameterNorm();
-    if (h.norm() <= eps2 * (x_norm + eps2)) {
-      Finish(TerminationType::kConverged, "parameter tolerance: |h| = " + Format(h.norm()) +
-                                              " <= eps2 (|x| + eps2)");
+    if (engine_.StepWithinRelativeTolerance(h, eps2, nullptr)) {
+      Finish(TerminationType::kConverged, "parameter tolerance: |h_v| <= eps2 (|x_v| + eps2) for every variable v (|h| = " +
+                                              Format(h.norm()) + ")");
       return true;
     }
     return false;

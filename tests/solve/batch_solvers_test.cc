@@ -457,6 +457,38 @@ TEST(BatchSolverTest, FailureAfterAcceptedStepsRestoresTheEstimate) {
   }
 }
 
+// One point 1e200 away used to make |x| so large that the relative step test
+// |h| <= eps2 (|x| + eps2) held at once: "converged" after one iteration with
+// every camera where it started. The test is per variable block now, and the
+// value is named in a warning. Reference: the same solve with that point held
+// constant (its gradient is 1e-200: it cannot move either way).
+TEST(BatchSolverTest, OneAbsurdValueDoesNotFakeConvergence) {
+  SyntheticBalOptions options;
+  options.num_cameras = 6;
+  options.num_points = 120;
+  const SyntheticBal scene = MakeSyntheticBal(options);
+  BalProblem bal = scene.problem;
+  for (int k = 0; k < 3; ++k) bal.point(7)[k] *= 1e200;
+  // Gauss-Newton is left out: without a trust region it diverges on this
+  // perturbed, unrobust scene with or without the far point.
+  for (Method method : {Method::kDogLeg, Method::kLevenbergMarquardt}) {
+    SCOPED_TRACE(MethodName(method));
+    Problem problem, reference;
+    AddBalToProblem(bal, RobustKernel{}, &problem);
+    const BalProblemIds ids = AddBalToProblem(bal, RobustKernel{}, &reference);
+    reference.SetConstant(ids.points[7], true);
+    const Summary s = Solve(method, &problem);
+    const Summary r = Solve(method, &reference);
+    SCOPED_TRACE(s.BriefReport() + " | reference " + r.BriefReport());
+    EXPECT_GT(s.iterations, 3);
+    EXPECT_LT(s.final_cost, 0.5 * s.initial_cost);
+    EXPECT_NEAR(s.final_cost, r.final_cost, 1e-6 * r.final_cost);
+    bool named = false;
+    for (const std::string& w : s.warnings) named |= w.find("point 7") != std::string::npos;
+    EXPECT_TRUE(named) << "no warning names point 7";
+  }
+}
+
 TEST(BatchSolverTest, DogLegIsBitwiseDeterministicWithTwoThreads) {
   auto a = MakeScene(kOutliers);
   auto b = MakeScene(kOutliers);
@@ -486,13 +518,15 @@ TEST(BatchSolverTest, PaperPresetConverges) {
   ASSERT_TRUE(s.IsSolutionUsable());
   EXPECT_EQ(s.termination, TerminationType::kConverged);
   EXPECT_EQ(s.iterations, static_cast<int>(s.records.size()));
-  // Algorithm 3 line 9 taken literally: eps2 = 0.01 is relative to |x|, which
-  // in BA is dominated by the focal lengths (8 x ~500 px, |x| ~ 1.4e3), so the
-  // first trust-region-limited step (|h| = Delta_0 = 1) already satisfies
-  // |h| <= eps2 (|x| + eps2) and the run stops at the initial estimate.
-  EXPECT_EQ(s.iterations, 0);
+  // Algorithm 3 line 9 with eps2 = 0.01 relative. Against the whole |x|,
+  // which the focal lengths dominate (8 x ~500 px, |x| ~ 1.4e3), the first
+  // trust-region-limited step (|h| = Delta_0 = 1) passed and the run stopped
+  // at the initial estimate. Tested per variable block, each block's step
+  // must be 1% of that block: the run moves, and still stops well short of
+  // the optimum (a 1% relative step is a loose test).
+  EXPECT_GE(s.iterations, 1);
   EXPECT_NE(s.message.find("parameter tolerance"), std::string::npos) << s.message;
-  EXPECT_EQ(s.final_cost, s.initial_cost);
+  EXPECT_LT(s.final_cost, 0.5 * s.initial_cost);
 
   // With eps2 absolute (the preset, as iSAM 1.6 applies it) or off, the
   // paper's settings converge near the optimum (eps1 = 0.01 on |g|_inf stops
