@@ -4,8 +4,10 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "rise/core/camera.h"
 #include "rise/io/synthetic_bal.h"
 #include "rise/model/problem.h"
 #include "rise/online/feeds.h"
@@ -69,6 +71,62 @@ TEST(OnlineBalTest, CameraByCameraEndsWithinOnePercentOfBatch) {
   Problem check;
   AddBalToProblem(estimate, BaOptions(IncrementalMethod::kRise).kernel, &check);
   EXPECT_NEAR(check.Cost(), 0.5 * run.objective, 1e-9 * batch);
+}
+
+// Largest camera-centre error after the best similarity alignment (the gauge).
+double AlignedCentreError(const BalProblem& estimate, const BalProblem& truth) {
+  const int n = truth.num_cameras();
+  Eigen::Matrix3Xd est(3, n), ref(3, n);
+  for (int i = 0; i < n; ++i) {
+    est.col(i) = BalCameraCenter(estimate.camera(i));
+    ref.col(i) = BalCameraCenter(truth.camera(i));
+  }
+  const Eigen::Matrix4d T = Eigen::umeyama(est, ref, /*with_scaling=*/true);
+  return ((T.topLeftCorner<3, 3>() * est).colwise() + T.topRightCorner<3, 1>() - ref).colwise().norm().maxCoeff();
+}
+
+BalProblem BatchDogLegEstimate(const BalProblem& bal, const RobustKernel& kernel) {
+  Problem problem;
+  const BalProblemIds ids = AddBalToProblem(bal, kernel, &problem);
+  const Summary s = SolveDogLeg(DogLegOptions(), &problem);
+  EXPECT_TRUE(s.IsSolutionUsable()) << s.BriefReport();
+  BalProblem out = bal;
+  CopyEstimateToBal(problem, ids, &out);
+  return out;
+}
+
+// A fifth of the observations moved 10-60 px: pseudo-Huber (b = 1 px) keeps
+// batch dog-leg's and RISE's camera centres within 2x of what the same scene
+// gives without outliers, and the unrobust solve is far worse. This is the
+// robustness the kernels exist for, as a regression test. Measured when
+// written: 1.37x (batch dog-leg), 1.35x (RISE), 26x without a kernel.
+TEST(OnlineBalTest, TwentyPercentGrossOutliersBarelyMoveTheRobustCameras) {
+  SyntheticBalOptions so;
+  so.num_cameras = 10;
+  so.num_points = 300;
+  so.pixel_noise = 0.5;
+  so.seed = 11;
+  so.outlier_fraction = 0.0;
+  const SyntheticBal clean = MakeSyntheticBal(so);
+  so.outlier_fraction = 0.2;
+  const SyntheticBal dirty = MakeSyntheticBal(so);
+  ASSERT_EQ(clean.truth.cameras, dirty.truth.cameras);  // same scene, same noise; only the outliers differ.
+  const RobustKernel huber{LossType::kPseudoHuber, 1.0};
+  const double reference = AlignedCentreError(BatchDogLegEstimate(clean.problem, huber), clean.truth);
+  const double robust = AlignedCentreError(BatchDogLegEstimate(dirty.problem, huber), dirty.truth);
+  const double unrobust = AlignedCentreError(BatchDogLegEstimate(dirty.problem, RobustKernel{}), dirty.truth);
+  BalProblem online;
+  const OnlineRun run = SolveBalOnline(dirty.problem, BaOptions(IncrementalMethod::kRise), &online);
+  ASSERT_FALSE(run.failed) << run.summary.message;
+  const double rise = AlignedCentreError(online, dirty.truth);
+  if (Verbose()) {
+    std::printf("centre error: clean %.4g, 20%% outliers: pseudo-Huber dog-leg %.4g (%.2fx), RISE %.4g (%.2fx), "
+                "no kernel %.4g (%.1fx)\n",
+                reference, robust, robust / reference, rise, rise / reference, unrobust, unrobust / reference);
+  }
+  EXPECT_LE(robust, 2.0 * reference);
+  EXPECT_LE(rise, 2.0 * reference);
+  EXPECT_GE(unrobust, 5.0 * reference);
 }
 
 // Points that start (or are flung) far behind their cameras sit where the
