@@ -32,7 +32,8 @@ void FillTermination(const Summary& summary, PoseGraphRun* run) {
 Result<PoseGraphRun> SolveBatch(const PoseGraph& graph, const PoseGraphSolveOptions& options) {
   Problem problem;
   const PoseGraphIds ids = AddPoseGraphToProblem(graph, options.kernel, &problem);
-  problem.SetConstant(ids.poses[0], true);
+  // One gauge per part of the graph (the first pose of each; pose 0's first).
+  for (const std::vector<int>& part : PoseGraphComponents(graph)) problem.SetConstant(ids.poses[part.front()], true);
   PoseGraphRun run;
   run.method = options.method;
   run.initial_objective = problem.Objective(options.num_threads);

@@ -18,7 +18,8 @@
 namespace rise::app {
 
 // One pose-graph solve as `rise spheres` and `rise posegraph` run it: pose 0
-// held constant (the 6-DoF gauge), every edge a Se3BetweenFactor with `kernel`.
+// held constant (the 6-DoF gauge; in a graph of several parts, each part's
+// first pose), every edge a Se3BetweenFactor with `kernel`.
 struct PoseGraphSolveOptions {
   std::string method = "dogleg";  // dogleg | gn | lm | rise | isam
   RobustKernel kernel;

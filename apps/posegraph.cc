@@ -151,6 +151,15 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   }
   const double read_time = timer.ElapsedSeconds();
   const bool incremental = IsIncrementalMethod(args.solver);
+  // A graph in several parts has no data fixing the parts to each other.
+  const std::vector<std::vector<int>> parts = PoseGraphComponents(*graph);
+  std::string parts_warning;
+  if (parts.size() > 1) {
+    parts_warning = args.input + ": the graph falls into " + DescribeComponents(parts) +
+                    ". Each part's first pose is held constant as its own gauge; no edge places the parts "
+                    "relative to each other";
+    std::cout << "warning: " << parts_warning << "\n";
+  }
   if (!args.quiet) {
     std::cout << "rise posegraph: " << args.input << ": " << graph->num_poses() << " poses, " << graph->num_edges()
               << " edges (" << (graph->has_initial_poses ? "vertices given" : "poses chained from odometry")
@@ -181,6 +190,8 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   }
   {  // Printed with --quiet too: it drops the progress, not the result.
     for (const std::string& w : run->summary.warnings) std::cout << "warning: " << w << "\n";
+    // The report lists it with the solver's (it was printed before the solve).
+    if (!parts_warning.empty()) run->summary.warnings.insert(run->summary.warnings.begin(), parts_warning);
     char buf[512];
     std::snprintf(buf,
                   sizeof(buf),
@@ -220,6 +231,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     j["information"] = args.information;
     j["num_poses"] = graph->num_poses();
     j["num_edges"] = graph->num_edges();
+    j["num_components"] = parts.size();
     j["initial_objective"] = run->initial_objective;
     j["objective"] = run->objective;
     j["cost"] = 0.5 * run->objective;

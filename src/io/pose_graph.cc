@@ -346,6 +346,53 @@ Result<PoseGraph> ReadPoseGraph(const fs::path& path, InformationConvention conv
   return PoseGraphParser(path, convention).Parse(*text);
 }
 
+std::vector<std::vector<int>> PoseGraphComponents(const PoseGraph& graph) {
+  const int n = graph.num_poses();
+  std::vector<int> parent(n);
+  for (int k = 0; k < n; ++k) parent[k] = k;
+  const auto find = [&](int k) {
+    while (parent[k] != k) k = parent[k] = parent[parent[k]];
+    return k;
+  };
+  for (const PoseGraph::Edge& e : graph.edges) {
+    const int a = find(e.i), b = find(e.j);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);  // the root is the part's smallest pose
+  }
+  std::vector<std::vector<int>> components;
+  std::vector<int> index(n, -1);
+  for (int k = 0; k < n; ++k) {
+    const int root = find(k);
+    if (index[root] < 0) {
+      index[root] = static_cast<int>(components.size());
+      components.emplace_back();
+    }
+    components[index[root]].push_back(k);
+  }
+  return components;
+}
+
+std::string DescribeComponents(const std::vector<std::vector<int>>& components) {
+  std::string s = std::to_string(components.size()) + " parts: ";
+  for (size_t c = 0; c < components.size(); ++c) {
+    const std::vector<int>& part = components[c];
+    if (c > 0) s += ", ";
+    if (c == 4 && components.size() > 5) {
+      s += "... (" + std::to_string(components.size() - 4) + " more)";
+      break;
+    }
+    const bool run = part.back() - part.front() + 1 == static_cast<int>(part.size());
+    if (part.size() == 1) {
+      s += "pose " + std::to_string(part.front());
+    } else if (run) {
+      s += "poses " + std::to_string(part.front()) + "-" + std::to_string(part.back());
+    } else {
+      s += "pose " + std::to_string(part.front()) + " and " + std::to_string(part.size() - 1) + " others";
+    }
+    s += " (" + std::to_string(part.size()) + (c == 0 ? " poses)" : ")");
+  }
+  return s;
+}
+
 PoseGraphIds AddPoseGraphToProblem(const PoseGraph& graph, const RobustKernel& kernel, Problem* problem) {
   RISE_CHECK(problem != nullptr);
   PoseGraphIds ids;

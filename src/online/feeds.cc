@@ -200,6 +200,9 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
     edges_ending_at[std::max(edge.i, edge.j)].push_back(e);
   }
   const bool euler = options.pose_parametrization == PoseParametrization::kEuler;
+  // One gauge per part of the graph: each part's first pose is held constant.
+  std::vector<bool> anchor(n, false);
+  for (const std::vector<int>& part : PoseGraphComponents(graph)) anchor[part.front()] = true;
   std::vector<int> ids(n, -1);
   for (int k = 0; k < n; ++k) {
     Vector6d init = Eigen::Map<const Vector6d>(graph.poses[k].data());
@@ -225,7 +228,7 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
     } else {
       ids[k] = solver.AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
     }
-    if (k == 0) solver.SetConstant(ids[0], true);
+    if (anchor[k]) solver.SetConstant(ids[k], true);
     for (int e : edges_ending_at[k]) {
       const PoseGraph::Edge& edge = graph.edges[e];
       const Vector6d z = Eigen::Map<const Vector6d>(edge.measurement.data());

@@ -721,6 +721,28 @@ TEST_F(CliTest, PoseGraphSolvesAGeneratedFileBatchAndIncremental) {
               1e-6 * dogleg.at("objective").get<double>());
 }
 
+// Two parts that no edge joins: each gets its own gauge (its first pose held
+// constant), both are solved, and a warning names the parts.
+TEST_F(CliTest, PoseGraphInTwoPartsSolvesEachAndNamesThem) {
+  const fs::path input = dir_ / "two_parts.txt";
+  WriteFile(input,
+            "VERTEX3 0 0 0 0 0 0 0\nVERTEX3 1 1.2 0 0 0 0 0\nVERTEX3 2 10 0 0 0 0 0\nVERTEX3 3 10.5 0.3 0 0 0 0.1\n"
+            "EDGE3 0 1 1 0 0 0 0 0\nEDGE3 2 3 1 0 0 0 0 0\n");
+  for (const char* solver : {"dogleg", "rise"}) {
+    SCOPED_TRACE(solver);
+    const fs::path report = dir_ / (std::string(solver) + ".json");
+    const CliResult r = Run({"posegraph", input.string(), "--solver", solver, "--quiet", "--report", report.string()});
+    ASSERT_EQ(r.exit_code, 0) << Describe(r);
+    EXPECT_TRUE(Contains(r.out, "warning: " + input.string() + ": the graph falls into 2 parts: poses 0-1 (2 poses), "
+                                "poses 2-3 (2)"))
+        << r.out;
+    const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
+    EXPECT_EQ(j.at("num_components"), 2);
+    EXPECT_LT(j.at("objective").get<double>(), 1e-12) << "both parts fit their one edge exactly";
+    EXPECT_TRUE(Contains(j.at("warnings").dump(), "2 parts")) << j.at("warnings").dump();
+  }
+}
+
 TEST_F(CliTest, PoseGraphRejectsATruncatedFileNamingTheLine) {
   const fs::path instances = dir_ / "instances";
   ASSERT_EQ(Run({"spheres", "--instances", "1", "--steps", "5", "--slices", "4", "--methods", "dogleg",

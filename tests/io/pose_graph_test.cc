@@ -10,6 +10,8 @@
 #include <fstream>
 #include <iostream>
 #include <string>
+#include <utility>
+#include <vector>
 #include <unistd.h>
 
 #include <Eigen/Core>
@@ -319,6 +321,27 @@ TEST(PoseGraphRealDataTest, G2oFilesParseWithTheirCounts) {
 // its information matrices are indefinite (line 5753: eigenvalues down to
 // -1.6e5, a 10 on the z diagonal beside 8.4e4 z-qx coupling). The reader
 // rejects them, as it must for any non-positive-definite information.
+TEST(PoseGraphComponentsTest, PartsAreOrderedByTheirFirstPoseAndNamed) {
+  PoseGraph graph;
+  graph.poses.resize(7);
+  for (const auto& [i, j] : std::vector<std::pair<int, int>>{{0, 1}, {1, 2}, {3, 5}, {5, 4}}) {
+    PoseGraph::Edge e;
+    e.i = i;
+    e.j = j;
+    graph.edges.push_back(e);
+  }
+  const std::vector<std::vector<int>> parts = PoseGraphComponents(graph);
+  ASSERT_EQ(parts.size(), 3u);
+  EXPECT_EQ(parts[0], (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(parts[1], (std::vector<int>{3, 4, 5}));
+  EXPECT_EQ(parts[2], (std::vector<int>{6}));
+  EXPECT_EQ(DescribeComponents(parts), "3 parts: poses 0-2 (3 poses), poses 3-5 (3), pose 6 (1)");
+  graph.edges.pop_back();
+  graph.edges[2].j = 6;  // {3, 6} and {4}, {5}: a part that is not one run of ids
+  EXPECT_EQ(DescribeComponents(PoseGraphComponents(graph)),
+            "4 parts: poses 0-2 (3 poses), pose 3 and 1 others (2), pose 4 (1), pose 5 (1)");
+}
+
 TEST(PoseGraphRealDataTest, CubicleIsRejectedForItsIndefiniteInformation) {
   RISE_REQUIRE_DATASET(path, "posegraph/cubicle.g2o");
   const Result<PoseGraph> graph = ReadPoseGraph(path);

@@ -4,6 +4,7 @@
 
 #include <array>
 #include <filesystem>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -109,6 +110,15 @@ struct PoseGraphIds {
 // `problem`. The gauge (6 DoF) is left free: hold ids.poses[0] constant or add
 // an Se3PriorFactor before solving.
 PoseGraphIds AddPoseGraphToProblem(const PoseGraph& graph, const RobustKernel& kernel, Problem* problem);
+
+// The poses that edges connect, as connected components ordered by their
+// smallest pose (so pose 0's comes first), each sorted. One component per
+// pose in a graph without edges. A graph in several parts has a gauge per
+// part: the solvers hold each part's first pose constant.
+std::vector<std::vector<int>> PoseGraphComponents(const PoseGraph& graph);
+// "3 parts: poses 0-99 (100 poses), 100-149 (50), 150 (1)" for a warning;
+// a part that is not one run of ids is shown by its first pose and size.
+std::string DescribeComponents(const std::vector<std::vector<int>>& components);
 
 }  // namespace rise
 

@@ -89,7 +89,8 @@ struct OnlineRun {
 };
 
 // Feeds a pose graph one pose per update in id order, with the edges whose
-// larger endpoint is that pose; pose 0 is held constant (the gauge). A new
+// larger endpoint is that pose; pose 0 is held constant (the gauge; in a
+// graph of several parts, each part's first pose: PoseGraphComponents). A new
 // pose starts at the current estimate of its predecessor composed with the
 // odometry edge (k-1, k) (either direction); without one, at graph.poses[k].
 // `poses_out` (optional) receives the estimate, in the PoseGraph convention.
