@@ -3,9 +3,11 @@
 #include <malloc.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 
 #include <Eigen/Core>
+#include <opencv2/core/utils/logger.hpp>
 #include <opencv2/core/version.hpp>
 
 #include "commands.h"
@@ -17,6 +19,13 @@ int main(int argc, char** argv) {
   // kind of VM. Keep them in the heap (32 MB is glibc's largest threshold).
   mallopt(M_MMAP_THRESHOLD, 32 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  // OpenCV's and FFmpeg's own logging (a video backend's assertions when a
+  // file is not a video) would speak before rise's one-line error naming the
+  // file. Silent unless the user asks for it with OpenCV's own variables.
+  if (std::getenv("OPENCV_LOG_LEVEL") == nullptr) {
+    cv::utils::logging::setLogLevel(cv::utils::logging::LOG_LEVEL_SILENT);
+  }
+  setenv("OPENCV_FFMPEG_LOGLEVEL", "-8", /*overwrite=*/0);  // AV_LOG_QUIET
   CLI::App app{"rise: robust incremental least squares (RISE, Rosen/Kaess/Leonard ICRA 2012) for bundle adjustment"};
   app.require_subcommand(1);
   // What a bug report needs: rise's version and the libraries' it was built with.

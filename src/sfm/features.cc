@@ -2,7 +2,12 @@
 #include "rise/sfm/features.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <vector>
 
 #include <opencv2/calib3d.hpp>
 #include <opencv2/features2d.hpp>
@@ -12,6 +17,33 @@
 
 namespace rise {
 namespace {
+
+bool IsJpeg(const std::vector<unsigned char>& b) { return b.size() >= 3 && b[0] == 0xFF && b[1] == 0xD8 && b[2] == 0xFF; }
+
+// Walks the JPEG's marker segments (and the entropy-coded data after each
+// start of scan) to its end-of-image marker. Data after that marker (a motion
+// photo's video, an MPO's second image) is allowed.
+bool JpegIsComplete(const std::vector<unsigned char>& b) {
+  size_t at = 2;
+  const size_t n = b.size();
+  while (at < n) {
+    if (b[at] != 0xFF) return false;  // not at a marker: corrupt
+    while (at < n && b[at] == 0xFF) ++at;  // fill bytes
+    if (at >= n) return false;
+    const unsigned char marker = b[at++];
+    if (marker == 0xD9) return true;                                    // EOI
+    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) continue;  // no length
+    if (at + 2 > n) return false;
+    const size_t length = (static_cast<size_t>(b[at]) << 8) | b[at + 1];
+    if (length < 2 || at + length > n) return false;
+    at += length;
+    if (marker == 0xDA) {  // SOS: entropy-coded data until a marker that is not a stuffed 0 or a restart
+      while (at + 1 < n && !(b[at] == 0xFF && b[at + 1] != 0x00 && !(b[at + 1] >= 0xD0 && b[at + 1] <= 0xD7))) ++at;
+      if (at + 1 >= n) return false;
+    }
+  }
+  return false;
+}
 
 constexpr int kMinImageSide = 16;
 
@@ -86,9 +118,15 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path) {
   if (!std::filesystem::is_regular_file(path, ec)) {
     return Status::IoError(path.string() + ": not a readable file");
   }
+  std::ifstream in(path, std::ios::binary);
+  const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (!in.is_open() || in.bad()) return Status::IoError(path.string() + ": cannot read: " + std::strerror(errno));
+  if (IsJpeg(bytes) && !JpegIsComplete(bytes)) {
+    return Status::IoError(path.string() + ": truncated JPEG (the file ends before the image's end marker)");
+  }
   cv::Mat image;
   try {
-    image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    image = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
   } catch (const cv::Exception& e) {
     return Status::IoError(path.string() + ": cannot decode the image: " + e.what());
   }

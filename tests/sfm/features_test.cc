@@ -11,10 +11,12 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "rise/core/so3.h"
@@ -140,6 +142,35 @@ TEST(ReadImageTest, ErrorsNameTheFile) {
   const Result<cv::Mat> b = ReadImage(dir / "missing.png");
   ASSERT_FALSE(b.ok());
   EXPECT_NE(b.status().message().find("missing.png"), std::string::npos) << b.status().message();
+  fs::remove_all(dir);
+}
+
+// libjpeg decodes a truncated JPEG with a grey band and prints "Premature end
+// of JPEG file" without a file name; rise refuses it, naming the file. Bytes
+// after the end marker (a motion photo's video) are fine.
+TEST(ReadImageTest, TruncatedJpegIsRefusedAndTrailingDataIsNot) {
+  const fs::path dir = fs::temp_directory_path() / ("rise_features_jpeg_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  cv::Mat image(120, 160, CV_8UC3);
+  cv::randu(image, 0, 255);
+  std::vector<unsigned char> jpeg;
+  ASSERT_TRUE(cv::imencode(".jpg", image, jpeg));
+  const auto write = [&](const std::string& name, const std::vector<unsigned char>& bytes) {
+    std::ofstream(dir / name, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+    return dir / name;
+  };
+  const Result<cv::Mat> whole = ReadImage(write("whole.jpg", jpeg));
+  ASSERT_TRUE(whole.ok()) << whole.status().message();
+  EXPECT_EQ(whole->cols, 160);
+  std::vector<unsigned char> trailing = jpeg;
+  for (int k = 0; k < 100; ++k) trailing.push_back(static_cast<unsigned char>(k));
+  EXPECT_TRUE(ReadImage(write("trailing.jpg", trailing)).ok());
+  for (const size_t keep : {jpeg.size() / 2, jpeg.size() - 2, size_t{200}}) {
+    const std::vector<unsigned char> cut(jpeg.begin(), jpeg.begin() + keep);
+    const Result<cv::Mat> r = ReadImage(write("cut.jpg", cut));
+    ASSERT_FALSE(r.ok()) << keep << " bytes";
+    EXPECT_NE(r.status().message().find("cut.jpg: truncated JPEG"), std::string::npos) << r.status().message();
+  }
   fs::remove_all(dir);
 }
 

@@ -44,7 +44,10 @@ struct ViewFeatures {
 };
 
 // Reads an image with OpenCV; errors name the file (unreadable, not an image,
-// empty) instead of returning an empty matrix.
+// empty) instead of returning an empty matrix. A JPEG that ends before its
+// end-of-image marker is refused too: libjpeg would decode it with a grey
+// band and an unattributed "Premature end of JPEG file" on stderr.
+
 Result<cv::Mat> ReadImage(const std::filesystem::path& path);
 
 // Detects and describes features. A blank image yields no features (not an
