@@ -14,10 +14,22 @@ list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 option(RISE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(RISE_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON)
 option(RISE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(RISE_BUILD_FUZZERS "Build libFuzzer binaries of the readers (clang only; docs/fuzzing.md)" OFF)
+if(RISE_BUILD_FUZZERS AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "RISE_BUILD_FUZZERS needs clang (libFuzzer): configure with CMAKE_CXX_COMPILER=clang++")
+endif()
+if(RISE_BUILD_FUZZERS AND NOT RISE_BUILD_TESTS)
+  message(FATAL_ERROR "RISE_BUILD_FUZZERS lives in tests/fuzz: keep RISE_BUILD_TESTS on")
+endif()
 
 if(RISE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(RISE_BUILD_FUZZERS)
+  # Coverage feedback from all of rise, not only the harness; libFuzzer's main
+  # is linked into the fuzzer binaries alone (tests/fuzz).
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 find_package(Threads REQUIRED)

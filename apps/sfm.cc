@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <future>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -164,12 +165,14 @@ int RunSfm(const SfmArgs& args) {
     return 1;
   }
   IncrementalSfm sfm(options);
+  std::optional<CameraCalibration> calibration;
   if (!args.calib.empty()) {
     Result<CameraCalibration> calib = ReadCalibration(args.calib);
     if (!calib.ok()) {
       PrintError(kCmd, calib.status().message());
       return 1;
     }
+    calibration = *calib;
     sfm.SetCalibration(*calib);
   }
 
@@ -250,6 +253,8 @@ int RunSfm(const SfmArgs& args) {
     }
     return l;
   };
+  std::vector<std::string> warnings;
+  bool calibration_checked = false;  // against the first image read
   std::future<Loaded> pending = std::async(std::launch::async, load);
   for (;;) {
     Loaded l = pending.get();
@@ -258,6 +263,11 @@ int RunSfm(const SfmArgs& args) {
     if (!l.image.ok()) {
       report_view(sfm.SkipView(l.name, l.image.status().message()));
       continue;
+    }
+    if (calibration && !calibration_checked) {
+      calibration_checked = true;
+      warnings = CalibrationWarnings(*calibration, l.image->cols, l.image->rows);
+      for (const std::string& w : warnings) std::fprintf(stderr, "rise sfm: warning: %s: %s\n", args.calib.c_str(), w.c_str());
     }
     const SfmViewReport r = sfm.AddView(l.name, std::move(l.features), l.features_time_s, l.exif_focal_px);
     if (r.registered) last_image = *l.image, last_view = r.view;
@@ -341,6 +351,7 @@ int RunSfm(const SfmArgs& args) {
   }
   j["per_view"] = per_view;
   j["solver"] = SummaryToJson(summary);
+  for (const std::string& w : warnings) j["solver"]["warnings"].push_back(args.calib + ": " + w);
   j["time_s"] = {{"features", t_features}, {"matching", t_matching}, {"registration", t_registration},
                  {"update", t_update}, {"final", final_time}, {"output", t_output.ElapsedSeconds()},
                  {"total", total.ElapsedSeconds()}};

@@ -1,10 +1,22 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "rise/sfm/calibration.h"
 
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iterator>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <libexif/exif-data.h>
@@ -22,74 +34,289 @@ std::string Describe(const std::vector<double>& v) {
   return s.str();
 }
 
+// What OpenCV's FileStorage reader made of the file, before rise validates
+// it: the numbers of a node, or why it has none.
+struct RawNode {
+  bool present = false;
+  bool numeric = false;  // present and read as numbers
+  std::vector<double> numbers;
+  std::string why;  // present, not numeric: what it is instead
+};
+struct RawSize {
+  bool present = false;
+  bool positive_int = false;
+  int value = 0;
+};
+struct RawCalibration {
+  enum Outcome : int { kRead, kNotOpened, kMalformed };
+  Outcome outcome = kRead;
+  std::string malformed;  // kMalformed: OpenCV's reason
+  RawNode k, d;
+  RawSize width, height;
+};
+
 // A matrix node (`!!opencv-matrix` / `type_id="opencv-matrix"`) or a plain
-// sequence of numbers, flattened row by row. Returns false (with *why) if it
-// is neither or holds something that is not a number.
-bool ReadNumbers(const cv::FileNode& node, std::vector<double>* out, std::string* why) {
-  out->clear();
+// sequence of numbers, flattened row by row.
+RawNode ReadNode(const cv::FileNode& node) {
+  RawNode raw;
+  raw.present = !node.empty();
+  if (!raw.present) return raw;
   if (node.isMap()) {
     cv::Mat m;
     try {
       node >> m;
     } catch (const cv::Exception& e) {
-      *why = "a matrix node OpenCV cannot read (" + e.err + ")";
-      return false;
+      raw.why = "a matrix node OpenCV cannot read (" + e.err + ")";
+      return raw;
     }
     if (m.empty()) {
-      *why = "a matrix node without data";
-      return false;
+      raw.why = "a matrix node without data";
+      return raw;
     }
     if (m.channels() != 1) {
-      *why = "a matrix with " + std::to_string(m.channels()) + " channels";
-      return false;
+      raw.why = "a matrix with " + std::to_string(m.channels()) + " channels";
+      return raw;
     }
     // OpenCV clamps each entry to an 8- or 16-bit type's range while reading
     // (dt: u turns fx = 520 into 255), so such a matrix cannot be trusted.
     if (m.depth() == CV_8U || m.depth() == CV_8S || m.depth() == CV_16U || m.depth() == CV_16S) {
       static const char* const kNames[] = {"u (8-bit unsigned)", "c (8-bit signed)", "w (16-bit unsigned)",
                                            "s (16-bit signed)"};
-      *why = std::string("a matrix of dt ") + kNames[m.depth()] +
-             ", whose entries OpenCV clamps to that type's range while reading (store it as dt: d)";
-      return false;
+      raw.why = std::string("a matrix of dt ") + kNames[m.depth()] +
+                ", whose entries OpenCV clamps to that type's range while reading (store it as dt: d)";
+      return raw;
     }
     m.convertTo(m, CV_64F);
     for (int r = 0; r < m.rows; ++r) {
-      for (int c = 0; c < m.cols; ++c) out->push_back(m.at<double>(r, c));
+      for (int c = 0; c < m.cols; ++c) raw.numbers.push_back(m.at<double>(r, c));
     }
-    return true;
+    raw.numeric = true;
+    return raw;
   }
   if (node.isSeq()) {
     for (cv::FileNodeIterator it = node.begin(); it != node.end(); ++it) {
       const cv::FileNode item = *it;
       if (!item.isReal() && !item.isInt()) {
-        *why = "a sequence with a non-numeric entry";
-        return false;
+        raw.numbers.clear();
+        raw.why = "a sequence with a non-numeric entry";
+        return raw;
       }
-      out->push_back(static_cast<double>(item));
+      raw.numbers.push_back(static_cast<double>(item));
     }
+    raw.numeric = true;
+    return raw;
+  }
+  raw.why = node.isString() ? "a string" : "a scalar";
+  return raw;
+}
+
+RawSize ReadSizeNode(const cv::FileNode& node) {
+  RawSize raw;
+  raw.present = !node.empty();
+  if (raw.present && node.isInt() && static_cast<int>(node) > 0) {
+    raw.positive_int = true;
+    raw.value = static_cast<int>(node);
+  }
+  return raw;
+}
+
+// `text` is the whole file, read once: OpenCV parses it from memory.
+RawCalibration ReadWithOpenCv(const std::string& text) {
+  RawCalibration raw;
+  try {
+    cv::FileStorage fs(text, cv::FileStorage::READ | cv::FileStorage::MEMORY);
+    if (!fs.isOpened()) {
+      raw.outcome = RawCalibration::kNotOpened;
+      return raw;
+    }
+    raw.k = ReadNode(fs["camera_matrix"]);
+    raw.d = ReadNode(fs["distortion_coefficients"]);
+    raw.width = ReadSizeNode(fs["image_width"]);
+    raw.height = ReadSizeNode(fs["image_height"]);
+  } catch (const cv::Exception& e) {
+    // FileStorage throws on malformed YAML/XML; e.what() names OpenCV's own source line, err its reason.
+    raw.outcome = RawCalibration::kMalformed;
+    raw.malformed = e.err;
+  } catch (const std::exception& e) {
+    // Some malformed files reach the standard library first (std::length_error).
+    raw.outcome = RawCalibration::kMalformed;
+    raw.malformed = std::string("OpenCV's reader failed (") + e.what() + ")";
+  }
+  return raw;
+}
+
+// ---- What OpenCV read, across a pipe (the child writes, the parent reads) ----
+
+void PutBytes(std::string* out, const void* p, size_t n) {
+  if (n > 0) out->append(static_cast<const char*>(p), n);
+}
+template <typename T>
+void Put(std::string* out, T v) {
+  PutBytes(out, &v, sizeof(v));
+}
+void PutString(std::string* out, const std::string& s) {
+  Put<uint64_t>(out, s.size());
+  out->append(s);
+}
+void PutNode(std::string* out, const RawNode& n) {
+  Put<uint8_t>(out, n.present);
+  Put<uint8_t>(out, n.numeric);
+  Put<uint64_t>(out, n.numbers.size());
+  PutBytes(out, n.numbers.data(), n.numbers.size() * sizeof(double));
+  PutString(out, n.why);
+}
+void PutSize(std::string* out, const RawSize& n) {
+  Put<uint8_t>(out, n.present);
+  Put<uint8_t>(out, n.positive_int);
+  Put<int32_t>(out, n.value);
+}
+std::string Serialize(const RawCalibration& raw) {
+  std::string out;
+  Put<int32_t>(&out, raw.outcome);
+  PutString(&out, raw.malformed);
+  PutNode(&out, raw.k);
+  PutNode(&out, raw.d);
+  PutSize(&out, raw.width);
+  PutSize(&out, raw.height);
+  return out;
+}
+
+class Reader {
+ public:
+  explicit Reader(const std::string& bytes) : bytes_(bytes) {}
+  bool Bytes(void* p, size_t n) {
+    if (n > bytes_.size() - at_) return false;
+    if (n == 0) return true;  // p may be an empty vector's null data()
+    std::memcpy(p, bytes_.data() + at_, n);
+    at_ += n;
     return true;
   }
-  *why = node.isString() ? "a string" : "a scalar";
-  return false;
-}
-
-Result<int> ReadSize(const std::string& file, const cv::FileNode& node, const char* name) {
-  if (node.empty()) return 0;
-  if (!node.isInt() || static_cast<int>(node) <= 0) {
-    return Status::ParseError(file + ": node '" + name + "': expected a positive integer");
+  template <typename T>
+  bool Get(T* v) {
+    return Bytes(v, sizeof(T));
   }
-  return static_cast<int>(node);
+  bool String(std::string* s) {
+    uint64_t n = 0;
+    if (!Get(&n) || n > bytes_.size() - at_) return false;
+    s->assign(bytes_, at_, n);
+    at_ += n;
+    return true;
+  }
+  bool Node(RawNode* node) {
+    uint8_t present = 0, numeric = 0;
+    uint64_t count = 0;
+    if (!Get(&present) || !Get(&numeric) || !Get(&count) || count > (bytes_.size() - at_) / sizeof(double)) return false;
+    node->present = present;
+    node->numeric = numeric;
+    node->numbers.resize(count);
+    return Bytes(node->numbers.data(), count * sizeof(double)) && String(&node->why);
+  }
+  bool Size(RawSize* size) {
+    uint8_t present = 0, positive = 0;
+    int32_t value = 0;
+    if (!Get(&present) || !Get(&positive) || !Get(&value)) return false;
+    size->present = present;
+    size->positive_int = positive;
+    size->value = value;
+    return true;
+  }
+  bool AtEnd() const { return at_ == bytes_.size(); }
+
+ private:
+  const std::string& bytes_;
+  size_t at_ = 0;
+};
+
+bool Deserialize(const std::string& bytes, RawCalibration* raw) {
+  Reader r(bytes);
+  int32_t outcome = 0;
+  if (!r.Get(&outcome) || outcome < RawCalibration::kRead || outcome > RawCalibration::kMalformed) return false;
+  raw->outcome = static_cast<RawCalibration::Outcome>(outcome);
+  return r.String(&raw->malformed) && r.Node(&raw->k) && r.Node(&raw->d) && r.Size(&raw->width) &&
+         r.Size(&raw->height) && r.AtEnd();
 }
 
-Result<CameraCalibration> ReadOpened(const std::string& file, const cv::FileStorage& fs) {
+// OpenCV 4.6's FileStorage parsers crash and hang on some malformed files
+// (found by tests/fuzz: tests/fuzz/crashers/calibration holds them). A file
+// may not take rise down, so OpenCV parses in a child process, which hands
+// back only what it read, and rise's own checks run here in the caller. A
+// parse takes milliseconds; kParseTimeoutMs bounds one that loops.
+constexpr int kParseTimeoutMs = 10000;
+
+Result<RawCalibration> ReadIsolated(const std::string& file, const std::string& text) {
+  int fds[2];
+  if (::pipe(fds) != 0) return Status::IoError(file + ": cannot read calibration: pipe: " + std::strerror(errno));
+  std::fflush(nullptr);
+  const pid_t child = ::fork();
+  if (child < 0) {
+    const int err = errno;
+    ::close(fds[0]);
+    ::close(fds[1]);
+    return Status::IoError(file + ": cannot read calibration: fork: " + std::strerror(err));
+  }
+  if (child == 0) {
+    // The caller's crash handlers (a sanitizer's, a fuzzer's, an
+    // application's crash reporter) are not for a parser crash that rise
+    // handles: the child dies by the signal and the parent reports it.
+    for (int sig : {SIGSEGV, SIGBUS, SIGABRT, SIGFPE, SIGILL}) ::signal(sig, SIG_DFL);
+    ::close(fds[0]);
+    const std::string bytes = Serialize(ReadWithOpenCv(text));
+    size_t done = 0;
+    while (done < bytes.size()) {
+      const ssize_t n = ::write(fds[1], bytes.data() + done, bytes.size() - done);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) ::_exit(3);
+      done += static_cast<size_t>(n);
+    }
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  std::string bytes;
+  char buf[4096];
+  bool timed_out = false;
+  for (;;) {
+    pollfd pfd{fds[0], POLLIN, 0};
+    const int ready = ::poll(&pfd, 1, kParseTimeoutMs);
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready <= 0) {
+      timed_out = true;
+      ::kill(child, SIGKILL);
+      break;
+    }
+    const ssize_t n = ::read(fds[0], buf, sizeof(buf));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    bytes.append(buf, static_cast<size_t>(n));
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (timed_out) {
+    return Status::ParseError(file + ": malformed OpenCV FileStorage file: OpenCV's reader did not finish in " +
+                              std::to_string(kParseTimeoutMs / 1000) + " s");
+  }
+  RawCalibration raw;
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || !Deserialize(bytes, &raw)) {
+    return Status::ParseError(file + ": malformed OpenCV FileStorage file: OpenCV's reader crashed on it" +
+                              (WIFSIGNALED(status) ? " (signal " + std::to_string(WTERMSIG(status)) + ")" : std::string()));
+  }
+  return raw;
+}
+
+Result<CameraCalibration> Validate(const std::string& file, const RawCalibration& raw) {
+  if (raw.outcome == RawCalibration::kNotOpened) {
+    return Status::IoError(file + ": cannot open as an OpenCV FileStorage (YAML or XML) file");
+  }
+  if (raw.outcome == RawCalibration::kMalformed) {
+    return Status::ParseError(file + ": malformed OpenCV FileStorage file: " + raw.malformed);
+  }
   CameraCalibration calibration;
-  std::vector<double> k, d;
-  std::string why;
-  const cv::FileNode k_node = fs["camera_matrix"];
-  if (k_node.empty()) return Status::ParseError(file + ": missing node 'camera_matrix' (expected a 3x3 matrix)");
-  if (!ReadNumbers(k_node, &k, &why)) {
-    return Status::ParseError(file + ": node 'camera_matrix': expected a 3x3 matrix, found " + why);
+  if (!raw.k.present) return Status::ParseError(file + ": missing node 'camera_matrix' (expected a 3x3 matrix)");
+  if (!raw.k.numeric) {
+    return Status::ParseError(file + ": node 'camera_matrix': expected a 3x3 matrix, found " + raw.k.why);
   }
+  const std::vector<double>& k = raw.k.numbers;
   if (k.size() != 9) {
     return Status::ParseError(file + ": node 'camera_matrix': expected a 3x3 matrix (9 entries), found " +
                               std::to_string(k.size()) + " entries");
@@ -104,13 +331,13 @@ Result<CameraCalibration> ReadOpened(const std::string& file, const cv::FileStor
     return Status::ParseError(file + ": node 'camera_matrix': skew " + std::to_string(k[1]) +
                               " is not supported (rise's pinhole model has none)");
   }
-  const cv::FileNode d_node = fs["distortion_coefficients"];
-  if (d_node.empty()) {
+  if (!raw.d.present) {
     return Status::ParseError(file + ": missing node 'distortion_coefficients' (expected k1 k2 p1 p2 [k3])");
   }
-  if (!ReadNumbers(d_node, &d, &why)) {
-    return Status::ParseError(file + ": node 'distortion_coefficients': expected 4 or 5 numbers, found " + why);
+  if (!raw.d.numeric) {
+    return Status::ParseError(file + ": node 'distortion_coefficients': expected 4 or 5 numbers, found " + raw.d.why);
   }
+  const std::vector<double>& d = raw.d.numbers;
   if (d.size() < 4) {
     return Status::ParseError(file + ": node 'distortion_coefficients': expected at least 4 entries (k1 k2 p1 p2), found " +
                               std::to_string(d.size()));
@@ -127,16 +354,18 @@ Result<CameraCalibration> ReadOpened(const std::string& file, const cv::FileStor
     }
   }
   calibration.intrinsics << k[0], k[4], k[2], k[5], d[0], d[1], d[2], d[3], d.size() > 4 ? d[4] : 0.0;
-  Result<int> width = ReadSize(file, fs["image_width"], "image_width");
-  if (!width.ok()) return width.status();
-  Result<int> height = ReadSize(file, fs["image_height"], "image_height");
-  if (!height.ok()) return height.status();
-  if ((*width == 0) != (*height == 0)) {
-    return Status::ParseError(file + ": node '" + std::string(*width == 0 ? "image_width" : "image_height") +
+  for (const auto& [name, size] : {std::pair<const char*, const RawSize&>{"image_width", raw.width},
+                                   std::pair<const char*, const RawSize&>{"image_height", raw.height}}) {
+    if (size.present && !size.positive_int) {
+      return Status::ParseError(file + ": node '" + name + "': expected a positive integer");
+    }
+  }
+  if (raw.width.present != raw.height.present) {
+    return Status::ParseError(file + ": node '" + std::string(raw.width.present ? "image_height" : "image_width") +
                               "' is missing while its partner is given");
   }
-  calibration.image_width = *width;
-  calibration.image_height = *height;
+  calibration.image_width = raw.width.value;
+  calibration.image_height = raw.height.value;
   return calibration;
 }
 
@@ -146,16 +375,40 @@ Result<CameraCalibration> ReadCalibration(const std::filesystem::path& path) {
   const std::string file = path.string();
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) {
-    return Status::IoError(file + ": cannot read calibration: not a regular file");
+    return Status::IoError(file + ": cannot read calibration: " +
+                           (std::filesystem::exists(path, ec) ? "not a regular file" : "no such file"));
   }
-  try {
-    cv::FileStorage fs(file, cv::FileStorage::READ);
-    if (!fs.isOpened()) return Status::IoError(file + ": cannot open as an OpenCV FileStorage (YAML or XML) file");
-    return ReadOpened(file, fs);
-  } catch (const cv::Exception& e) {
-    // FileStorage throws on malformed YAML/XML; e.what() names OpenCV's own source line, err its reason.
-    return Status::ParseError(file + ": malformed OpenCV FileStorage file: " + e.err);
+  // YAML, XML and JSON are text: a NUL byte means a file of another kind
+  // (and OpenCV 4.6's XML reader dereferences null on one in the declaration).
+  std::ifstream in(path, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (!in.is_open() || in.bad()) return Status::IoError(file + ": cannot read calibration: " + std::strerror(errno));
+  if (bytes.empty()) return Status::ParseError(file + ": empty file (expected an OpenCV FileStorage YAML, XML or JSON file)");
+  if (const size_t nul = bytes.find('\0'); nul != std::string::npos) {
+    return Status::ParseError(file + ": byte " + std::to_string(nul) +
+                              " is NUL: not a text file (expected an OpenCV FileStorage YAML, XML or JSON file)");
   }
+  Result<RawCalibration> raw = ReadIsolated(file, bytes);
+  if (!raw.ok()) return raw.status();
+  return Validate(file, *raw);
+}
+
+std::vector<std::string> CalibrationWarnings(const CameraCalibration& calibration, int width, int height) {
+  std::vector<std::string> warnings;
+  if (calibration.image_width > 0 && calibration.image_height > 0) {
+    width = calibration.image_width;
+    height = calibration.image_height;
+  }
+  if (width <= 0 || height <= 0) return warnings;
+  const double cx = calibration.intrinsics[2], cy = calibration.intrinsics[3];
+  // OpenCV's pixel centres are at integers: the image spans [-0.5, size - 0.5].
+  if (cx < -0.5 || cx > width - 0.5 || cy < -0.5 || cy > height - 0.5) {
+    std::ostringstream s;
+    s << "principal point (" << cx << ", " << cy << ") lies outside the " << width << " x " << height
+      << " image; the calibration is used as given, check that it belongs to these images";
+    warnings.push_back(s.str());
+  }
+  return warnings;
 }
 
 CameraCalibration GuessIntrinsics(int width, int height) { return GuessIntrinsics(width, height, 1.2 * std::max(width, height)); }

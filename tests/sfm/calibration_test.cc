@@ -154,7 +154,40 @@ TEST_F(CalibrationTest, BadFilesNameTheFileAndTheNode) {
   const Result<CameraCalibration> missing = ReadCalibration(dir_ / "absent.yaml");
   ASSERT_FALSE(missing.ok());
   EXPECT_EQ(missing.status().code(), Status::Code::kIoError);
-  EXPECT_NE(missing.status().message().find("absent.yaml"), std::string::npos) << missing.status().message();
+  EXPECT_NE(missing.status().message().find("absent.yaml: cannot read calibration: no such file"), std::string::npos)
+      << missing.status().message();
+}
+
+// OpenCV 4.6's XML reader dereferences null on a NUL byte in the declaration
+// (found by tests/fuzz; tests/fuzz/crashers/calibration): such a file is not
+// text and is refused before OpenCV sees it. An empty file is named as such.
+TEST_F(CalibrationTest, NulBytesAndEmptyFilesAreRefusedBeforeOpenCvParses) {
+  const std::string crasher("<?xml version=\0\0\0\0\0\0\0\0Y\n", 24);
+  const Result<CameraCalibration> nul = ReadCalibration(Write("nul.xml", crasher));
+  ASSERT_FALSE(nul.ok());
+  EXPECT_NE(nul.status().message().find("byte 14 is NUL: not a text file"), std::string::npos) << nul.status().message();
+  const Result<CameraCalibration> empty = ReadCalibration(Write("empty.yaml", ""));
+  ASSERT_FALSE(empty.ok());
+  EXPECT_NE(empty.status().message().find("empty.yaml: empty file"), std::string::npos) << empty.status().message();
+}
+
+// A principal point outside the image is accepted but named: against the
+// calibration's own size when it has one, else the images'.
+TEST(CalibrationWarningsTest, PrincipalPointOutsideTheImageIsNamed) {
+  CameraCalibration c = GuessIntrinsics(640, 480);
+  EXPECT_TRUE(CalibrationWarnings(c, 640, 480).empty());
+  c.intrinsics[2] = 5000.0;
+  const std::vector<std::string> w = CalibrationWarnings(c, 640, 480);
+  ASSERT_EQ(w.size(), 1u);
+  EXPECT_NE(w[0].find("principal point (5000, 239.5) lies outside the 640 x 480 image"), std::string::npos) << w[0];
+  c.intrinsics[2] = 319.5;
+  c.intrinsics[3] = -1.0;
+  EXPECT_EQ(CalibrationWarnings(c, 640, 480).size(), 1u);
+  // Without a size of its own, the image decides.
+  c.image_width = c.image_height = 0;
+  c.intrinsics[3] = 700.0;
+  EXPECT_TRUE(CalibrationWarnings(c, 1280, 960).empty());
+  EXPECT_EQ(CalibrationWarnings(c, 640, 480).size(), 1u);
 }
 
 TEST(CalibrationGuessTest, GuessIsColmapsDefault) {

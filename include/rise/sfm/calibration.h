@@ -3,6 +3,8 @@
 #define RISE_SFM_CALIBRATION_H_
 
 #include <filesystem>
+#include <string>
+#include <vector>
 
 #include "rise/core/status.h"
 #include "rise/model/pinhole_reprojection_factor.h"
@@ -26,6 +28,12 @@ struct CameraCalibration {
 // are refused: OpenCV clamps their entries while reading. Errors name the file
 // and the missing or invalid node.
 Result<CameraCalibration> ReadCalibration(const std::filesystem::path& path);
+
+// What in a calibration that ReadCalibration accepted is still suspect for an
+// image of width x height pixels (the calibration's own size when it has one):
+// a principal point outside the image, which a calibration of these images
+// cannot have unless they were cropped. Empty when nothing is.
+std::vector<std::string> CalibrationWarnings(const CameraCalibration& calibration, int width, int height);
 
 // COLMAP's default for an unknown camera: f = 1.2 max(width, height), the
 // principal point at the image centre ((width - 1) / 2 in OpenCV's pixel
