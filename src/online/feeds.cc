@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <limits>
 #include <map>
@@ -74,8 +75,8 @@ FeedStep RecordStep(IncrementalSolver* solver, int item, const OnlineRunOptions&
 
 // The final relinearizations. `prepared`: the prepare step already run for
 // them (e.g. before leftovers were staged); otherwise it runs here.
-void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run,
-            const PrepareStep& prepare = nullptr, const Prepared* prepared = nullptr) {
+void FinishRun(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run, const PrepareStep& prepare,
+               const Prepared* prepared) {
   // Nothing entered and nothing staged (e.g. no observations): nothing to
   // polish. Leftovers staged for the batch rounds still count.
   const bool staged = solver->problem().num_factors() > 0 &&
@@ -146,6 +147,25 @@ void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRu
   }
   run->failed = solver->failed();
   run->objective = solver->objective();
+}
+
+void Finish(IncrementalSolver* solver, const OnlineRunOptions& options, OnlineRun* run,
+            const PrepareStep& prepare = nullptr, const Prepared* prepared = nullptr) {
+  FinishRun(solver, options, run, prepare, prepared);
+  // An online run has no convergence test of its own, so it ends in
+  // no_convergence, also when it fits the data exactly (a graph solved to
+  // 1e-29). An exact fit is a test that holds: at most 1e-16 per residual row
+  // (whitened residuals of 1e-8), the floor of the model test as well.
+  if (run->failed || run->summary.termination != TerminationType::kNoConvergence) return;
+  long long rows = 0;
+  const Problem& problem = solver->problem();
+  for (int f = 0; f < problem.num_factors(); ++f) rows += problem.factor(f).residual_dim();
+  if (rows > 0 && run->objective <= 1e-16 * static_cast<double>(rows)) {
+    run->summary.termination = TerminationType::kConverged;
+    char buf[96];
+    std::snprintf(buf, sizeof(buf), "; converged: exact fit (S = %.3g over %lld residual rows)", run->objective, rows);
+    run->summary.message += buf;
+  }
 }
 
 // P^T S P with P mapping (x, y, z, yaw, pitch, roll) to rise's (phi_x, phi_y,

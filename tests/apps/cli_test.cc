@@ -722,13 +722,15 @@ TEST_F(CliTest, PoseGraphSolvesAGeneratedFileBatchAndIncremental) {
 }
 
 // Two parts that no edge joins: each gets its own gauge (its first pose held
-// constant), both are solved, and a warning names the parts.
+// constant), both are solved, and a warning names the parts. Both fit their
+// edges exactly, which the online solvers now report as converged (they said
+// no_convergence at S = 0 before).
 TEST_F(CliTest, PoseGraphInTwoPartsSolvesEachAndNamesThem) {
   const fs::path input = dir_ / "two_parts.txt";
   WriteFile(input,
             "VERTEX3 0 0 0 0 0 0 0\nVERTEX3 1 1.2 0 0 0 0 0\nVERTEX3 2 10 0 0 0 0 0\nVERTEX3 3 10.5 0.3 0 0 0 0.1\n"
             "EDGE3 0 1 1 0 0 0 0 0\nEDGE3 2 3 1 0 0 0 0 0\n");
-  for (const char* solver : {"dogleg", "rise"}) {
+  for (const char* solver : {"dogleg", "rise", "isam"}) {
     SCOPED_TRACE(solver);
     const fs::path report = dir_ / (std::string(solver) + ".json");
     const CliResult r = Run({"posegraph", input.string(), "--solver", solver, "--quiet", "--report", report.string()});
@@ -739,6 +741,7 @@ TEST_F(CliTest, PoseGraphInTwoPartsSolvesEachAndNamesThem) {
     const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
     EXPECT_EQ(j.at("num_components"), 2);
     EXPECT_LT(j.at("objective").get<double>(), 1e-12) << "both parts fit their one edge exactly";
+    EXPECT_EQ(j.at("termination"), "converged") << j.at("message");
     EXPECT_TRUE(Contains(j.at("warnings").dump(), "2 parts")) << j.at("warnings").dump();
   }
 }

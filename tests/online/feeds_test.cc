@@ -35,33 +35,6 @@ void PrintStep(const FeedStep& s) {
 // ends on SE(3) (the same objective, to first order the same whitening), and
 // poses_out comes back as (w, t) (the two estimates need not coincide: the
 // two models have different local minima of about the same S).
-// A pose no edge reaches yet leaves its columns of J^T J empty; the
-// regularized relinearization then added their diagonal to a compressed
-// matrix and aborted in the factorization's precondition. Now it is a
-// handled case (a damped or failed update, never an abort).
-TEST(OnlinePoseGraphTest, RegularizedRelinearizationWithAnUnconstrainedPoseDoesNotAbort) {
-  PoseGraph graph;
-  graph.poses = {{0, 0, 0, 0, 0, 0}, {0, 0, 0, 1, 0, 0}, {0, 0, 0, 2, 0, 0}};
-  graph.has_initial_poses = true;
-  PoseGraph::Edge e;
-  e.i = 0;
-  e.j = 1;
-  e.measurement = {0, 0, 0, 1, 0, 0};
-  graph.edges.push_back(e);
-  for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
-    SCOPED_TRACE(method == IncrementalMethod::kRise ? "rise" : "isam");
-    OnlineRunOptions o;
-    o.incremental.method = method;
-    o.incremental.regularization = 1e-4;
-    o.incremental.relinearize_every = 1;
-    o.final_relinearizations = 1;
-    const OnlineRun run = SolvePoseGraphOnline(graph, o);
-    EXPECT_GE(run.steps.size(), 3u);  // three poses, then the final relinearization
-    EXPECT_TRUE(std::isfinite(run.objective)) << run.summary.message;
-    if (Verbose()) std::printf("%s\n", run.summary.message.c_str());
-  }
-}
-
 // Invalid options are a failed run naming the field, never an abort (they
 // reached RISE_CHECKs in the final rounds before).
 TEST(OnlinePoseGraphTest, InvalidOptionsAreAFailedRunNamingTheField) {

@@ -2,6 +2,7 @@
 // RISE and iSAM against batch computations on small problems.
 #include "rise/solve/incremental.h"
 
+#include <cmath>
 #include <random>
 
 #include <Eigen/Dense>
@@ -421,6 +422,28 @@ class HalfObserved final : public Factor {
     return true;
   }
 };
+
+// A free variable no factor touches yet leaves its columns of J^T J empty;
+// the regularized relinearization then added their diagonal to a compressed
+// matrix and aborted in the factorization's precondition. Now the update
+// reports the rank-deficient system (or damps it), never an abort.
+TEST(IncrementalTest, RegularizedRelinearizationWithAnUntouchedVariableDoesNotAbort) {
+  for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
+    SCOPED_TRACE(IncrementalMethodName(method));
+    IncrementalOptions o;
+    o.method = method;
+    o.factorization = IncrementalFactorization::kRowSparse;
+    o.regularization = 1e-4;
+    o.relinearize_every = 1;
+    IncrementalSolver solver(o);
+    const double x0[2] = {3.0, 4.0}, y0[2] = {1.0, 2.0};
+    solver.AddFactor(std::make_unique<HalfObserved>(solver.AddVariable(Manifold::kEuclidean, VariableRole::kOther, x0, 2)));
+    solver.AddVariable(Manifold::kEuclidean, VariableRole::kOther, y0, 2);  // no factor yet
+    const UpdateSummary u = solver.Update();
+    EXPECT_TRUE(u.failed || u.damped) << u.message;
+    EXPECT_TRUE(std::isfinite(solver.objective()));
+  }
+}
 
 TEST(IncrementalTest, IsamReportsSingularSystemAsEarlyTermination) {
   for (int relin : {1, 100}) {
