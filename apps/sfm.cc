@@ -138,6 +138,17 @@ int RunSfm(const SfmArgs& args) {
   if (!OutputsWritable(kCmd, {{"--report", args.report}})) return 1;
 
   // ---- input (errors exit 1, nothing written) ----
+  // The calibration first: ReadCalibration forks its parser, best done before
+  // a video backend or the loader starts threads.
+  std::optional<CameraCalibration> calibration;
+  if (!args.calib.empty()) {
+    Result<CameraCalibration> calib = ReadCalibration(args.calib);
+    if (!calib.ok()) {
+      PrintError(kCmd, calib.status().message());
+      return 1;
+    }
+    calibration = *calib;
+  }
   std::vector<fs::path> files;
   cv::VideoCapture video;
   if (folder) {
@@ -165,16 +176,7 @@ int RunSfm(const SfmArgs& args) {
     return 1;
   }
   IncrementalSfm sfm(options);
-  std::optional<CameraCalibration> calibration;
-  if (!args.calib.empty()) {
-    Result<CameraCalibration> calib = ReadCalibration(args.calib);
-    if (!calib.ok()) {
-      PrintError(kCmd, calib.status().message());
-      return 1;
-    }
-    calibration = *calib;
-    sfm.SetCalibration(*calib);
-  }
+  if (calibration) sfm.SetCalibration(*calibration);
 
   // ---- views ----
   std::vector<SfmViewReport> reports;

@@ -26,7 +26,9 @@ struct CameraCalibration {
 // entries past k3 must be zero, rise's model has 5), optional `image_width`
 // and `image_height`. Matrices stored as 8- or 16-bit integers (dt u, c, w, s)
 // are refused: OpenCV clamps their entries while reading. Errors name the file
-// and the missing or invalid node.
+// and the missing or invalid node. OpenCV 4.6's parser crashes or hangs on some
+// malformed files (docs/fuzzing.md), so it runs in a forked child stopped
+// after 10 s; call this before starting threads where that is easy.
 Result<CameraCalibration> ReadCalibration(const std::filesystem::path& path);
 
 // What in a calibration that ReadCalibration accepted is still suspect for an
