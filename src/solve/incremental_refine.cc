@@ -74,7 +74,13 @@ Summary IncrementalSolver::RefineInBatch(const DogLegOptions& options,
   summary_.linearize_time_s += batch.linearize_time_s;
   summary_.linear_solve_time_s += batch.linear_solve_time_s;
   summary_.evaluate_time_s += batch.evaluate_time_s;
-  for (const std::string& w : batch.warnings) summary_.warnings.push_back("final batch dog-leg: " + w);
+  // Rounds of the same problem repeat the same structural warnings: once each.
+  for (const std::string& w : batch.warnings) {
+    const std::string warning = "final batch dog-leg: " + w;
+    if (std::find(summary_.warnings.begin(), summary_.warnings.end(), warning) == summary_.warnings.end()) {
+      summary_.warnings.push_back(warning);
+    }
+  }
   summary_.message = std::to_string(st.updates) + " updates; final batch dog-leg: " + batch.message;
   return batch;
 }

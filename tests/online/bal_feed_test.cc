@@ -1,8 +1,11 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // Online BA (one camera per update, BalOnlineDefaults) against batch dog-leg
 // on small synthetic scenes: fast enough for the sanitizer pass.
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <string>
+#include <vector>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
@@ -215,6 +218,22 @@ TEST(OnlineBalTest, ObservationsThatNeverEnterOnlineJoinTheFinalRounds) {
   EXPECT_EQ(run.factors, 1);
   EXPECT_FALSE(run.steps.empty());
   EXPECT_LT(run.objective, 1e-6);  // 12 unknowns, 2 residuals: an exact fit.
+}
+
+// A camera with no observations: every final batch round warned about it
+// again, and rise bal printed the same warning once per round.
+TEST(OnlineBalTest, FinalRoundsWarnOnceAboutAnUnobservedCamera) {
+  SyntheticBalOptions so;
+  so.num_cameras = 4;
+  so.num_points = 30;
+  BalProblem bal = MakeSyntheticBal(so).problem;
+  bal.cameras.insert(bal.cameras.end(), bal.cameras.begin(), bal.cameras.begin() + 9);  // camera 4, never observed
+  const OnlineRun run = SolveBalOnline(bal, BaOptions(IncrementalMethod::kRise), nullptr);
+  ASSERT_FALSE(run.failed) << run.summary.message;
+  ASSERT_FALSE(run.summary.warnings.empty());
+  std::vector<std::string> sorted = run.summary.warnings;
+  std::sort(sorted.begin(), sorted.end());
+  EXPECT_EQ(std::adjacent_find(sorted.begin(), sorted.end()), sorted.end()) << "a warning repeats";
 }
 
 TEST(OnlineBalTest, ConstantCamerasStayPut) {
