@@ -11,11 +11,13 @@
 #include <string>
 #include <vector>
 
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
 #include "commands.h"
+#include "solver_choice.h"
 #include "rise/core/timer.h"
 #include "rise/io/atomic_file.h"
 #include "rise/io/bal.h"
@@ -44,6 +46,7 @@ struct SfmArgs {
   std::string output;
   std::string report;
   bool quiet = false;
+  int threads = 1;  // set to DefaultThreads() at registration
 };
 
 // The tracks over the last registered view: each point it sees, drawn
@@ -100,6 +103,9 @@ int RunSfm(const SfmArgs& args) {
   options.kernel.type = *loss;
   options.kernel.scale = args.loss_scale;
   options.final_batch = args.final_batch;
+  // RISE's evaluation and re-triangulation, and OpenCV's detection and matching.
+  options.incremental.num_threads = args.threads;
+  cv::setNumThreads(args.threads);
   if (args.refine_intrinsics == "auto") {
     // A calibration is trusted; a guess is not (COLMAP's SIMPLE_RADIAL).
     options.refine_intrinsics = args.calib.empty() ? IntrinsicsRefinement::kFocalRadial : IntrinsicsRefinement::kNone;
@@ -335,7 +341,7 @@ int RunSfm(const SfmArgs& args) {
   j["settings"] = {{"features", args.features}, {"max_features", args.max_features}, {"every", args.every},
                    {"max_dim", args.max_dim}, {"window", args.window}, {"loss", args.loss},
                    {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
-                   {"final_batch", args.final_batch}, {"calibration", args.calib}};
+                   {"final_batch", args.final_batch}, {"calibration", args.calib}, {"threads", args.threads}};
   nlohmann::json cams = nlohmann::json::array();
   for (const SfmReconstruction::Camera& c : rec.cameras) {
     cams.push_back({{"width", c.width}, {"height", c.height},
@@ -367,6 +373,7 @@ int RunSfm(const SfmArgs& args) {
 
 void RegisterSfm(CLI::App* app, int* exit_code) {
   auto args = std::make_shared<SfmArgs>();
+  args->threads = DefaultThreads();
   CLI::App* cmd = app->add_subcommand("sfm", "Incremental structure from motion from images or a video, refined online by RISE");
   cmd->add_option("INPUT", args->input, "folder of images (sorted by name) or a video file")->required();
   cmd->add_option("--calib", args->calib, "OpenCV calibration (YAML/XML: camera_matrix, distortion_coefficients)");
@@ -391,6 +398,10 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
                   "auto (radial without --calib, none with it) | none | focal | radial (f and k1)")
       ->capture_default_str();
   cmd->add_flag("--final-batch", args->final_batch, "polish with batch dog-leg after the last view");
+  cmd->add_option("--threads", args->threads,
+                  "threads for feature detection and matching (OpenCV) and RISE (results are deterministic per count)")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str();
   cmd->add_option("--output", args->output,
                   "folder for points.ply, cameras.txt, images.txt, points3D.txt (COLMAP), model.bal, tracks.png, report.json");
   cmd->add_option("--report", args->report, "write the JSON report here too");
