@@ -77,14 +77,14 @@ int CountImages(const fs::path& dir) {
 }
 
 // rise sfm in a child process (this very binary), as a user runs it.
-Outcome RunRise(const std::string& input, const std::string& calib, const fs::path& work) {
+Outcome RunRise(const std::string& input, const std::string& calib, int threads, const fs::path& work) {
   Outcome out;
   const fs::path report = work / "rise_report.json";
   std::error_code ec;
   const fs::path self = fs::read_symlink("/proc/self/exe", ec);
   // With its outputs, as COLMAP writes its model.
   std::vector<std::string> argv = {ec ? "rise" : self.string(), "sfm", input, "--output", (work / "model").string(),
-                                   "--report", report.string(), "--quiet"};
+                                   "--report", report.string(), "--quiet", "--threads", std::to_string(threads)};
   if (!calib.empty()) argv.insert(argv.end(), {"--calib", calib});
   std::string log;
   Timer timer;
@@ -269,7 +269,7 @@ int RunBenchSfm(const BenchSfmArgs& args) {
     fs::create_directories(work / "colmap");
     std::string name = fs::path(input).filename().string();
     if (name == "images" || name == "image_l") name = fs::path(input).parent_path().filename().string() + "/" + name;
-    Outcome r = RunRise(input, calib, work / "rise");
+    Outcome r = RunRise(input, calib, args.threads, work / "rise");
     Outcome c = RunColmap(args, input, calib, work / "colmap");
     c.views = CountImages(input);
     if (!r.ok) r.views = c.views;
@@ -298,7 +298,7 @@ void RegisterBenchSfm(CLI::App* bench, int* exit_code) {
   cmd->add_option("INPUTS", args->inputs, "folders of images")->required()->check(CLI::ExistingDirectory);
   cmd->add_option("--calib", args->calibs, "DIR=FILE: an OpenCV calibration for one of the folders (both tools use it)");
   cmd->add_option("--colmap", args->colmap, "the COLMAP executable")->capture_default_str();
-  cmd->add_option("--threads", args->threads, "COLMAP's threads")->check(CLI::Range(1, 1024))->capture_default_str();
+  cmd->add_option("--threads", args->threads, "threads of both rise and COLMAP")->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--work-dir", args->work_dir, "where the runs' files go (default: the temp folder)");
   cmd->add_flag("--keep", args->keep, "keep the runs' files");
   cmd->callback([args, exit_code] { *exit_code = RunBenchSfm(*args); });
