@@ -18,6 +18,25 @@
 namespace rise {
 namespace {
 
+bool IsPng(const std::vector<unsigned char>& b) {
+  static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+  return b.size() >= 8 && std::equal(kSignature, kSignature + 8, b.begin());
+}
+
+// Walks the PNG's chunks (length, type, data, CRC) to IEND; data after it is
+// allowed.
+bool PngIsComplete(const std::vector<unsigned char>& b) {
+  size_t at = 8;
+  while (at + 12 <= b.size()) {
+    const size_t length = (static_cast<size_t>(b[at]) << 24) | (static_cast<size_t>(b[at + 1]) << 16) |
+                          (static_cast<size_t>(b[at + 2]) << 8) | b[at + 3];
+    if (length > b.size() - at - 12) return false;
+    if (b[at + 4] == 'I' && b[at + 5] == 'E' && b[at + 6] == 'N' && b[at + 7] == 'D') return true;
+    at += 12 + length;
+  }
+  return false;
+}
+
 bool IsJpeg(const std::vector<unsigned char>& b) { return b.size() >= 3 && b[0] == 0xFF && b[1] == 0xD8 && b[2] == 0xFF; }
 
 // Walks the JPEG's marker segments (and the entropy-coded data after each
@@ -121,8 +140,13 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (!in.is_open() || in.bad()) return Status::IoError(path.string() + ": cannot read: " + std::strerror(errno));
+  // Refused before the decoders see them, which would print their own
+  // unattributed messages ("Premature end of JPEG file", "libpng error").
   if (IsJpeg(bytes) && !JpegIsComplete(bytes)) {
     return Status::IoError(path.string() + ": truncated JPEG (the file ends before the image's end marker)");
+  }
+  if (IsPng(bytes) && !PngIsComplete(bytes)) {
+    return Status::IoError(path.string() + ": truncated PNG (the file ends before its IEND chunk)");
   }
   cv::Mat image;
   try {

@@ -171,6 +171,14 @@ TEST(ReadImageTest, TruncatedJpegIsRefusedAndTrailingDataIsNot) {
     ASSERT_FALSE(r.ok()) << keep << " bytes";
     EXPECT_NE(r.status().message().find("cut.jpg: truncated JPEG"), std::string::npos) << r.status().message();
   }
+  // The same for PNG (libpng prints "Read Error" and OpenCV returns nothing).
+  std::vector<unsigned char> png;
+  ASSERT_TRUE(cv::imencode(".png", image, png));
+  EXPECT_TRUE(ReadImage(write("whole.png", png)).ok());
+  const std::vector<unsigned char> cut_png(png.begin(), png.begin() + png.size() / 2);
+  const Result<cv::Mat> p = ReadImage(write("cut.png", cut_png));
+  ASSERT_FALSE(p.ok());
+  EXPECT_NE(p.status().message().find("cut.png: truncated PNG"), std::string::npos) << p.status().message();
   fs::remove_all(dir);
 }
 

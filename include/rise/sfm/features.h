@@ -45,8 +45,9 @@ struct ViewFeatures {
 
 // Reads an image with OpenCV; errors name the file (unreadable, not an image,
 // empty) instead of returning an empty matrix. A JPEG that ends before its
-// end-of-image marker is refused too: libjpeg would decode it with a grey
-// band and an unattributed "Premature end of JPEG file" on stderr.
+// end-of-image marker, or a PNG before its IEND chunk, is refused too: libjpeg
+// would decode it with a grey band, and both decoders print unattributed
+// messages on stderr.
 
 Result<cv::Mat> ReadImage(const std::filesystem::path& path);
 
