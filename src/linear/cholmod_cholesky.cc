@@ -15,6 +15,9 @@ struct CholmodCholesky::Impl {
   cholmod_sparse* A = nullptr;
   cholmod_factor* L = nullptr;
   int n = 0;
+  // A valid but huge system (32-bit indices overflow, CHOLMOD_TOO_LARGE) or
+  // no memory for the analysis: every Factorize reports it.
+  Status setup = Status::Ok();
 };
 
 CholmodCholesky::CholmodCholesky(int n, std::vector<int> col_ptr, std::vector<int> row_idx)
@@ -31,12 +34,19 @@ CholmodCholesky::CholmodCholesky(int n, std::vector<int> col_ptr, std::vector<in
   m.common.print = 0;
   const int nnz = col_ptr[n];
   m.A = cholmod_allocate_sparse(n, n, nnz, /*sorted=*/1, /*packed=*/1, /*stype=*/1, CHOLMOD_REAL, &m.common);
-  RISE_CHECK(m.A != nullptr) << "cholmod_allocate_sparse failed";
+  if (m.A == nullptr) {
+    m.setup = Status::Numerical("CHOLMOD cannot allocate the reduced system (" + std::to_string(nnz) +
+                                " nonzeros, status " + std::to_string(m.common.status) + ")");
+    return;
+  }
   std::memcpy(m.A->p, col_ptr.data(), sizeof(int) * (n + 1));
   std::memcpy(m.A->i, row_idx.data(), sizeof(int) * nnz);
   std::memset(m.A->x, 0, sizeof(double) * nnz);
   m.L = cholmod_analyze(m.A, &m.common);
-  RISE_CHECK(m.L != nullptr) << "cholmod_analyze failed, status " << m.common.status;
+  if (m.L == nullptr) {
+    m.setup = Status::Numerical("CHOLMOD cannot analyze the reduced system (" + std::to_string(n) + " columns, status " +
+                                std::to_string(m.common.status) + ": too large for 32-bit indices, or out of memory)");
+  }
 }
 
 CholmodCholesky::~CholmodCholesky() {
@@ -49,6 +59,7 @@ CholmodCholesky::~CholmodCholesky() {
 Status CholmodCholesky::Factorize(const std::vector<double>& values, int* failed_column) {
   Impl& m = *impl_;
   *failed_column = -1;
+  if (!m.setup.ok()) return m.setup;
   std::memcpy(m.A->x, values.data(), sizeof(double) * values.size());
   cholmod_factorize(m.A, m.L, &m.common);
   if (m.common.status == CHOLMOD_NOT_POSDEF || m.L->minor < m.L->n) {

@@ -23,7 +23,8 @@ class CholmodCholesky {
 
   // values in the order of row_idx. On failure (not positive definite) the
   // message names the scalar column (original order) where it broke down;
-  // *failed_column receives it (or -1).
+  // *failed_column receives it (or -1). A system CHOLMOD could not analyze
+  // (too large for 32-bit indices, or no memory) fails every call.
   Status Factorize(const std::vector<double>& values, int* failed_column);
   // x = A^-1 b with the last successful factorization.
   void Solve(const Eigen::VectorXd& b, Eigen::VectorXd* x);

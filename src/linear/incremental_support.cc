@@ -82,7 +82,12 @@ Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::Spar
   A.sorted = 1;
   A.packed = 1;
   cholmod_factor* F = cholmod_analyze(&A, &common);
-  RISE_CHECK(F != nullptr) << "cholmod_analyze failed, status " << common.status;
+  if (F == nullptr) {  // CHOLMOD_TOO_LARGE (32-bit indices) or out of memory: a valid but huge problem
+    const int status = common.status;
+    cholmod_finish(&common);
+    return Status::Numerical("CHOLMOD cannot analyze J^T J (" + std::to_string(n) + " columns, status " +
+                             std::to_string(status) + ": too large for 32-bit indices, or out of memory)");
+  }
   cholmod_factorize(&A, F, &common);
   Status status = Status::Ok();
   if (common.status == CHOLMOD_NOT_POSDEF || F->minor < F->n) {
@@ -93,7 +98,13 @@ Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::Spar
     status = Status::Numerical("CHOLMOD factorization failed with status " + std::to_string(common.status));
   } else {
     cholmod_sparse* S = cholmod_factor_to_sparse(F, &common);
-    RISE_CHECK(S != nullptr) << "cholmod_factor_to_sparse failed, status " << common.status;
+    if (S == nullptr) {
+      const int cstatus = common.status;
+      cholmod_free_factor(&F, &common);
+      cholmod_finish(&common);
+      return Status::Numerical("CHOLMOD cannot convert the factor of J^T J (status " + std::to_string(cstatus) +
+                               ": too large for 32-bit indices, or out of memory)");
+    }
     const int* perm = static_cast<const int*>(F->Perm);
     for (int k = 0; perm != nullptr && k < n; ++k) RISE_CHECK(perm[k] == k) << "CHOLMOD permuted a natural ordering";
     const int* sp = static_cast<const int*>(S->p);
