@@ -312,6 +312,14 @@ int RunSfm(const SfmArgs& args) {
     PrintError(kCmd, "no initial pair: no two views share enough verified matches with enough parallax (no output written)");
     return 1;
   }
+  // Cameras without a single point are not a reconstruction (seen with a
+  // calibration of k1 = 1e4: every observation ended far above the threshold).
+  if (rec.points.empty()) {
+    PrintError(kCmd, "no 3-D point in the reconstruction (none triangulated, or none within the reprojection threshold)" +
+                         std::string(args.calib.empty() ? "" : "; check the calibration " + args.calib) +
+                         " (no output written)");
+    return 1;
+  }
 
   // ---- outputs, all or nothing ----
   Timer t_output;

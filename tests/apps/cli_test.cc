@@ -947,6 +947,21 @@ TEST_F(CliTest, SfmOutputInTheImageFolderIsRefused) {
   EXPECT_EQ(ListDir(seq), before);
 }
 
+// Balbianello with a calibration of k1 = 1e4 registered every view and kept
+// no point, and the command wrote the empty model and exited 0.
+TEST_F(CliTest, SfmWithoutAPointIsAnErrorAndWritesNothing) {
+  RISE_REQUIRE_DATASET(images, "images/balbianello");
+  const fs::path calib = dir_ / "absurd.yaml";
+  WriteFile(calib, "%YAML:1.0\ncamera_matrix: [ 700., 0., 320., 0., 700., 240., 0., 0., 1. ]\n"
+                   "distortion_coefficients: [1e4, 0, 0, 0, 0]\n");
+  const fs::path out = dir_ / "out";
+  const CliResult r = Run({"sfm", images.string(), "--calib", calib.string(), "--quiet", "--output", out.string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_TRUE(Contains(r.err, "no 3-D point in the reconstruction")) << r.err;
+  EXPECT_TRUE(Contains(r.err, "absurd.yaml")) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST_F(CliTest, BenchSfmWithoutColmapSaysHowToGetIt) {
   const fs::path seq = dir_ / "seq";
   fs::create_directories(seq);
