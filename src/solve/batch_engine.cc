@@ -130,7 +130,7 @@ bool BatchEngine::StepWithinRelativeTolerance(const Eigen::VectorXd& h, double e
     if (offset < 0) continue;
     const int dim = problem_->dim(v);
     const double step = h.segment(offset, dim).norm();
-    const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), dim).norm();
+    const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), dim).stableNorm();  // no overflow at 1e200
     const double ratio = step / (eps2 * (x + eps2));
     if (!(ratio <= worst)) {  // NaN steps count as the worst
       worst = std::isnan(ratio) ? std::numeric_limits<double>::infinity() : ratio;
@@ -170,7 +170,7 @@ std::vector<std::string> BatchEngine::StructureWarnings() const {
   std::vector<std::vector<std::pair<double, int>>> norms_by_role(4);
   for (int v = 0; v < problem_->num_variables(); ++v) {
     if (layout_.offset[v] < 0) continue;
-    const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), problem_->dim(v)).norm();
+    const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), problem_->dim(v)).stableNorm();
     norms_by_role[static_cast<int>(problem_->role(v))].emplace_back(x, v);
   }
   for (std::vector<std::pair<double, int>>& norms : norms_by_role) {
