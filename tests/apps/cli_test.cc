@@ -947,6 +947,18 @@ TEST_F(CliTest, SfmOutputInTheImageFolderIsRefused) {
   EXPECT_EQ(ListDir(seq), before);
 }
 
+// A text file named .mp4: OpenCV's video backends printed their warnings and
+// a GStreamer assertion before rise's error; now rise's line is the only one.
+TEST_F(CliTest, SfmOnATextFileNamedMp4PrintsOneErrorLine) {
+  const fs::path fake = dir_ / "clip.mp4";
+  WriteFile(fake, "not a video\n");
+  const CliResult r = Run({"sfm", fake.string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  ASSERT_EQ(Lines(r.err).size(), 1u) << Describe(r);
+  EXPECT_TRUE(StartsWith(r.err, "rise sfm: error: ")) << r.err;
+  EXPECT_TRUE(Contains(r.err, "clip.mp4")) << r.err;
+}
+
 // Balbianello with a calibration of k1 = 1e4 registered every view and kept
 // no point, and the command wrote the empty model and exited 0.
 TEST_F(CliTest, SfmWithoutAPointIsAnErrorAndWritesNothing) {
