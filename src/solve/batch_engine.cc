@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <sstream>
 #include <utility>
 #include <vector>
@@ -113,33 +112,15 @@ double BatchEngine::ResidualMaxNorm() const {
   return jacobian_.residuals().size() ? jacobian_.residuals().cwiseAbs().maxCoeff() : 0.0;
 }
 
-double BatchEngine::ParameterNorm() const {
-  double sq = 0.0;
-  for (int v = 0; v < problem_->num_variables(); ++v) {
-    if (layout_.offset[v] < 0) continue;
-    for (int i = 0; i < problem_->dim(v); ++i) sq += problem_->values(v)[i] * problem_->values(v)[i];
-  }
-  return std::sqrt(sq);
-}
-
-bool BatchEngine::StepWithinRelativeTolerance(const Eigen::VectorXd& h, double eps2, std::string* largest) const {
-  double worst = 0.0;
-  int worst_variable = -1;
+bool BatchEngine::StepWithinRelativeTolerance(const Eigen::VectorXd& h, double eps2) const {
   for (int v = 0; v < problem_->num_variables(); ++v) {
     const int offset = layout_.offset[v];
     if (offset < 0) continue;
     const int dim = problem_->dim(v);
-    const double step = h.segment(offset, dim).norm();
     const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), dim).stableNorm();  // no overflow at 1e200
-    const double ratio = step / (eps2 * (x + eps2));
-    if (!(ratio <= worst)) {  // NaN steps count as the worst
-      worst = std::isnan(ratio) ? std::numeric_limits<double>::infinity() : ratio;
-      worst_variable = v;
-    }
+    if (!(h.segment(offset, dim).norm() <= eps2 * (x + eps2))) return false;  // a NaN step fails too
   }
-  if (worst <= 1.0) return true;
-  if (largest != nullptr && worst_variable >= 0) *largest = problem_->VariableName(worst_variable);
-  return false;
+  return true;
 }
 
 std::vector<std::string> BatchEngine::StructureWarnings() const {

@@ -43,12 +43,10 @@ class BatchEngine {
   const Eigen::VectorXd& gradient() const { return g_; }
   const Eigen::VectorXd& scale() const { return scale_; }
   double ResidualMaxNorm() const;
-  double ParameterNorm() const;
   // Ceres's relative parameter test per variable block: |h_v| <= eps2 (|x_v| +
   // eps2) for every free v. A whole-vector |x| lets one absurd value (a point
-  // 1e200 away) declare every other block converged. Otherwise names in
-  // *largest the block furthest from the test.
-  bool StepWithinRelativeTolerance(const Eigen::VectorXd& h, double eps2, std::string* largest) const;
+  // 1e200 away) declare every other block converged.
+  bool StepWithinRelativeTolerance(const Eigen::VectorXd& h, double eps2) const;
   const BlockJacobian& jacobian() const { return jacobian_; }
   // Warnings about under-determined structure (points seen by < 2 cameras, ...).
   std::vector<std::string> StructureWarnings() const;

@@ -81,7 +81,7 @@ class Run {
       }
       return false;
     }
-    if (engine_.StepWithinRelativeTolerance(h, eps2, nullptr)) {
+    if (engine_.StepWithinRelativeTolerance(h, eps2)) {
       Finish(TerminationType::kConverged, "parameter tolerance: |h_v| <= eps2 (|x_v| + eps2) for every variable v (|h| = " +
                                               Format(h.norm()) + ")");
       return true;
