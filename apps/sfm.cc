@@ -169,12 +169,15 @@ int RunSfm(const SfmArgs& args) {
   } else if (fs::is_regular_file(args.input, ec)) {
     bool opened = false;
     try {
-      opened = video.open(args.input);
+      // FFmpeg only: trying every backend on a file that is not a video
+      // also starts GStreamer's device probing (libusb), which leaks and
+      // prints assertions, for nothing a file needs.
+      opened = video.open(args.input, cv::CAP_FFMPEG);
     } catch (const cv::Exception&) {
       opened = false;
     }
     if (!opened) {
-      PrintError(kCmd, args.input + ": not a folder of images nor a video OpenCV can open");
+      PrintError(kCmd, args.input + ": not a folder of images nor a video FFmpeg can read");
       return 1;
     }
   } else {
