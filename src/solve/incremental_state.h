@@ -2,8 +2,9 @@
 #ifndef RISE_SRC_SOLVE_INCREMENTAL_STATE_H_
 #define RISE_SRC_SOLVE_INCREMENTAL_STATE_H_
 
-// IncrementalSolver's private state, shared by its phases
-// (incremental.cc) and its batch refinement (incremental_refine.cc).
+// IncrementalSolver's private state, shared by its phases (incremental.cc:
+// columns, folds, relinearization; incremental_step.cc: step, proposal,
+// acceptance) and its batch refinement (incremental_refine.cc).
 #include <memory>
 #include <string>
 #include <vector>
@@ -14,6 +15,21 @@
 #include "rise/solve/incremental.h"
 
 namespace rise {
+namespace internal {
+
+// Where RISE and iSAM differ (paper Sec. V); everything else is one loop.
+struct MethodPolicy {
+  bool dog_leg;            // RISE: the dog-leg step within Delta (Alg. 1); iSAM: h = h_gn.
+  bool reject;             // RISE: keep the estimate unless rho > 0 (Alg. 4, line 20); iSAM takes every finite step.
+  bool tolerate_singular;  // RISE: damp a singular system, or take the Cauchy point; iSAM: early termination.
+};
+
+inline MethodPolicy PolicyOf(IncrementalMethod method) {
+  if (method == IncrementalMethod::kRise) return {true, true, true};
+  return {false, false, false};
+}
+
+}  // namespace internal
 
 // One update's step and what it led to.
 struct IncrementalSolver::Proposal {

@@ -1,0 +1,374 @@
+// SPDX-License-Identifier: BSD-3-Clause
+// IncrementalSolver's step phases (Algorithm 4, lines 13-24): the dog-leg or
+// Gauss-Newton step from R, the objective at the proposal, acceptance and the
+// trust region, and the record of the update. The policy that separates RISE
+// from iSAM is internal::PolicyOf (incremental_state.h).
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "incremental_state.h"
+#include "rise/core/check.h"
+#include "rise/core/parallel.h"
+#include "rise/core/timer.h"
+#include "rise/solve/trust_region.h"
+
+namespace rise {
+namespace {
+
+using internal::MethodPolicy;
+using internal::PolicyOf;
+
+std::string Format(double v) {
+  std::ostringstream os;
+  os.precision(6);
+  os << v;
+  return os.str();
+}
+
+bool AllFinite(const Eigen::VectorXd& v) { return v.allFinite(); }
+
+// Delta is kept at least this fraction of the scaled Gauss-Newton step.
+constexpr double kRadiusFloorFraction = 1e-6;
+
+}  // namespace
+
+// Phase 4 (Algorithm 4, lines 13-16): h_gn from R h = d; alpha = |g|^2 /
+// |R g|^2 (eq. 30); the dog-leg step (RISE) or h_gn (iSAM); the exact model
+// reduction L(0) - L(h) = |d|^2 - |d - R h|^2.
+Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
+  State& st = *state_;
+  const MethodPolicy policy = PolicyOf(options_.method);
+  Timer t_solve;
+  const SquareRootInformation& R = st.system->factor();
+  const Eigen::VectorXd& g = st.system->gradient();
+  const int n = R.size();
+  // The trust-region metric: h = s .* h~ (s = 1 without Jacobian scaling).
+  // Vectors over the columns live in the Proposal, kept across updates.
+  Eigen::VectorXd& scale = p->scale;
+  scale.setOnes(n);
+  if (options_.jacobian_scaling) {
+    const std::vector<double>& column_sq = R.column_squared_norms();
+    for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+  }
+  // Steepest descent in the scaled variables: h~_sd = -alpha s.*g, i.e.
+  // h_sd = -alpha q with q = s.*s.*g, alpha = |s.*g|^2 / |R q|^2 (eq. 30).
+  Eigen::VectorXd& q = p->q;
+  q = scale.cwiseProduct(scale).cwiseProduct(g);
+  Eigen::VectorXd& h_gn = p->h_gn;
+  Eigen::VectorXd& Rq = p->Rq;
+  if (st.system->kind() == IncrementalFactorization::kRowSparse) {
+    // h_gn and R q are updated from the rows that changed (partial
+    // back-substitution); in full after a relinearization.
+    Eigen::VectorXd& tolerance = p->tolerance;
+    tolerance.resize(n);
+    const std::vector<double>& column_sq = R.column_squared_norms();
+    const VariableThresholds& tau = options_.back_substitution_threshold;
+    for (int v = 0; v < problem_.num_variables(); ++v) {
+      const int col = st.system->column(v);
+      if (col < 0) continue;
+      const double t = problem_.role(v) == VariableRole::kPoint ? tau.point : tau.other;
+      for (int i = col; i < col + problem_.dim(v); ++i) tolerance[i] = t / (1.0 + std::sqrt(column_sq[i]));
+    }
+    internal::StepVectors& sv = st.step_vectors;
+    const bool updated = st.system->UpdateStepVectors(q, tolerance, policy.dog_leg, options_.num_threads, &sv);
+    RISE_CHECK(updated);
+    h_gn = sv.h_gn;
+    if (policy.dog_leg) Rq = sv.Rq;
+    u->rows_solved = sv.rows_solved;
+  } else {
+    // The Schur factor's passes are parallel over points themselves, and
+    // read each point's block once for both.
+    if (policy.dog_leg) {
+      R.SolveAndMultiply(q, &h_gn, &Rq);
+    } else {
+      h_gn = R.Solve();
+    }
+  }
+  const double ratio = R.DiagonalRatio();
+  const bool singular = !(ratio > options_.singular_tolerance) || !AllFinite(h_gn);
+  Eigen::VectorXd& h = p->h;
+  // h = a h_sd + b h_gn, so R h = -a alpha R q + b d needs no third pass.
+  double a = 0.0, b = 1.0, alpha = 0.0;
+  if (!policy.dog_leg) {
+    if (singular) {
+      const int zero = R.FirstZeroDiagonal();
+      return Status::Numerical("early termination: R is singular (min |R_ii| / |R e_i| = " + Format(ratio) +
+                               (zero >= 0 ? ", zero diagonal at column " + std::to_string(zero) : std::string()) +
+                               "): rank-deficient Jacobian");
+    }
+    h = h_gn;
+    u->step_kind = StepKind::kGaussNewton;
+    u->step_norm = h.norm();
+  } else {
+    alpha = SteepestDescentScale(scale.cwiseProduct(g).squaredNorm(), Rq.squaredNorm());
+    const Eigen::VectorXd h_sd_scaled = -alpha * scale.cwiseProduct(g);
+    const double sd_norm = h_sd_scaled.norm();
+    Eigen::VectorXd h_scaled;
+    if (singular) {
+      // No Gauss-Newton step: fall back to the Cauchy point along -g.
+      a = sd_norm > st.radius ? st.radius / sd_norm : 1.0;
+      b = 0.0;
+      h_scaled = a * h_sd_scaled;
+      u->step_kind = StepKind::kSteepestDescent;
+      u->message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
+      summary_.warnings.push_back("update " + std::to_string(u->update) + ": " + u->message);
+    } else {
+      const Eigen::VectorXd h_gn_scaled = h_gn.cwiseQuotient(scale);
+      // Delta below a millionth of the step the current model asks for is a
+      // collapsed region, not a measured one: online, the model changes with
+      // every update, and a radius that shrank through a stretch of bad or
+      // rounding-level steps would otherwise never let the estimate move again.
+      const double floor = kRadiusFloorFraction * h_gn_scaled.norm();
+      if (st.radius < floor) {
+        if (!u->message.empty()) u->message += "; ";
+        u->message += "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
+                      " (1e-6 of the Gauss-Newton step)";
+        st.radius = floor;
+        ++st.radius_floors;
+      }
+      DogLegStep step = ComputeDogLegStep(h_gn_scaled, h_sd_scaled, st.radius);
+      u->step_kind = step.kind;
+      if (step.kind == StepKind::kSteepestDescent) {
+        a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
+        b = 0.0;
+      } else if (step.kind == StepKind::kBlend) {
+        a = 1.0 - step.beta;
+        b = step.beta;
+      }
+      h_scaled = std::move(step.h);
+    }
+    u->step_norm = h_scaled.norm();
+    h = scale.cwiseProduct(h_scaled);
+  }
+  // Exact model reduction L(0) - L(h) = |d|^2 - |d - R h|^2 = 2 d.Rh - |Rh|^2.
+  Eigen::VectorXd Rh = b * R.d();
+  if (a != 0.0) Rh -= (a * alpha) * Rq;
+  p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
+  p->degenerate = !(p->predicted > 0.0) || AtRoundingLevel(h);
+  st.last_step = h;
+  st.last_step_radius = st.radius;
+  st.scale = scale;  // the metric the next update's relinearization test reads.
+  u->solve_time_s = t_solve.ElapsedSeconds();
+  return Status::Ok();
+}
+
+// A step that changes every variable by at most a few units in the last
+// place of its largest coordinate cannot change S beyond rounding either.
+bool IncrementalSolver::AtRoundingLevel(const Eigen::VectorXd& h) const {
+  const State& st = *state_;
+  constexpr double kUlps = 16.0 * std::numeric_limits<double>::epsilon();
+  for (int v = 0; v < problem_.num_variables(); ++v) {
+    const int col = st.system->column(v);
+    if (col < 0 || problem_.IsConstant(v)) continue;
+    const int off = problem_.parameter_offset(v);
+    double size = 0.0, step = 0.0;
+    for (int i = 0; i < problem_.dim(v); ++i) {
+      size = std::max(size, std::abs(st.x_lin[off + i]));
+      step = std::max(step, std::abs(h[col + i]));
+    }
+    if (!(step <= kUlps * size)) return false;
+  }
+  return true;
+}
+
+// Phase 5 (Algorithm 4, lines 17-18): the proposal and its gain ratio. Only
+// factors whose variables moved (or that are new) are evaluated again; with
+// a wildfire threshold (kSchur) a variable whose step barely changed keeps
+// its estimate, and the model reduction is that of the step taken.
+void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
+  State& st = *state_;
+  Timer t_eval;
+  const int n_vars = problem_.num_variables();
+  const int m = problem_.num_factors();
+  const std::vector<double>& estimate = problem_.parameters();
+  const VariableThresholds& tau = options_.wildfire_threshold;
+  const bool wildfire = st.system->fluid() && (tau.point > 0.0 || tau.other > 0.0);
+  p->moved.assign(n_vars, 0);
+  if (!wildfire) {
+    // The estimate is x_lin [+] delta: a variable whose step equals delta
+    // (after a partial back-substitution, most of them) stays where it is.
+    p->proposed = estimate;
+    p->h_taken = p->h;
+    for (int v = 0; v < n_vars; ++v) {
+      const int col = st.system->column(v);
+      if (col < 0 || problem_.IsConstant(v)) continue;
+      bool same = true;
+      for (int i = 0; i < problem_.dim(v) && same; ++i) same = p->h[col + i] == st.delta[col + i];
+      if (same) continue;
+      const int off = problem_.parameter_offset(v);
+      Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, p->h.data() + col,
+                    p->proposed.data() + off);
+      for (int i = 0; i < problem_.dim(v); ++i) {
+        if (!std::isfinite(p->proposed[off + i])) p->finite = false;
+        if (p->proposed[off + i] != estimate[off + i]) p->moved[v] = 1;
+      }
+    }
+  } else {
+    p->proposed = estimate;
+    p->h_taken = st.delta;
+    bool held_back = false;
+    for (int v = 0; v < n_vars; ++v) {
+      const int col = st.system->column(v);
+      if (col < 0) continue;
+      const double t = problem_.role(v) == VariableRole::kPoint ? tau.point : tau.other;
+      double change = 0.0;
+      for (int i = 0; i < problem_.dim(v); ++i) {
+        change = std::max(change, std::abs(p->h[col + i] - st.delta[col + i]) / p->scale[col + i]);
+      }
+      if (!(change > t) && !(t == 0.0 && change > 0.0) && std::isfinite(change)) {
+        held_back = held_back || change > 0.0;
+        continue;
+      }
+      const int off = problem_.parameter_offset(v);
+      Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, p->h.data() + col,
+                    p->proposed.data() + off);
+      p->h_taken.segment(col, problem_.dim(v)) = p->h.segment(col, problem_.dim(v));
+      p->moved[v] = 1;
+      for (int i = 0; i < problem_.dim(v); ++i) {
+        if (!std::isfinite(p->proposed[off + i])) p->finite = false;
+      }
+    }
+    if (held_back) {
+      // L(0) - L(h) = 2 d.Rh - |Rh|^2 for the step actually taken.
+      const SquareRootInformation& R = st.system->factor();
+      const Eigen::VectorXd Rh = R.Multiply(p->h_taken);
+      p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
+    }
+  }
+  for (int v = 0; v < n_vars; ++v) u->variables_moved += p->moved[v];
+  // Only the factors of moved variables, and those not yet evaluated at the
+  // estimate (new ones), are evaluated at the proposal; the rest keep theirs.
+  std::vector<int>& eval = p->evaluate;
+  eval.clear();
+  ++st.stamp_value;
+  for (int f = 0; f < m; ++f) {
+    if (!st.factor_valid[f]) st.stamp[f] = st.stamp_value, eval.push_back(f);
+  }
+  for (int v = 0; v < n_vars; ++v) {
+    if (!p->moved[v]) continue;
+    for (int f : problem_.factors_of(v)) {
+      if (st.stamp[f] != st.stamp_value) st.stamp[f] = st.stamp_value, eval.push_back(f);
+    }
+  }
+  p->trial = st.factor_objective;
+  ParallelFor(static_cast<int>(eval.size()), options_.num_threads, [&](int begin, int end, int) {
+    for (int k = begin; k < end; ++k) p->trial[eval[k]] = problem_.FactorObjective(eval[k], p->proposed.data());
+  });
+  p->objective = 0.0;
+  for (double t : p->trial) p->objective += t;
+  u->factors_evaluated = static_cast<int>(eval.size());
+  p->actual = st.objective_lin - p->objective;
+  u->rho = GainRatio(p->actual, p->predicted);
+  u->evaluate_time_s = t_eval.ElapsedSeconds();
+}
+
+// Phase 6 (Algorithm 4, lines 19-24): accept or keep the last estimate, and
+// the trust radius (Algorithm 2).
+Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
+  State& st = *state_;
+  const MethodPolicy policy = PolicyOf(options_.method);
+  if (!policy.reject) {
+    if (!p->finite) return Status::Numerical("early termination: the Gauss-Newton step made the estimate non-finite");
+    if (!std::isfinite(p->objective)) {
+      // Name the factor: the estimate is finite, the model left its domain.
+      int f = 0;
+      while (f < static_cast<int>(p->trial.size()) && std::isfinite(p->trial[f])) ++f;
+      if (f == static_cast<int>(p->trial.size())) {
+        return Status::Numerical("early termination: the objective overflows at the Gauss-Newton step's estimate");
+      }
+      return Status::Numerical("early termination: " + problem_.FactorDescription(f) +
+                               " is undefined or not finite at the Gauss-Newton step's estimate");
+    }
+    u->accepted = true;
+  } else {
+    u->accepted = p->finite && u->rho > 0.0;  // Algorithm 4, line 20.
+    if (p->degenerate && p->finite) {
+      // A zero or rounding-level step (an exact fit, or nothing new to fit):
+      // its gain ratio measures rounding, so Delta stays.
+      u->degenerate_step = true;
+      ++st.degenerate_steps;
+    } else {
+      st.radius = std::min(UpdateTrustRadius(u->rho, u->step_norm, st.radius), options_.max_radius);
+    }
+    u->radius = st.radius;
+  }
+  const int m = problem_.num_factors();
+  if (u->accepted) {
+    problem_.set_parameters(p->proposed);
+    st.delta = p->h_taken;
+    st.factor_objective.swap(p->trial);
+    std::fill(st.factor_valid.begin(), st.factor_valid.end(), 1);
+    objective_ = p->objective;
+    for (int v = 0; v < problem_.num_variables(); ++v) {
+      if (p->moved[v]) st.last_moved[v] = st.updates;
+    }
+  } else {
+    // Keep the last accepted estimate (new variables at their initial
+    // values); only the new factors have no cached objective there yet.
+    Timer t_reval;
+    const std::vector<double>& estimate = problem_.parameters();
+    double sum = 0.0;
+    for (int f = 0; f < m; ++f) {
+      if (!st.factor_valid[f]) {
+        st.factor_objective[f] = problem_.FactorObjective(f, estimate.data());
+        st.factor_valid[f] = 1;
+      }
+      sum += st.factor_objective[f];
+    }
+    objective_ = sum;
+    u->evaluate_time_s += t_reval.ElapsedSeconds();
+  }
+  if (!std::isfinite(objective_)) return Status::Numerical("the objective is not finite at the estimate");
+  u->objective = objective_;
+  if (u->accepted && !p->degenerate && policy.reject && !st.system->fluid() && options_.relinearize_model_error > 0.0 &&
+      options_.robustification == Robustification::kSqrtCost && options_.regularization == 0.0 &&
+      st.robust_factors == 0) {
+    // |r + J h|^2 = |e|^2 + |d - R h|^2 with |r|^2 = S(x_lin) = |e|^2 + |d|^2,
+    // so S(x_lin) - predicted is the model's S at the estimate.
+    constexpr double kExactFitPerRow = 1e-16;
+    const double error = std::abs(p->actual - p->predicted);
+    const double floor = kExactFitPerRow * static_cast<double>(st.residual_rows);
+    st.model_stale = error > options_.relinearize_model_error * std::max(objective_, floor);
+    u->model_stale = st.model_stale;
+  }
+  return Status::Ok();
+}
+
+void IncrementalSolver::Record(const Proposal& p, UpdateSummary* u) {
+  State& st = *state_;
+  const Eigen::VectorXd& g = st.system->gradient();
+  IterationRecord rec;
+  rec.iteration = u->update;
+  rec.cost = 0.5 * objective_;
+  rec.cost_change = u->accepted ? 0.5 * p.actual : 0.0;
+  rec.gradient_max_norm = g.size() > 0 ? g.cwiseAbs().maxCoeff() : 0.0;
+  rec.step_norm = u->step_norm;
+  rec.radius = u->radius;
+  rec.rho = u->rho;
+  rec.accepted = u->accepted;
+  rec.step_kind = u->step_kind;
+  rec.iteration_time_s = u->time_s;
+  summary_.total_time_s += u->time_s;
+  rec.cumulative_time_s = summary_.total_time_s;
+  if (summary_.iterations == 0) summary_.initial_cost = 0.5 * st.objective_lin;
+  summary_.iterations = u->update;
+  summary_.accepted_steps += u->accepted ? 1 : 0;
+  summary_.linear_solves += 1;
+  summary_.final_cost = 0.5 * objective_;
+  summary_.linearize_time_s += u->linearize_time_s;
+  summary_.linear_solve_time_s += u->factor_time_s + u->solve_time_s;
+  summary_.evaluate_time_s += u->evaluate_time_s;
+  summary_.message = std::to_string(u->update) + " updates, last step " + (u->accepted ? "accepted" : "rejected");
+  if (st.degenerate_steps > 0) {
+    summary_.message += "; " + std::to_string(st.degenerate_steps) + " rounding-level steps left Delta unchanged";
+  }
+  if (st.radius_floors > 0) {
+    summary_.message += "; Delta raised to its floor " + std::to_string(st.radius_floors) + " times";
+  }
+  summary_.records.push_back(rec);
+  updates_.push_back(*u);
+}
+
+}  // namespace rise
