@@ -24,6 +24,10 @@ for t in "${targets[@]}"; do
   work="build/fuzz/work-$t"
   mkdir -p "$work"
   extra=(-timeout=10)
+  seeds=()
+  # Real BAL seeds are read from the datasets, not copied into the corpus.
+  datasets=${RISE_DATASETS:-../shared/datasets}
+  if [ "$t" = bal ] && [ -d "$datasets/bal/gtsam" ]; then seeds=("$datasets/bal/gtsam"); fi
   if [ "$t" = calibration ]; then
     # OpenCV parses in a child process that rise stops after 10 s (it hangs on
     # some files), so a unit may take that long. A matrix header asking for
@@ -37,6 +41,6 @@ for t in "${targets[@]}"; do
   echo "=== fuzzing $t for $seconds s ==="
   "build/fuzz/tests/fuzz/rise_fuzz_$t" -max_total_time="$seconds" -max_len=4096 -rss_limit_mb=4096 "${extra[@]}" \
     -dict="tests/fuzz/dict/$t.dict" -artifact_prefix="build/fuzz/crash-$t-" -print_final_stats=1 \
-    "$work" "tests/fuzz/corpus/$t"
+    "$work" "tests/fuzz/corpus/$t" "${seeds[@]}"
   "build/fuzz/tests/fuzz/rise_fuzz_$t" -merge=1 "tests/fuzz/corpus/$t" "$work"
 done

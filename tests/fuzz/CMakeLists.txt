@@ -20,6 +20,12 @@ foreach(entry ${_rise_fuzz_targets})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/crashers/${name})
     list(APPEND inputs ${CMAKE_CURRENT_SOURCE_DIR}/crashers/${name})
   endif()
+  # The smallest real BAL files seed the bal target from the datasets (never
+  # copied into the repository); absent datasets just leave them out.
+  if(name STREQUAL "bal" AND EXISTS ${RISE_DATASETS_DIR}/bal/gtsam)
+    list(APPEND inputs ${RISE_DATASETS_DIR}/bal/gtsam/dubrovnik-1-1-pre.txt
+                       ${RISE_DATASETS_DIR}/bal/gtsam/dubrovnik-3-7-18-pre.txt)
+  endif()
   add_test(NAME fuzz/${name}_replay COMMAND rise_fuzz_replay ${name} ${inputs})
   set_tests_properties(fuzz/${name}_replay PROPERTIES TIMEOUT 600)
   if(RISE_BUILD_FUZZERS)

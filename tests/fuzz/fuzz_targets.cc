@@ -59,12 +59,15 @@ void Outcome(const char* target, const Status& status) {
   if (verbose) std::fprintf(stderr, "%s: %s\n", target, status.ok() ? "read" : status.message().c_str());
 }
 
-// Every reader's errors start with the path they were given.
-void ExpectNamesFile(const char* target, const Status& status, const fs::path& path) {
+// True when the reader accepted the input; a refusal must name the file
+// (every reader's errors start with the path they were given).
+bool Accepted(const char* target, const Status& status, const fs::path& path) {
   Outcome(target, status);
+  if (status.ok()) return true;
   if (status.message().rfind(path.string(), 0) != 0) {
     Broken(target, "error does not start with the file name: \"" + status.message() + "\"");
   }
+  return false;
 }
 
 bool AllFinite(const double* v, size_t n) {
@@ -80,11 +83,7 @@ int FuzzBal(const uint8_t* data, size_t size) {
   const fs::path path = Scratch() / "problem.txt";
   WriteBytes(path, std::string_view(reinterpret_cast<const char*>(data), size));
   Result<BalProblem> bal = ReadBal(path);
-  if (!bal.ok()) {
-    ExpectNamesFile("bal", bal.status(), path);
-    return 0;
-  }
-  Outcome("bal", Status::Ok());
+  if (!Accepted("bal", bal.status(), path)) return 0;
   if (bal->cameras.size() % 9 != 0 || bal->points.size() % 3 != 0) Broken("bal", "partial camera or point");
   if (!AllFinite(bal->cameras.data(), bal->cameras.size()) || !AllFinite(bal->points.data(), bal->points.size())) {
     Broken("bal", "non-finite parameter accepted");
@@ -109,11 +108,7 @@ int FuzzPoseGraph(const uint8_t* data, size_t size) {
   const fs::path path = Scratch() / "graph.g2o";
   WriteBytes(path, std::string_view(reinterpret_cast<const char*>(data + 1), size - 1));
   Result<PoseGraph> graph = ReadPoseGraph(path, convention);
-  if (!graph.ok()) {
-    ExpectNamesFile("pose_graph", graph.status(), path);
-    return 0;
-  }
-  Outcome("pose_graph", Status::Ok());
+  if (!Accepted("pose_graph", graph.status(), path)) return 0;
   if (graph->poses.empty()) Broken("pose_graph", "empty graph accepted");
   for (const auto& pose : graph->poses) {
     if (!AllFinite(pose.data(), pose.size())) Broken("pose_graph", "non-finite pose accepted");
@@ -156,11 +151,7 @@ int FuzzColmapText(const uint8_t* data, size_t size) {
   WriteBytes(dir / "images.txt", parts[1]);
   WriteBytes(dir / "points3D.txt", parts[2]);
   Result<ColmapModel> model = ReadColmapText(dir);
-  if (!model.ok()) {
-    ExpectNamesFile("colmap_text", model.status(), dir);
-    return 0;
-  }
-  Outcome("colmap_text", Status::Ok());
+  if (!Accepted("colmap_text", model.status(), dir)) return 0;
   for (const ColmapImage& image : model->images) {
     if (!AllFinite(image.qvec.data(), 4) || !AllFinite(image.tvec.data(), 3)) Broken("colmap_text", "non-finite pose accepted");
   }
@@ -174,11 +165,7 @@ int FuzzCalibration(const uint8_t* data, size_t size) {
   const fs::path path = Scratch() / "calibration.yml";
   WriteBytes(path, std::string_view(reinterpret_cast<const char*>(data), size));
   Result<CameraCalibration> calibration = ReadCalibration(path);
-  if (!calibration.ok()) {
-    ExpectNamesFile("calibration", calibration.status(), path);
-    return 0;
-  }
-  Outcome("calibration", Status::Ok());
+  if (!Accepted("calibration", calibration.status(), path)) return 0;
   const PinholeIntrinsics& k = calibration->intrinsics;
   if (!AllFinite(k.data(), k.size())) Broken("calibration", "non-finite intrinsics accepted");
   if (!(k[0] > 0.0) || !(k[1] > 0.0)) Broken("calibration", "non-positive focal length accepted");
