@@ -276,6 +276,7 @@ Summary SolveDogLeg(const DogLegOptions& options, Problem* problem) {
     record.step_kind = step.kind;
     record.accepted = record.rho > 0.0;  // Algorithm 3, line 14.
     delta = std::min(UpdateTrustRadius(record.rho, record.step_norm, delta), options.max_radius);
+    if (!record.accepted && step.kind == StepKind::kGaussNewton) delta = HalveBelowStep(delta, record.step_norm);
     if (record.accepted) {
       Status status = engine.CommitAndLinearize(proposed, after, &run.summary());
       if (!status.ok()) {

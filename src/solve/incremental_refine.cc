@@ -122,6 +122,9 @@ RefinementRounds RefineInRounds(IncrementalSolver* solver, const DogLegOptions& 
       const IterationRecord& r = out.last.records.back();
       double radius = UpdateTrustRadius(r.rho, r.step_norm, r.radius);
       if (r.step_norm > 0.0) radius = std::min(radius, 3.0 * r.step_norm);
+      // A rejected Gauss-Newton step would come back unchanged from the same
+      // linearization (ladybug-73 spent two whole rounds on one at rho -1.51).
+      if (!r.accepted && r.step_kind == StepKind::kGaussNewton) radius = HalveBelowStep(radius, r.step_norm);
       o.initial_radius = std::max(std::min(radius, options.max_radius), options.min_radius);
     }
     const bool round_converged = out.last.termination == TerminationType::kConverged;

@@ -57,6 +57,12 @@ double UpdateTrustRadius(double rho, double step_norm, double delta) {
   return delta;
 }
 
+double HalveBelowStep(double delta, double step_norm) {
+  if (!(step_norm > 0.0) || !std::isfinite(step_norm) || !std::isfinite(delta)) return delta;
+  while (delta >= step_norm) delta *= 0.5;
+  return delta;
+}
+
 double GainRatio(double actual_reduction, double predicted_reduction) {
   if (!std::isfinite(actual_reduction)) return -std::numeric_limits<double>::infinity();
   if (!(predicted_reduction > 0.0) || !std::isfinite(predicted_reduction)) {

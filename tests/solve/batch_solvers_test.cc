@@ -489,6 +489,52 @@ TEST(BatchSolverTest, OneAbsurdValueDoesNotFakeConvergence) {
   }
 }
 
+// r = atan(x): from x = 3 the Gauss-Newton step (x -> -9.5) is far inside
+// the default region (1e4) and increases |r|. Halving delta from 1e4 would
+// propose that same step about ten times before the region bites; dog-leg
+// goes to the first radius below the step instead, and still converges.
+class ArctanFactor final : public Factor {
+ public:
+  explicit ArctanFactor(int variable) : Factor(1, {variable}) {}
+  bool Evaluate(const double* const* values, double* residual, double* const* jacobians) const override {
+    const double x = values[0][0];
+    residual[0] = std::atan(x);
+    if (jacobians != nullptr && jacobians[0] != nullptr) jacobians[0][0] = 1.0 / (1.0 + x * x);
+    return true;
+  }
+};
+
+TEST(BatchSolverTest, DogLegNeverProposesARejectedGaussNewtonStepTwice) {
+  for (bool scaling : {true, false}) {
+    SCOPED_TRACE(scaling ? "Jacobian scaling" : "no scaling");
+    Problem problem;
+    const double three = 3.0;
+    const int x = problem.AddVariable(Manifold::kEuclidean, VariableRole::kOther, &three, 1);
+    problem.AddFactor(std::make_unique<ArctanFactor>(x));
+    DogLegOptions o;
+    o.settings.jacobian_scaling = scaling;
+    const Summary s = SolveDogLeg(o, &problem);
+    SCOPED_TRACE(s.BriefReport());
+    ASSERT_EQ(s.termination, TerminationType::kConverged);
+    EXPECT_LT(std::abs(problem.values(x)[0]), 1e-3);
+    ASSERT_GE(s.records.size(), 2u);
+    EXPECT_FALSE(s.records[0].accepted) << "the first Gauss-Newton step was expected to overshoot";
+    EXPECT_EQ(s.records[0].step_kind, StepKind::kGaussNewton);
+    for (size_t i = 1; i < s.records.size(); ++i) {
+      const IterationRecord& a = s.records[i - 1];
+      const IterationRecord& b = s.records[i];
+      EXPECT_FALSE(!a.accepted && a.step_kind == StepKind::kGaussNewton && b.step_kind == StepKind::kGaussNewton &&
+                   b.step_norm == a.step_norm)
+          << "iteration " << b.iteration << " repeats the rejected step of iteration " << a.iteration;
+    }
+    // In one dimension the Cauchy point lies on the Gauss-Newton step: the
+    // next step is the same direction, cut to the first radius below it.
+    EXPECT_NE(s.records[1].step_kind, StepKind::kGaussNewton);
+    EXPECT_LT(s.records[1].step_norm, s.records[0].step_norm);
+    EXPECT_GE(s.records[1].step_norm, 0.5 * s.records[0].step_norm);
+  }
+}
+
 TEST(BatchSolverTest, DogLegIsBitwiseDeterministicWithTwoThreads) {
   auto a = MakeScene(kOutliers);
   auto b = MakeScene(kOutliers);

@@ -241,6 +241,21 @@ TEST(UpdateTrustRadiusTest, Branches) {
   EXPECT_EQ(UpdateTrustRadius(0.25, 100.0, 1.0), 1.0);
 }
 
+// After a rejected Gauss-Newton step inside the region: the first halving
+// of delta that bites (below the step), as Algorithm 2 would reach it.
+TEST(HalveBelowStepTest, LandsOnTheFirstHalvingBelowTheStep) {
+  EXPECT_EQ(HalveBelowStep(1e4, 13.0), 1e4 / 1024.0);  // 9.77 < 13 <= 19.5.
+  EXPECT_EQ(HalveBelowStep(8.0, 4.0), 2.0);            // delta == |h| still gives h: one more.
+  EXPECT_EQ(HalveBelowStep(3.0, 4.0), 3.0);            // already below: unchanged.
+  // Nothing to compare with: unchanged (the caller's own rules apply).
+  EXPECT_EQ(HalveBelowStep(8.0, 0.0), 8.0);
+  EXPECT_EQ(HalveBelowStep(8.0, kInf), 8.0);
+  EXPECT_EQ(HalveBelowStep(8.0, std::nan("")), 8.0);
+  EXPECT_EQ(HalveBelowStep(kInf, 1.0), kInf);
+  // A step near the denormal range still terminates.
+  EXPECT_LT(HalveBelowStep(1e300, 1e-300), 1e-300);
+}
+
 // --------------------------------------------------------- Gain ratio (23)
 
 TEST(GainRatioTest, NormalRatio) {

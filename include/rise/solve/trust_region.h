@@ -22,6 +22,13 @@ DogLegStep ComputeDogLegStep(const Eigen::VectorXd& h_gn, const Eigen::VectorXd&
 // Algorithm 2: rho > 0.75 -> max(delta, 3 |h|); rho < 0.25 -> delta / 2.
 double UpdateTrustRadius(double rho, double step_norm, double delta);
 
+// After a rejected Gauss-Newton step shorter than delta (the region did not
+// bound it), every halving that leaves delta >= |h_gn| proposes the same step
+// and is rejected the same way: the first halved delta below step_norm,
+// where Algorithm 2's halvings would arrive, skipping those evaluations.
+// Returns delta unchanged when step_norm is 0 or not finite.
+double HalveBelowStep(double delta, double step_norm);
+
 // Gain ratio, eq. (23): actual / predicted reduction of the objective.
 // Defined for every input: a non-finite actual reduction gives -infinity
 // (reject); a predicted reduction <= 0 gives 0.5 when the objective still
