@@ -85,7 +85,8 @@ void SchurSquareRootFactor::EliminatePoint(int p, Elimination* e) const {
   }
   // Cholesky C = L L^T, retried with damping (RISE) when not positive definite.
   double L[kMaxPointDim * kMaxPointDim];
-  e->damping = 0.0;
+  // A point whose factors were all removed: C = 0, held by a unit block.
+  e->damping = P.factors.empty() ? 1.0 : 0.0;
   e->ok = false;
   for (double mu = 0.0;;) {
     bool ok = true;

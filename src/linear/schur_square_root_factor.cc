@@ -131,6 +131,7 @@ Status SchurSquareRootFactor::SetFactor(
     factors_.push_back(std::move(f));
     factor_queued_.push_back(0);
   } else {
+    RISE_CHECK(!factors_[id].removed) << "factor " << id << " was removed";
     RISE_CHECK(factors_[id].vars == vars && factors_[id].k == k) << "factor " << id << " changed its variables";
     // Its old rows leave the root now; the new ones enter at Factorize.
     if (!rebuild_ && !factor_queued_[id]) FoldRootRows(id, -1.0, 0, 1);
@@ -154,8 +155,34 @@ Status SchurSquareRootFactor::SetFactor(
   return Status::Ok();
 }
 
+void SchurSquareRootFactor::RemoveFactor(int id) {
+  RISE_CHECK(id >= 0 && id < num_factors()) << "factor " << id << " of " << num_factors();
+  FactorRows& f = factors_[id];
+  if (f.removed) return;
+  // Rows already in S leave it now; queued ones have not entered yet.
+  if (!rebuild_ && !factor_queued_[id]) FoldRootRows(id, -1.0, 0, 1);
+  int size = f.k;
+  for (int v : f.vars) size += f.k * vars_[v].dim;
+  std::fill_n(f.data, size, 0.0);
+  f.removed = true;
+  for (int v : f.vars) {
+    if (vars_[v].point < 0) root_dirty_from_ = std::min(root_dirty_from_, vars_[v].root_col);
+  }
+  if (f.point >= 0) {
+    Point& P = points_[f.point];
+    P.factors.erase(std::remove(P.factors.begin(), P.factors.end(), id), P.factors.end());
+    P.pending.erase(std::remove(P.pending.begin(), P.pending.end(), id), P.pending.end());
+    P.replaced = true;
+    if (!point_dirty_[f.point]) {
+      point_dirty_[f.point] = 1;
+      dirty_points_.push_back(f.point);
+    }
+  }
+}
+
 void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int parts) {
   const FactorRows& f = factors_[id];
+  if (f.removed) return;
   const double* r = f.data;
   const int ld = static_cast<int>(S_.rows());
   const int slots = static_cast<int>(f.vars.size());
@@ -306,7 +333,7 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
       diag_[col + x] = e.diag[x];
       colsq_[col + x] = e.diag[x] + P.prior[x] + P.damping;
     }
-    if (P.damping > 0.0) ++damped_points;
+    if (P.damping > 0.0 && !P.factors.empty()) ++damped_points;  // a held point is not damped.
   }
   st.points_eliminated = np;
   for (int i = 0; i < np; ++i) st.points_folded += fresh[i].givens ? 1 : 0;

@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "rise/model/problem.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -34,6 +35,18 @@ int Problem::AddFactor(std::unique_ptr<Factor> factor, const RobustKernel& kerne
   }
   factors_.push_back({std::move(factor), kernel});
   return id;
+}
+
+void Problem::RemoveFactor(int i) {
+  RISE_CHECK(i >= 0 && i < num_factors()) << "factor " << i << " of " << num_factors();
+  FactorEntry& entry = factors_[i];
+  if (entry.removed) return;
+  entry.removed = true;
+  ++num_removed_;
+  for (int v : entry.factor->variables()) {
+    std::vector<int>& list = variables_[v].factors;
+    list.erase(std::remove(list.begin(), list.end(), i), list.end());
+  }
 }
 
 void Problem::SetConstant(int variable, bool constant) {
@@ -91,6 +104,18 @@ bool Problem::Linearize(int i,
   const Factor& f = *entry.factor;
   const std::vector<int>& vars = f.variables();
   const int n = static_cast<int>(vars.size());
+  if (entry.removed) {
+    // Zero rows: every J^T J, J^T r and Schur complement built from them
+    // is the one of a problem that never had the factor.
+    const int k = f.residual_dim();
+    std::fill_n(residual, k, 0.0);
+    for (int j = 0; jacobians != nullptr && j < n; ++j) {
+      if (jacobians[j] != nullptr && !variables_[vars[j]].constant) {
+        std::fill_n(jacobians[j], static_cast<size_t>(k) * variables_[vars[j]].dim, 0.0);
+      }
+    }
+    return true;
+  }
   const double* base = parameters != nullptr ? parameters : parameters_.data();
   // Small fixed buffers cover every factor in rise; larger arities fall back to the heap.
   constexpr int kInline = 8;
@@ -135,6 +160,7 @@ bool Problem::Linearize(int i,
 
 double Problem::FactorObjective(int i, const double* parameters) const {
   const FactorEntry& entry = factors_[i];
+  if (entry.removed) return 0.0;
   const Factor& f = *entry.factor;
   const double* base = parameters != nullptr ? parameters : parameters_.data();
   constexpr int kInline = 8, kInlineResidual = 16;

@@ -156,6 +156,7 @@ Summary SolveWithCeres(const CeresReferenceOptions& options, Problem* problem) {
     if (problem->IsConstant(v)) ceres_problem.SetParameterBlockConstant(block(v));
   }
   for (int f = 0; f < problem->num_factors(); ++f) {
+    if (problem->IsRemoved(f)) continue;
     std::vector<double*> blocks;
     for (int v : problem->factor(f).variables()) blocks.push_back(block(v));
     const RobustKernel& kernel = problem->kernel(f);

@@ -87,6 +87,38 @@ void IncrementalSolver::SetValues(int variable, const double* values) {
   }
 }
 
+Status IncrementalSolver::RemoveFactor(int factor) {
+  State& st = *state_;
+  if (factor < 0 || factor >= problem_.num_factors()) {
+    return Status::InvalidArgument("IncrementalSolver::RemoveFactor: no factor " + std::to_string(factor) + " (" +
+                                   std::to_string(problem_.num_factors()) + " factors)");
+  }
+  if (problem_.IsRemoved(factor)) {
+    return Status::InvalidArgument("IncrementalSolver::RemoveFactor: " + problem_.FactorDescription(factor) +
+                                   " was already removed");
+  }
+  problem_.RemoveFactor(factor);
+  if (factor >= st.known_factors) {
+    // Staged: it enters as zero rows, which only the Schur factor can hold
+    // (it takes them out again); a row-sparse R is rebuilt without it.
+    if (!st.system || !st.system->fluid()) st.stale = true;
+    return Status::Ok();
+  }
+  objective_ -= st.factor_objective[factor];
+  st.objective_lin -= st.factor_objective_lin[factor];
+  st.factor_objective[factor] = 0.0;
+  st.factor_objective_lin[factor] = 0.0;
+  st.factor_valid[factor] = 1;
+  st.residual_rows -= problem_.factor(factor).residual_dim();
+  if (problem_.kernel(factor).type != LossType::kNone) --st.robust_factors;
+  if (st.system && st.system->fluid()) {
+    st.removed.push_back(factor);
+  } else {
+    st.stale = true;  // Givens rotations cannot take rows out of the row-sparse R.
+  }
+  return Status::Ok();
+}
+
 UpdateSummary IncrementalSolver::Update() { return Step(false); }
 UpdateSummary IncrementalSolver::Relinearize() { return Step(true); }
 
@@ -193,6 +225,7 @@ void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
   st.stamp.resize(m, 0);
   st.first_new_factor = st.known_factors;
   for (int f = st.first_new_factor; f < m; ++f) {
+    if (problem_.IsRemoved(f)) continue;
     st.residual_rows += problem_.factor(f).residual_dim();
     if (problem_.kernel(f).type != LossType::kNone) ++st.robust_factors;
   }
@@ -212,8 +245,16 @@ bool IncrementalSolver::PlanRelinearization(bool force, std::vector<int>* variab
   st.moved_by_caller = false;
   st.stale = false;
   st.model_stale = false;
-  if (full || !st.system->fluid()) return full;
+  if (full || !st.system->fluid()) {
+    st.removed.clear();  // a rebuild reads every factor, removed ones as zero rows.
+    return full;
+  }
   ++st.stamp_value;
+  // Removed factors are refolded as zero rows: their points are eliminated again.
+  for (int f : st.removed) {
+    if (st.stamp[f] != st.stamp_value) st.stamp[f] = st.stamp_value, factors->push_back(f);
+  }
+  st.removed.clear();
   for (int v = 0; v < st.first_new_variable; ++v) {
     const int col = st.system->column(v);
     if (col < 0) continue;

@@ -80,6 +80,7 @@ struct IncrementalSolver::State {
   std::vector<char> marked;       // per variable: moved by SetValues; its factors relinearize next.
   bool moved_by_caller = false;   // SetValues under a system that relinearizes only fully.
   bool stale = false;             // RefineInBatch moved everything: relinearize fully next.
+  std::vector<int> removed;       // incorporated factors removed since the last update (kSchur refolds them).
   bool model_stale = false;       // the last update's model missed S (relinearize_model_error).
   long long residual_rows = 0;    // sum of the incorporated factors' residual dimensions.
   int robust_factors = 0;         // incorporated factors with a robust kernel.

@@ -37,7 +37,10 @@ class RowSparseSystem final : public IncrementalSystem {
   void set_regularization(double regularization) override { settings_.regularization = regularization; }
   // Prior rows enter with each column's rows at the time: known only without them.
   Eigen::VectorXd Damping() const override {
-    return settings_.regularization > 0.0 ? Eigen::VectorXd() : Eigen::VectorXd::Zero(R_.size());
+    if (settings_.regularization > 0.0) return Eigen::VectorXd();
+    Eigen::VectorXd D = Eigen::VectorXd::Zero(R_.size());
+    for (int i = 0; i < static_cast<int>(held_.size()) && i < D.size(); ++i) D[i] = held_[i];
+    return D;
   }
 
   void AddVariables(const Problem& problem, int first, int end) override {
@@ -98,6 +101,7 @@ class RowSparseSystem final : public IncrementalSystem {
     Eigen::VectorXd b = Eigen::VectorXd::Zero(n);
     std::vector<Eigen::Triplet<double>> triplets;
     for (int i = 0; i < all.size(); ++i) {
+      if (problem.IsRemoved(all.ids[i])) continue;
       const Factor& factor = problem.factor(all.ids[i]);
       const int k = factor.residual_dim();
       const std::vector<int>& vars = factor.variables();
@@ -127,6 +131,16 @@ class RowSparseSystem final : public IncrementalSystem {
             }
           }
         }
+      }
+    }
+    // A variable whose factors were all removed is held where it is by a
+    // unit diagonal (zero right-hand side), which Damping() reports.
+    held_.assign(n, 0);
+    for (int v = 0; v < n_vars; ++v) {
+      if (col_start_[v] < 0 || problem.IsConstant(v) || !problem.factors_of(v).empty()) continue;
+      for (int x = 0; x < problem.dim(v); ++x) {
+        held_[col_start_[v] + x] = 1;
+        triplets.emplace_back(col_start_[v] + x, col_start_[v] + x, 1.0);
       }
     }
     Eigen::SparseMatrix<double> A(n, n);
@@ -309,6 +323,7 @@ class RowSparseSystem final : public IncrementalSystem {
   double excess_fold_work_ = 0.0;
   Eigen::VectorXd g_;
   std::vector<int> col_start_;  // per variable: first column in R, -1 when constant.
+  std::vector<char> held_;      // per column at the last Rebuild: a variable without factors.
 };
 
 // SchurSquareRootFactor fed with the problem's factors: points eliminated
@@ -350,6 +365,10 @@ class SchurSystem final : public IncrementalSystem {
     for (int e = 0; e < rows.size(); ++e) {
       const int f = rows.ids[e];
       const Factor& factor = problem.factor(f);
+      if (problem.IsRemoved(f) && f < R_.num_factors()) {
+        if (!R_.removed(f)) R_.RemoveFactor(f);
+        continue;
+      }
       vars.clear();
       blocks.clear();
       for (size_t s = 0; s < factor.variables().size(); ++s) {
@@ -361,6 +380,7 @@ class SchurSystem final : public IncrementalSystem {
       // Ids stay the problem's: a factor on constant variables only enters with no blocks.
       Status s = R_.SetFactor(f, factor.residual_dim(), vars, rows.residual(e), blocks.data());
       if (!s.ok()) return s;
+      if (problem.IsRemoved(f)) R_.RemoveFactor(f);  // removed while staged: its id is taken, its rows are not.
     }
     u->linearize_time_s += t_set.ElapsedSeconds();
     Timer t_factor;

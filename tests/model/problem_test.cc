@@ -6,6 +6,7 @@
 // Jacobian).
 #include "rise/model/problem.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <memory>
@@ -181,6 +182,47 @@ TEST(ProblemTest, FactorsOfListsTouchingFactorsInOrder) {
       problem.AddFactor(std::make_unique<BalReprojectionFactor>(scene.cameras[1], lonely, Eigen::Vector2d(0, 0)));
   EXPECT_EQ(problem.factors_of(lonely), (std::vector<int>{f}));
   EXPECT_EQ(problem.factors_of(scene.cameras[1]).back(), f);
+}
+
+// A removed factor keeps its id and reads as zero rows everywhere: no
+// residual, no Jacobian, no objective, and no longer listed by its variables.
+TEST(ProblemTest, RemovedFactorsReadAsZeroRowsAndKeepTheirIds) {
+  Scene scene = MakeScene(3, 4, 0.5, 3, RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock});
+  Problem& problem = scene.problem;
+  const int f = 4;  // camera 1, point 1.
+  const double before = problem.Objective();
+  const double own = problem.FactorObjective(f);
+  ASSERT_GT(own, 0.0);
+  problem.RemoveFactor(f);
+  EXPECT_TRUE(problem.IsRemoved(f));
+  EXPECT_FALSE(problem.IsRemoved(f + 1));
+  EXPECT_EQ(problem.num_factors(), 12);
+  EXPECT_EQ(problem.num_removed_factors(), 1);
+  EXPECT_EQ(problem.FactorObjective(f), 0.0);
+  EXPECT_NEAR(problem.Objective(), before - own, 1e-12 * before);
+  EXPECT_EQ(problem.factors_of(scene.cameras[1]), (std::vector<int>{1, 7, 10}));
+  EXPECT_EQ(problem.factors_of(scene.points[1]), (std::vector<int>{3, 5}));
+  double r[2] = {7.0, 7.0};
+  double J0[2 * 9], J1[2 * 3];
+  std::fill_n(J0, 18, 7.0);
+  std::fill_n(J1, 6, 7.0);
+  double* jac[2] = {J0, J1};
+  ASSERT_TRUE(problem.Linearize(f, r, jac));
+  for (double v : r) EXPECT_EQ(v, 0.0);
+  for (double v : J0) EXPECT_EQ(v, 0.0);
+  for (double v : J1) EXPECT_EQ(v, 0.0);
+  // A constant variable's block is left alone, as for any factor.
+  problem.SetConstant(scene.cameras[1], true);
+  std::fill_n(J0, 18, 7.0);
+  ASSERT_TRUE(problem.Linearize(f, r, jac));
+  for (double v : J0) EXPECT_EQ(v, 7.0);
+  // Removing again changes nothing; ids of later factors are unchanged.
+  problem.RemoveFactor(f);
+  EXPECT_EQ(problem.num_removed_factors(), 1);
+  const double X[3] = {0, 0, 0};
+  const int lonely = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, X, 3);
+  EXPECT_EQ(problem.AddFactor(std::make_unique<BalReprojectionFactor>(scene.cameras[0], lonely, Eigen::Vector2d(0, 0))),
+            12);
 }
 
 TEST(ProblemTest, VariableNamesCountWithinTheirRole) {

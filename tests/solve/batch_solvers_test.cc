@@ -25,6 +25,7 @@
 #include "rise/core/camera.h"
 #include "rise/io/bal.h"
 #include "rise/io/synthetic_bal.h"
+#include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/problem.h"
 #include "rise/solve/ceres_reference.h"
 #include "rise/solve/summary.h"
@@ -532,6 +533,70 @@ TEST(BatchSolverTest, DogLegNeverProposesARejectedGaussNewtonStepTwice) {
     EXPECT_NE(s.records[1].step_kind, StepKind::kGaussNewton);
     EXPECT_LT(s.records[1].step_norm, s.records[0].step_norm);
     EXPECT_GE(s.records[1].step_norm, 0.5 * s.records[0].step_norm);
+  }
+}
+
+// Batch solvers read removed factors as zero rows: the same run as on a
+// problem that never had them (to rounding), also when a point loses every
+// observation (it has no information: held, like a point no factor touches).
+TEST(BatchSolverTest, RemovedFactorsEqualNeverAddedOnes) {
+  SyntheticBalOptions options;
+  options.num_cameras = 6;
+  options.num_points = 120;
+  const SyntheticBal scene = MakeSyntheticBal(options);
+  const BalProblem& bal = scene.problem;
+  // Every observation of point 5, and every seventh observation elsewhere.
+  auto gone = [&](int i) { return bal.observations[i].point == 5 || i % 7 == 3; };
+  const RobustKernel kernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
+  Problem removed, never;
+  const BalProblemIds ids = AddBalToProblem(bal, kernel, &removed);
+  for (int c = 0; c < bal.num_cameras(); ++c) {
+    never.AddVariable(Manifold::kBalCamera, VariableRole::kCamera, bal.camera(c), 9);
+  }
+  for (int p = 0; p < bal.num_points(); ++p) never.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, bal.point(p), 3);
+  ASSERT_EQ(removed.num_factors(), static_cast<int>(bal.observations.size()));
+  for (int i = 0; i < static_cast<int>(bal.observations.size()); ++i) {
+    if (gone(i)) {
+      removed.RemoveFactor(i);
+      continue;
+    }
+    const BalObservation& ob = bal.observations[i];
+    never.AddFactor(std::make_unique<BalReprojectionFactor>(ids.cameras[ob.camera], ids.points[ob.point],
+                                                            Eigen::Vector2d(ob.x, ob.y)),
+                    kernel);
+  }
+  ASSERT_TRUE(removed.factors_of(ids.points[5]).empty());
+  for (Method method : {Method::kDogLeg, Method::kLevenbergMarquardt}) {
+    SCOPED_TRACE(MethodName(method));
+    Problem a, b;
+    // Fresh copies per method (the solves move the estimate).
+    AddBalToProblem(bal, kernel, &a);
+    for (int i = 0; i < removed.num_factors(); ++i) {
+      if (removed.IsRemoved(i)) a.RemoveFactor(i);
+    }
+    for (int v = 0; v < never.num_variables(); ++v) b.AddVariable(never.manifold(v), never.role(v), never.values(v), never.dim(v));
+    for (int i = 0; i < static_cast<int>(bal.observations.size()); ++i) {
+      if (gone(i)) continue;
+      const BalObservation& ob = bal.observations[i];
+      b.AddFactor(std::make_unique<BalReprojectionFactor>(ids.cameras[ob.camera], ids.points[ob.point],
+                                                          Eigen::Vector2d(ob.x, ob.y)),
+                  kernel);
+    }
+    // A fixed gauge, so that rounding (the parallel sums are chunked by
+    // factor count) is not amplified along its near-null directions.
+    for (int c : {0, 1}) a.SetConstant(ids.cameras[c], true), b.SetConstant(ids.cameras[c], true);
+    const Summary sa = Solve(method, &a), sb = Solve(method, &b);
+    SCOPED_TRACE(sa.BriefReport() + " | never added: " + sb.BriefReport());
+    ASSERT_TRUE(sa.IsSolutionUsable());
+    EXPECT_EQ(sa.termination, sb.termination);
+    EXPECT_EQ(sa.iterations, sb.iterations);
+    EXPECT_NEAR(sa.final_cost, sb.final_cost, 1e-12 * sb.final_cost);
+    double worst = 0.0;
+    for (size_t i = 0; i < a.parameters().size(); ++i) {
+      worst = std::max(worst, std::abs(a.parameters()[i] - b.parameters()[i]) / (1.0 + std::abs(b.parameters()[i])));
+    }
+    EXPECT_LE(worst, 1e-9);
+    EXPECT_EQ(a.values(ids.points[5])[0], bal.point(5)[0]) << "the point without observations moved";
   }
 }
 

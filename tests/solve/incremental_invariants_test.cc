@@ -11,7 +11,9 @@
 #include <cmath>
 #include <cstdlib>
 #include <random>
+#include <map>
 #include <set>
+#include <utility>
 
 #include <Eigen/Dense>
 #include <gtest/gtest.h>
@@ -22,6 +24,7 @@
 #include "rise/io/bal.h"
 #include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/se3_factors.h"
+#include "rise/solve/batch_solvers.h"
 #include "rise/solve/incremental.h"
 #include "rise/solve/trust_region.h"
 
@@ -138,13 +141,20 @@ void CheckInvariants(const IncrementalSolver& solver, Worst* worst) {
 // second camera; every observation between entered cameras and points is a factor.
 class BaReplay {
  public:
-  BaReplay(const BalProblem& bal, IncrementalSolver* solver) : bal_(bal), solver_(solver) {
+  // skip: (camera, point) observations never added.
+  // constant_cameras: the first ones are held (a fixed gauge).
+  BaReplay(const BalProblem& bal,
+           IncrementalSolver* solver,
+           std::set<std::pair<int, int>> skip = {},
+           int constant_cameras = 0)
+      : bal_(bal), solver_(solver), skip_(std::move(skip)), constant_cameras_(constant_cameras) {
     camera_id_.assign(bal_.num_cameras(), -1);
     point_id_.assign(bal_.num_points(), -1);
     seen_.assign(bal_.num_points(), 0);
   }
   void AddCamera(int c) {
     camera_id_[c] = solver_->AddVariable(Manifold::kBalCamera, VariableRole::kCamera, bal_.camera(c), 9);
+    if (c < constant_cameras_) solver_->SetConstant(camera_id_[c], true);
     for (const BalObservation& ob : bal_.observations) {
       if (ob.camera == c) ++seen_[ob.point];
     }
@@ -162,15 +172,26 @@ class BaReplay {
     }
   }
   int point_id(int p) const { return point_id_[p]; }
+  int camera_id(int c) const { return camera_id_[c]; }
+  // The factor of observation (camera, point), or -1.
+  int factor_of(int camera, int point) const {
+    const auto it = factor_of_.find({camera, point});
+    return it == factor_of_.end() ? -1 : it->second;
+  }
 
  private:
   void AddObservation(const BalObservation& ob) {
-    solver_->AddFactor(std::make_unique<BalReprojectionFactor>(
-                           camera_id_[ob.camera], point_id_[ob.point], Eigen::Vector2d(ob.x, ob.y), 1.0),
-                       RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock});
+    if (skip_.count({ob.camera, ob.point}) > 0) return;
+    factor_of_[{ob.camera, ob.point}] =
+        solver_->AddFactor(std::make_unique<BalReprojectionFactor>(
+                               camera_id_[ob.camera], point_id_[ob.point], Eigen::Vector2d(ob.x, ob.y), 1.0),
+                           RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock});
   }
   const BalProblem& bal_;
   IncrementalSolver* solver_;
+  std::set<std::pair<int, int>> skip_;
+  int constant_cameras_ = 0;
+  std::map<std::pair<int, int>, int> factor_of_;
   std::vector<int> camera_id_, point_id_, seen_;
 };
 
@@ -334,8 +355,136 @@ TEST(IncrementalInvariantsTest, MovedPointsAreRelinearizedAlone) {
   EXPECT_NEAR(solver.objective(), solver.problem().Objective(), 1e-9 * solver.objective());
 }
 
+// Removing a factor equals never adding it (ISAM2's removeFactorIndices).
+// After every update the model is the batch one of the factors left (the
+// batch linearization reads removed factors as zero rows): also for a point
+// that lost every observation (held by a unit block, which Damping()
+// reports) and for a factor removed while staged. The estimate then ends
+// where a solver that never had those observations ends.
+TEST(IncrementalInvariantsTest, RemovingFactorsEqualsNeverAddingThem) {
+  for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
+    SCOPED_TRACE(IncrementalMethodName(method));
+    const BalProblem bal = Strip(12, 160, 13);
+    constexpr int kRemoveAfter = 5;  // incorporated removals after this camera's update.
+    // Observations per point among cameras 0..kRemoveAfter.
+    std::vector<int> early(bal.num_points(), 0);
+    for (const BalObservation& ob : bal.observations) early[ob.point] += ob.camera <= kRemoveAfter ? 1 : 0;
+    std::set<std::pair<int, int>> gone;
+    int emptied = -1, thinned = 0;
+    for (int p = 0; p < bal.num_points(); ++p) {
+      if (emptied < 0 && early[p] >= 3) {
+        emptied = p;  // every observation of it, present and future.
+        for (const BalObservation& ob : bal.observations) {
+          if (ob.point == p) gone.insert({ob.camera, p});
+        }
+      } else if (p != emptied && early[p] >= 4 && thinned < 3) {
+        for (const BalObservation& ob : bal.observations) {
+          if (ob.point == p && ob.camera <= kRemoveAfter) {
+            gone.insert({ob.camera, p});  // one early observation.
+            ++thinned;
+            break;
+          }
+        }
+      }
+    }
+    ASSERT_GE(emptied, 0);
+    ASSERT_EQ(thinned, 3);
+    // One observation of camera kRemoveAfter + 1 removed while staged.
+    int staged_point = -1;
+    for (const BalObservation& ob : bal.observations) {
+      if (ob.camera == kRemoveAfter + 1 && early[ob.point] >= 2 && gone.count({ob.camera, ob.point}) == 0) {
+        staged_point = ob.point;
+        gone.insert({ob.camera, ob.point});
+        break;
+      }
+    }
+    ASSERT_GE(staged_point, 0);
+
+    IncrementalSolver a(BaOptions(method)), b(BaOptions(method));
+    // Two cameras held: without a fixed gauge the two runs could end at the
+    // same optimum in different similarity frames.
+    BaReplay feed_a(bal, &a, {}, 2), feed_b(bal, &b, gone, 2);
+    Worst worst;
+    feed_a.AddCamera(0);
+    feed_b.AddCamera(0);
+    int removed = 0;
+    int incorporated = 0;  // factors of a that entered an update.
+    auto remove_gone = [&](int through_camera) {
+      for (const auto& [camera, point] : gone) {
+        const int f = feed_a.factor_of(camera, point);
+        if (camera > through_camera || f < 0 || a.problem().IsRemoved(f)) continue;
+        const double before = a.objective();
+        const double own = f < incorporated ? a.factor_objective(f) : 0.0;
+        ASSERT_TRUE(a.RemoveFactor(f).ok());
+        EXPECT_NEAR(a.objective(), before - own, 1e-9 * std::max(1.0, before));
+        ++removed;
+      }
+    };
+    for (int c = 1; c < bal.num_cameras(); ++c) {
+      feed_a.AddCamera(c);
+      feed_b.AddCamera(c);
+      // The staged one, and later observations of the emptied point as they come.
+      if (c > kRemoveAfter) remove_gone(c);
+      const UpdateSummary ua = a.Update();
+      ASSERT_FALSE(ua.failed) << ua.message;
+      EXPECT_FALSE(ua.damped) << ua.message;
+      incorporated = a.problem().num_factors();
+      ASSERT_FALSE(b.Update().failed);
+      CheckInvariants(a, &worst);
+      if (HasFailure()) return;
+      if (c == kRemoveAfter) remove_gone(c);  // incorporated: they were in R.
+    }
+    EXPECT_EQ(removed, static_cast<int>(gone.size()));
+    EXPECT_TRUE(a.problem().factors_of(feed_a.point_id(emptied)).empty());
+    EXPECT_FALSE(a.RemoveFactor(feed_a.factor_of(0, emptied)).ok()) << "removed twice";
+    EXPECT_FALSE(a.RemoveFactor(a.problem().num_factors()).ok()) << "no such factor";
+    EXPECT_NEAR(a.objective(), a.problem().Objective(), 1e-9 * a.objective());
+    // Both far into batch dog-leg from where they are (RISE's own
+    // relinearizations stall on rejected steps here, in both runs). The
+    // pseudo-Huber tail converges linearly (rho -> 2: the IRLS model
+    // predicts half of each decrease), so the runs stop on the iteration
+    // limit, each decrease by then a millionth of the cost or less.
+    DogLegOptions polish;
+    polish.settings.stop.function_tolerance = 1e-9;
+    polish.settings.stop.max_iterations = 500;
+    const Summary pa = a.RefineInBatch(polish), pb = b.RefineInBatch(polish);
+    for (const Summary* p : {&pa, &pb}) {
+      ASSERT_TRUE(p->IsSolutionUsable()) << p->BriefReport();
+      ASSERT_FALSE(p->records.empty());
+      EXPECT_LE(p->records.back().cost_change, 1e-6 * p->final_cost) << p->BriefReport();
+    }
+    ASSERT_FALSE(a.Relinearize().failed);  // the model after a batch refinement, removed factors included.
+    CheckInvariants(a, &worst);
+    const double sa = a.objective(), sb = b.objective();
+    std::printf("%s removal: %d checks, worst R^T R %.2e, g %.2e, step %.2e; S %.10g removed vs %.10g never added\n",
+                IncrementalMethodName(method), worst.checks, worst.hessian, worst.gradient, worst.step, sa, sb);
+    EXPECT_NEAR(sa, sb, 1e-7 * sb);
+    double worst_camera = 0.0;
+    for (int c = 0; c < bal.num_cameras(); ++c) {
+      const Eigen::Map<const Eigen::Matrix<double, 9, 1>> ca(a.problem().values(feed_a.camera_id(c)));
+      const Eigen::Map<const Eigen::Matrix<double, 9, 1>> cb(b.problem().values(feed_b.camera_id(c)));
+      worst_camera = std::max(worst_camera, (ca - cb).norm() / cb.norm());
+    }
+    EXPECT_LE(worst_camera, 1e-5);
+    // The emptied point is held: it contributes nothing and does not move.
+    const int v = feed_a.point_id(emptied);
+    const Eigen::Vector3d held = Eigen::Map<const Eigen::Vector3d>(a.problem().values(v));
+    ASSERT_FALSE(a.Relinearize().failed);
+    EXPECT_TRUE(held == Eigen::Map<const Eigen::Vector3d>(a.problem().values(v)));
+  }
+}
+
 // A noisy 3-D pose chain with loop closures every `loop` poses (no points).
-void FeedChain(int n, int loop, unsigned seed, IncrementalSolver* solver, Worst* worst) {
+// closures: loop closures (by their newer pose) that are removed two updates
+// after they arrive, or never added when never_add.
+void FeedChain(int n,
+               int loop,
+               unsigned seed,
+               IncrementalSolver* solver,
+               Worst* worst,
+               const std::set<int>& closures = {},
+               bool never_add = false) {
+  std::map<int, int> closure_factor;  // pose -> its loop closure's factor.
   std::mt19937 rng(seed);
   std::normal_distribution<double> normal;
   Matrix6d sqrt_info = Matrix6d::Zero();
@@ -358,8 +507,14 @@ void FeedChain(int n, int loop, unsigned seed, IncrementalSolver* solver, Worst*
       solver->AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
       solver->AddFactor(std::make_unique<Se3BetweenFactor>(k - 1, k, z, sqrt_info));
       if (k >= loop) {
-        solver->AddFactor(std::make_unique<Se3BetweenFactor>(
-            k - loop, k, noisy(Se3Compose(Se3Inverse(truth[k - loop]), truth[k])), sqrt_info));
+        const Vector6d z_loop = noisy(Se3Compose(Se3Inverse(truth[k - loop]), truth[k]));
+        if (!(never_add && closures.count(k) > 0)) {
+          closure_factor[k] = solver->AddFactor(std::make_unique<Se3BetweenFactor>(k - loop, k, z_loop, sqrt_info));
+        }
+      }
+      if (!never_add && closures.count(k - 2) > 0) {
+        const Status removed = solver->RemoveFactor(closure_factor.at(k - 2));
+        ASSERT_TRUE(removed.ok()) << removed.message();
       }
     } else {
       solver->AddVariable(Manifold::kSe3, VariableRole::kPose, init.data(), 6);
@@ -390,6 +545,45 @@ TEST(IncrementalInvariantsTest, RowSparseFactorMatchesBatchAfterEveryPoseUpdate)
                 worst.gradient,
                 worst.rhs,
                 worst.step);
+  }
+}
+
+// The row-sparse R cannot take rows out: a removal rebuilds it at the next
+// update, and the model is that of a chain that never had those closures.
+TEST(IncrementalInvariantsTest, RowSparseRemovalEqualsNeverAdding) {
+  for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
+    SCOPED_TRACE(IncrementalMethodName(method));
+    IncrementalOptions o;
+    o.method = method;
+    o.relinearize_every = 5;
+    // Exact back-substitution: a partial one leaves h_gn within its threshold
+    // in the scaled metric, which is not CheckInvariants' 1e-6 of the step
+    // (this chain's seed 7 gives 0.9% at update 21 without any removal).
+    o.back_substitution_threshold = {0.0, 0.0};
+    IncrementalSolver a(o), b(o);
+    Worst worst, unused;
+    const std::set<int> closures = {10, 17, 18};
+    FeedChain(30, 8, 7, &a, &worst, closures);
+    if (HasFailure()) return;
+    FeedChain(30, 8, 7, &b, &unused, closures, /*never_add=*/true);
+    if (HasFailure()) return;
+    ASSERT_EQ(a.factorization(), IncrementalFactorization::kRowSparse);
+    EXPECT_EQ(a.problem().num_removed_factors(), 3);
+    EXPECT_EQ(a.problem().num_factors(), b.problem().num_factors() + 3);
+    for (int i = 0; i < 5; ++i) {
+      ASSERT_FALSE(a.Relinearize().failed);
+      ASSERT_FALSE(b.Relinearize().failed);
+    }
+    CheckInvariants(a, &worst);
+    std::printf("%s row-sparse removal: %d checks, worst R^T R %.2e, step %.2e; S %.12g vs %.12g never added\n",
+                IncrementalMethodName(method), worst.checks, worst.hessian, worst.step, a.objective(), b.objective());
+    EXPECT_NEAR(a.objective(), b.objective(), 1e-9 * b.objective());
+    double worst_pose = 0.0;
+    for (int k = 0; k < 30; ++k) {
+      const Eigen::Map<const Vector6d> pa(a.problem().values(k)), pb(b.problem().values(k));
+      worst_pose = std::max(worst_pose, (pa - pb).norm());
+    }
+    EXPECT_LE(worst_pose, 1e-7);
   }
 }
 

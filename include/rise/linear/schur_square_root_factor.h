@@ -90,6 +90,13 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // replaced). Fails (changing nothing) when two of vars are eliminated.
   Status SetFactor(int id, int k, const std::vector<int>& vars, const double* r, const double* const* jacobians);
   int num_factors() const { return static_cast<int>(factors_.size()); }
+  // Takes factor `id`'s rows out (they leave S now, its point is eliminated
+  // again at the next Factorize). A point left without factors is held where
+  // it is by a unit block (R_pp = I, d_p = 0, no coupling), which Damping()
+  // reports, so the rest of R is that of a problem without it. Removed ids
+  // stay taken; setting one again is a bug.
+  void RemoveFactor(int id);
+  bool removed(int id) const { return factors_[id].removed; }
 
   // The next Factorize recomputes everything from the stored rows.
   void Rebuild() { rebuild_ = true; }
@@ -217,6 +224,7 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     std::vector<int> vars;
     std::vector<int> block;  // per slot: offset of its k x dim block in data.
     double* data = nullptr;  // r (k), then the blocks.
+    bool removed = false;    // its rows are zero and its point no longer lists it.
   };
   // A point's new block, computed before it replaces the old one.
   struct Elimination {

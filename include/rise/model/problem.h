@@ -38,6 +38,13 @@ class Problem {
   // Adds a factor over existing variables (a bad id is a bug: RISE_CHECK). Returns its id.
   int AddFactor(std::unique_ptr<Factor> factor, const RobustKernel& kernel = RobustKernel());
 
+  // Takes factor i out of the objective for good (ISAM2's removeFactorIndices):
+  // ids stay stable, its residual and Jacobian read as zero, and its variables
+  // no longer list it. Removing it again changes nothing.
+  void RemoveFactor(int i);
+  bool IsRemoved(int i) const { return factors_[i].removed; }
+  int num_removed_factors() const { return num_removed_; }
+
   void SetConstant(int variable, bool constant);
   bool IsConstant(int variable) const { return variables_[variable].constant; }
 
@@ -97,11 +104,13 @@ class Problem {
   struct FactorEntry {
     std::unique_ptr<Factor> factor;
     RobustKernel kernel;
+    bool removed = false;
   };
   std::vector<Variable> variables_;
   std::vector<FactorEntry> factors_;
   std::vector<double> parameters_;
   int role_counts_[4] = {0, 0, 0, 0};
+  int num_removed_ = 0;
 };
 
 }  // namespace rise

@@ -228,6 +228,13 @@ class IncrementalSolver {
   // the objective follows at once. The next update relinearizes its factors
   // at the moved estimate (kSchur), or everything (kRowSparse).
   void SetValues(int variable, const double* values);
+  // Takes a factor out (ISAM2's removeFactorIndices), e.g. an observation
+  // that turned out an outlier; the objective drops its S_f at once and the
+  // next update's model is that of a problem that never had it: kSchur
+  // eliminates its point again and updates the root by difference, kRowSparse
+  // relinearizes fully. A point left without factors stays where it is.
+  // Fails on an unknown or already removed id, changing nothing.
+  Status RemoveFactor(int factor);
   // Takes effect from the next relinearization (and for new columns at once),
   // e.g. weaker regularization for final relinearizations than online.
   void set_regularization(double regularization);
