@@ -5,7 +5,7 @@ rise_add_library(core
 
 rise_add_library(model
   SRCS model/robust_kernel.cc model/problem.cc model/bal_reprojection_factor.cc model/se3_factors.cc
-       model/euler_pose_factors.cc model/pinhole_reprojection_factor.cc
+       model/euler_pose_factors.cc model/pinhole_reprojection_factor.cc model/reduced_intrinsics_factor.cc
   DEPS rise::core)
 
 rise_add_library(linear

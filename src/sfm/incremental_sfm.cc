@@ -16,6 +16,7 @@
 #include "rise/core/timer.h"
 #include "rise/core/triangulation.h"
 #include "rise/model/pinhole_reprojection_factor.h"
+#include "rise/model/reduced_intrinsics_factor.h"
 #include "rise/model/se3_factors.h"
 #include "rise/solve/batch_solvers.h"
 #include "rise/solve/refine_alone.h"
@@ -50,52 +51,6 @@ double MaxAngle(const std::vector<Eigen::Vector3d>& centres, const Eigen::Vector
   }
   return best;
 }
-
-// PinholeReprojectionFactor with only f (fx = f, fy = f * fy0 / fx0) or f
-// and k1 estimated: variables (pose, refined intrinsics, point), the other
-// intrinsics fixed in the factor. Exact constancy, where priors would need
-// extreme weights.
-class ReducedIntrinsicsReprojectionFactor final : public Factor {
- public:
-  ReducedIntrinsicsReprojectionFactor(int pose, int refined, int point, const PinholeIntrinsics& base, bool radial,
-                                      const Eigen::Vector2d& observed)
-      : Factor(2, {pose, refined, point}), base_(base), radial_(radial), observed_(observed) {}
-
-  bool Evaluate(const double* const* values, double* residual, double* const* jacobians) const override {
-    PinholeIntrinsics K = base_;
-    Expand(values[1], base_, radial_, &K);
-    double J_intr[18];
-    double* dintr = jacobians != nullptr && jacobians[1] != nullptr ? J_intr : nullptr;
-    double u[2];
-    if (!ProjectPinholeRadTan(values[0], K.data(), values[2], u, jacobians != nullptr ? jacobians[0] : nullptr, dintr,
-                              jacobians != nullptr ? jacobians[2] : nullptr)) {
-      return false;
-    }
-    residual[0] = u[0] - observed_.x();
-    residual[1] = u[1] - observed_.y();
-    if (dintr != nullptr) {
-      const double ratio = base_[1] / base_[0];
-      const int d = radial_ ? 2 : 1;
-      for (int r = 0; r < 2; ++r) {
-        jacobians[1][r * d] = J_intr[r * 9 + 0] + ratio * J_intr[r * 9 + 1];
-        if (radial_) jacobians[1][r * d + 1] = J_intr[r * 9 + 4];
-      }
-    }
-    return true;
-  }
-
-  static void Expand(const double* refined, const PinholeIntrinsics& base, bool radial, PinholeIntrinsics* K) {
-    *K = base;
-    (*K)[0] = refined[0];
-    (*K)[1] = refined[0] * base[1] / base[0];
-    if (radial) (*K)[4] = refined[1];
-  }
-
- private:
-  PinholeIntrinsics base_;
-  bool radial_;
-  Eigen::Vector2d observed_;
-};
 
 }  // namespace
 

@@ -7,3 +7,4 @@ rise_add_test(NAME model/euler_pose_factors_test SRCS euler_pose_factors_test.cc
 # Links OpenCV only to compare with cv::projectPoints; rise_model itself does not use it.
 rise_add_test(NAME model/pinhole_reprojection_factor_test SRCS pinhole_reprojection_factor_test.cc
   DEPS rise::rise opencv_core opencv_calib3d)
+rise_add_test(NAME model/reduced_intrinsics_factor_test SRCS reduced_intrinsics_factor_test.cc DEPS rise::rise)
