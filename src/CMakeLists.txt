@@ -32,9 +32,11 @@ rise_add_library(online
   DEPS rise::io rise::solve)
 
 # rise sfm: calibration files, synthetic image sequences, features and
-# tracks (OpenCV), and the incremental reconstruction fed to RISE.
+# tracks (OpenCV), and the incremental reconstruction fed to RISE (cameras,
+# scene, two-view pairs, registration, re-triangulation, batch polish).
 rise_add_library(sfm
-  SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc sfm/incremental_sfm.cc
+  SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc sfm/cameras.cc sfm/scene.cc
+       sfm/two_view.cc sfm/registration.cc sfm/retriangulation.cc sfm/batch_polish.cc sfm/incremental_sfm.cc
        sfm/export.cc
   DEPS rise::model rise::io rise::solve opencv_core
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d PkgConfig::LIBEXIF)

@@ -1,0 +1,157 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "scene.h"
+
+#include <cmath>
+
+#include "rise/core/triangulation.h"
+
+#include "geometry.h"
+
+namespace rise::internal {
+namespace {
+
+int64_t Key(int image, int feature) { return (static_cast<int64_t>(image) << 32) | static_cast<uint32_t>(feature); }
+
+}  // namespace
+
+CameraCalibration Scene::CalibrationOf(int view) const {
+  CameraCalibration k = cameras.calibration(views[view].camera);
+  k.intrinsics = IntrinsicsOf(view);
+  return k;
+}
+
+// Rays follow the intrinsics as RISE refines them.
+const std::vector<Eigen::Vector2d>& Scene::RaysOf(int view) {
+  View& v = views[view];
+  const PinholeIntrinsics K = IntrinsicsOf(view);
+  if (v.rays.size() != v.features.keypoints.size() || K != v.rays_for) {
+    v.rays = UndistortToRays(v.features.keypoints, K);
+    v.rays_for = K;
+  }
+  return v.rays;
+}
+
+void Scene::RebuildTracks() {
+  tracks = builder.Build();
+  track_of.clear();
+  for (size_t t = 0; t < tracks.tracks.size(); ++t) {
+    for (const FeatureRef& f : tracks.tracks[t].features) track_of[Key(f.image, f.feature)] = static_cast<int>(t);
+  }
+}
+
+double Scene::ErrorAt(const double* pose, int view, const Eigen::Vector3d& X, int keypoint) const {
+  double px[2];
+  if (!ProjectPinholeRadTan(pose, IntrinsicsOf(view).data(), X.data(), px, nullptr, nullptr, nullptr)) return -1.0;
+  return (Eigen::Vector2d(px[0], px[1]) - views[view].features.keypoints[keypoint]).norm();
+}
+
+bool Scene::Sees(int point, int image) const {
+  for (const FeatureRef& obs : points[point].observations) {
+    if (obs.image == image) return true;
+  }
+  return false;
+}
+
+std::vector<std::pair<int, int>> Scene::PointCorrespondences(int view) const {
+  std::vector<std::pair<int, int>> corr;
+  const View& v = views[view];
+  for (size_t k = 0; k < v.features.keypoints.size(); ++k) {
+    const auto it = track_of.find(Key(view, static_cast<int>(k)));
+    if (it == track_of.end()) continue;
+    int point = -1;
+    for (const FeatureRef& f : tracks.tracks[it->second].features) {
+      if (views[f.image].point_of[f.feature] >= 0) point = views[f.image].point_of[f.feature];
+    }
+    if (point >= 0) corr.emplace_back(static_cast<int>(k), point);
+  }
+  return corr;
+}
+
+void Scene::AddPose(int view, const Vector6d& pose, bool gauge) {
+  View& v = views[view];
+  cameras.AddVariableOnce(v.camera, &solver);
+  v.pose_var = solver.AddVariable(Manifold::kSe3, VariableRole::kPose, pose.data(), 6);
+  if (gauge) solver.SetConstant(v.pose_var, true);
+  v.registered = true;
+}
+
+void Scene::AddObservation(int point, int view, int keypoint) {
+  View& v = views[view];
+  solver.AddFactor(cameras.ObservationFactor(v.camera, v.pose_var, points[point].var, v.features.keypoints[keypoint]),
+                   o.kernel);
+  observations.push_back({view, keypoint, point});
+  v.point_of[keypoint] = point;
+  points[point].observations.push_back({view, keypoint});
+}
+
+void Scene::ObservePoints(int view, const std::vector<std::pair<int, int>>& corr) {
+  for (const auto& [k, point] : corr) {
+    if (Sees(point, view) || views[view].point_of[k] >= 0) continue;
+    const double e = ErrorIn(view, PointOf(point), k);
+    if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, view, k);
+  }
+}
+
+void Scene::ExtendTracks() {
+  for (const Track& track : tracks.tracks) {
+    int point = -1;
+    bool conflict = false;
+    for (const FeatureRef& f : track.features) {
+      const int p = views[f.image].point_of[f.feature];
+      if (p >= 0 && point >= 0 && p != point) conflict = true;
+      if (p >= 0) point = p;
+    }
+    if (conflict) continue;
+    if (point >= 0) {
+      const Eigen::Vector3d X = PointOf(point);
+      for (const FeatureRef& f : track.features) {
+        if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0 || Sees(point, f.image)) continue;
+        const double e = ErrorIn(f.image, X, f.feature);
+        if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, f.image, f.feature);
+      }
+      continue;
+    }
+    std::vector<FeatureRef> obs;
+    std::vector<const double*> poses;
+    std::vector<Eigen::Vector2d> rays;
+    for (const FeatureRef& f : track.features) {
+      if (!views[f.image].registered) continue;
+      obs.push_back(f);
+      poses.push_back(PoseOf(f.image));
+      rays.push_back(RaysOf(f.image)[f.feature]);
+    }
+    if (obs.size() < 2) continue;
+    Eigen::Vector3d X;
+    if (!TriangulateLinear(poses, rays, &X)) continue;
+    std::vector<FeatureRef> good;
+    std::vector<Eigen::Vector3d> centres;
+    for (const FeatureRef& f : obs) {
+      const double e = ErrorIn(f.image, X, f.feature);
+      if (e >= 0.0 && e <= o.max_error_px) good.push_back(f), centres.push_back(CentreOf(PoseOf(f.image)));
+    }
+    if (good.size() < 2 || MaxAngle(centres, X) < o.min_angle_deg * kDegToRad) continue;
+    Point p;
+    p.var = solver.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, X.data(), 3);
+    p.rgb = views[good[0].image].features.colors[good[0].feature];
+    points.push_back(p);
+    for (const FeatureRef& f : good) AddObservation(static_cast<int>(points.size()) - 1, f.image, f.feature);
+  }
+}
+
+double Scene::RmsError() const {
+  double ss = 0.0;
+  int n = 0;
+  for (const Observation& f : observations) {
+    const double e = ErrorIn(f.image, PointOf(f.point), f.keypoint);
+    if (e >= 0.0) ss += e * e, ++n;
+  }
+  return n > 0 ? std::sqrt(ss / n) : 0.0;
+}
+
+int Scene::num_registered() const {
+  int n = 0;
+  for (const View& v : views) n += v.registered ? 1 : 0;
+  return n;
+}
+
+}  // namespace rise::internal

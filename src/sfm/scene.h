@@ -1,0 +1,118 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_SRC_SFM_SCENE_H_
+#define RISE_SRC_SFM_SCENE_H_
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "rise/core/se3.h"
+#include "rise/sfm/calibration.h"
+#include "rise/sfm/features.h"
+#include "rise/sfm/incremental_sfm.h"
+#include "rise/sfm/tracks.h"
+#include "rise/solve/incremental.h"
+
+#include "cameras.h"
+
+namespace rise::internal {
+
+// One input image, in input order (skipped ones too, so ids are input indices).
+struct View {
+  std::string name;
+  bool usable = false;  // has features and a camera; skipped views never are.
+  ViewFeatures features;
+  std::unique_ptr<FeatureIndex> index;  // built once; matched against up to `window` later views.
+  std::vector<Eigen::Vector2d> rays;    // undistorted, per keypoint, under rays_for (see Scene::RaysOf).
+  PinholeIntrinsics rays_for = PinholeIntrinsics::Zero();
+  int camera = -1;
+  bool registered = false;
+  int pose_var = -1;
+  std::vector<int> point_of;  // per keypoint: its 3-D point, or -1.
+};
+
+// A triangulated track: its solver variable and the keypoints observing it
+// (one reprojection factor each, at most one per image).
+struct Point {
+  int var = -1;
+  std::vector<FeatureRef> observations;
+  std::array<std::uint8_t, 3> rgb{{0, 0, 0}};
+};
+
+// One reprojection factor (the solver also has the first pair's scale factor).
+struct Observation {
+  int image = 0, keypoint = 0, point = 0;
+};
+
+// What the reconstruction knows and where it is estimated: views, cameras,
+// feature tracks, 3-D points and their observations, all variables and
+// factors living in the IncrementalSolver. Registration decides which views
+// join; the scene keeps the bookkeeping consistent (a keypoint observes at
+// most one point, a point at most one keypoint per image) and triangulates.
+struct Scene {
+  explicit Scene(const SfmOptions& options)
+      : o(options), solver(options.incremental), cameras(options.refine_intrinsics) {}
+
+  const SfmOptions& o;  // max_error_px, min_angle_deg, kernel (the owner keeps it alive).
+  IncrementalSolver solver;
+  CameraRegistry cameras;
+  std::vector<View> views;
+  std::vector<Point> points;
+  std::vector<Observation> observations;  // per reprojection factor, in the order added.
+  TrackBuilder builder;
+  TrackSet tracks;
+  std::unordered_map<int64_t, int> track_of;  // (image, feature) -> index in tracks.tracks.
+
+  // The estimated cam_from_world block of a registered view.
+  const double* PoseOf(int view) const { return solver.problem().values(views[view].pose_var); }
+  PinholeIntrinsics IntrinsicsOf(int view) const { return cameras.Intrinsics(views[view].camera, solver.problem()); }
+  // The view's camera calibration with the current intrinsics (what two-view
+  // verification should see once RISE has refined them).
+  CameraCalibration CalibrationOf(int view) const;
+  Eigen::Vector3d PointOf(int point) const {
+    return Eigen::Map<const Eigen::Vector3d>(solver.problem().values(points[point].var));
+  }
+  // Undistorted rays of the view's keypoints under its current intrinsics;
+  // cached, recomputed when RISE has moved them.
+  const std::vector<Eigen::Vector2d>& RaysOf(int view);
+
+  // Re-chains every match added to `builder` into tracks.
+  void RebuildTracks();
+
+  // Pixel error of a world point under a cam_from_world pose of the view;
+  // < 0 when behind it.
+  double ErrorAt(const double* pose, int view, const Eigen::Vector3d& X, int keypoint) const;
+  double ErrorIn(int view, const Eigen::Vector3d& X, int keypoint) const {
+    return ErrorAt(PoseOf(view), view, X, keypoint);
+  }
+  // A point has at most one observation per image.
+  bool Sees(int point, int image) const;
+  // (keypoint, point) for the view's keypoints whose tracks already have a point.
+  std::vector<std::pair<int, int>> PointCorrespondences(int view) const;
+
+  // Registers the view at `pose` (cam_from_world): its pose variable, and its
+  // camera's intrinsics variable if it is the camera's first registered
+  // view. `gauge`: the pose is held constant (the first view).
+  void AddPose(int view, const Vector6d& pose, bool gauge);
+  // The reprojection factor of a registered view's keypoint on a point.
+  void AddObservation(int point, int view, int keypoint);
+  // Observations in a just registered view of the points it reprojects well.
+  void ObservePoints(int view, const std::vector<std::pair<int, int>>& corr);
+  // New points from tracks with two or more registered views, and new
+  // observations of existing points in registered views.
+  void ExtendTracks();
+
+  // RMS pixel error over every observation in front of its camera (0: none).
+  double RmsError() const;
+  int num_registered() const;
+};
+
+}  // namespace rise::internal
+
+#endif  // RISE_SRC_SFM_SCENE_H_
