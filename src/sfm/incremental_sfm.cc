@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <functional>
+#include <optional>
 #include <utility>
 
 #include <Eigen/Core>
@@ -16,6 +17,7 @@
 #include "rise/solve/batch_solvers.h"
 
 #include "batch_polish.h"
+#include "incremental_sfm_inspector.h"
 #include "registration.h"
 #include "retriangulation.h"
 #include "scene.h"
@@ -72,8 +74,25 @@ struct IncrementalSfm::State {
   bool initialized = false;
   bool polished = false;
   SfmReconstruction polished_result;
+  // Per view, the latest attempt of each strategy (SfmInspector's, for tests).
+  std::vector<std::optional<internal::PnpRegistration>> last_pnp;
+  std::vector<std::optional<internal::RelativeRegistration>> last_relative;
 
   int Retriangulate() { return retriangulator.Run(o, &scene); }
+
+  // Every attempt goes through these two, so the record above misses none.
+  internal::PnpRegistration RegisterByPnp(int view) {
+    internal::PnpRegistration r = internal::RegisterByPnp(view, pairs, o, &scene);
+    if (last_pnp.size() <= static_cast<size_t>(view)) last_pnp.resize(view + 1);
+    last_pnp[view] = r;
+    return r;
+  }
+  internal::RelativeRegistration RegisterRelative(int view) {
+    internal::RelativeRegistration r = internal::RegisterRelative(view, pairs, o, &scene);
+    if (last_relative.size() <= static_cast<size_t>(view)) last_relative.resize(view + 1);
+    last_relative[view] = r;
+    return r;
+  }
 
   // The run's counts so far.
   void Fill(SfmViewReport* r) const {
@@ -166,13 +185,11 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
     staged = pair.found;
     if (pair.found) r.registered = scene.views[view].registered;
     r.message = internal::Message(pair, view);
-  } else if (const internal::PnpRegistration pnp = internal::RegisterByPnp(view, st.pairs, st.o, &scene);
-             pnp.registered()) {
+  } else if (const internal::PnpRegistration pnp = st.RegisterByPnp(view); pnp.registered()) {
     staged = true;
     r.registered = true;
     r.message = internal::Message(pnp);
-  } else if (const internal::RelativeRegistration relative = internal::RegisterRelative(view, st.pairs, st.o, &scene);
-             relative.registered()) {
+  } else if (const internal::RelativeRegistration relative = st.RegisterRelative(view); relative.registered()) {
     staged = true;
     r.registered = true;
     r.message = internal::Message(relative);
@@ -193,14 +210,10 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
     for (bool again = true; again;) {
       again = false;
       for (int v = 0; v <= view; ++v) {
-        if (unregistered(v) && internal::RegisterByPnp(v, st.pairs, st.o, &scene).registered()) {
-          retry(v), again = true;
-        }
+        if (unregistered(v) && st.RegisterByPnp(v).registered()) retry(v), again = true;
       }
       for (int v = 0; v <= view && !again; ++v) {
-        if (unregistered(v) && internal::RegisterRelative(v, st.pairs, st.o, &scene).registered()) {
-          retry(v), again = true;
-        }
+        if (unregistered(v) && st.RegisterRelative(v).registered()) retry(v), again = true;
       }
     }
   }
@@ -288,5 +301,19 @@ bool IncrementalSfm::initialized() const { return state_->initialized; }
 const SfmOptions& IncrementalSfm::options() const { return state_->o; }
 
 const IncrementalSolver& IncrementalSfm::solver() const { return state_->scene.solver; }
+
+namespace internal {
+
+const PnpRegistration* SfmInspector::last_pnp(int view) const {
+  const auto& all = sfm_.state_->last_pnp;
+  return view >= 0 && static_cast<size_t>(view) < all.size() && all[view] ? &*all[view] : nullptr;
+}
+
+const RelativeRegistration* SfmInspector::last_relative(int view) const {
+  const auto& all = sfm_.state_->last_relative;
+  return view >= 0 && static_cast<size_t>(view) < all.size() && all[view] ? &*all[view] : nullptr;
+}
+
+}  // namespace internal
 
 }  // namespace rise

@@ -7,3 +7,4 @@ rise_add_test(NAME sfm/synthetic_sequence_test SRCS synthetic_sequence_test.cc
 rise_add_test(NAME sfm/tracks_test SRCS tracks_test.cc DEPS rise::rise)
 rise_add_test(NAME sfm/incremental_sfm_test SRCS incremental_sfm_test.cc DEPS rise::rise rise_testing_sfm)
 rise_add_test(NAME sfm/features_test SRCS features_test.cc DEPS rise::rise rise_testing_sfm)
+rise_add_test(NAME sfm/registration_test SRCS registration_test.cc DEPS rise::rise)

@@ -2,7 +2,8 @@
 // IncrementalSfm on a rendered sequence with known poses: every view
 // registers, online, and after a similarity alignment the cameras agree with
 // the ground truth; bad views are reported, never fatal; the exports are
-// consistent with the reconstruction.
+// consistent with the reconstruction. How each view registered (or why
+// not) is checked on the typed results, through SfmInspector.
 #include "rise/sfm/incremental_sfm.h"
 
 #include <algorithm>
@@ -21,6 +22,8 @@
 #include "rise/sfm/export.h"
 #include "rise/sfm/synthetic_sequence.h"
 
+#include "sfm/incremental_sfm_inspector.h"
+#include "sfm/registration.h"
 #include "testing/rendered_sequence.h"
 
 namespace rise {
@@ -36,15 +39,18 @@ constexpr int kShortRun = 5;
 class IncrementalSfmTest : public testing::RenderedSequenceTest {
  protected:
   // Adds the first kShortRun views: every one after the first pair (views 0
-  // and 1) registers as it arrives, its message saying how (each of `how`).
-  static void AddShortRun(IncrementalSfm* sfm, const std::vector<std::string>& how) {
+  // and 1) registers as it arrives. Returns their reports.
+  static std::vector<SfmViewReport> AddShortRun(IncrementalSfm* sfm) {
+    std::vector<SfmViewReport> reports;
     for (int i = 0; i < kShortRun; ++i) {
-      const SfmViewReport r = sfm->AddView(sequence_->names[i], View(i));
-      if (i < 2) continue;
-      EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
-      for (const std::string& h : how) EXPECT_NE(r.message.find(h), std::string::npos) << r.message;
+      reports.push_back(sfm->AddView(sequence_->names[i], View(i)));
+      const SfmViewReport& r = reports.back();
+      if (i >= 2) {
+        EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
+      }
     }
     EXPECT_EQ(sfm->num_registered(), kShortRun);
+    return reports;
   }
 
   static void SetUpTestSuite() {
@@ -113,6 +119,13 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
     }
     ASSERT_FALSE(r.skipped) << r.message;
     EXPECT_GT(r.features, 300) << r.name;
+    if (i >= 2) {
+      const internal::PnpRegistration* pnp = internal::SfmInspector(sfm).last_pnp(i);
+      ASSERT_NE(pnp, nullptr) << r.name;
+      EXPECT_EQ(pnp->failure, internal::RegistrationFailure::kNone) << r.name;
+      EXPECT_GE(pnp->inliers, sfm.options().pnp_min_inliers) << r.name;
+      EXPECT_EQ(pnp->confirmed_by, -1) << r.name;
+    }
     if (i >= 1) {
       // Online: the estimate is updated with every view from the first pair on.
       EXPECT_TRUE(r.registered) << r.name << ": " << r.message;
@@ -159,7 +172,22 @@ TEST_F(IncrementalSfmTest, RegistersByRelativePoseWhenPnpCannot) {
   o.pnp_min_confirmed_inliers = 1000000;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  AddShortRun(&sfm, {"registered by its essential matrix with view", "near points"});
+  const std::vector<SfmViewReport> reports = AddShortRun(&sfm);
+  const internal::SfmInspector inspect(sfm);
+  for (int i = 2; i < kShortRun; ++i) {
+    const internal::PnpRegistration* pnp = inspect.last_pnp(i);
+    const internal::RelativeRegistration* relative = inspect.last_relative(i);
+    ASSERT_NE(pnp, nullptr) << i;
+    ASSERT_NE(relative, nullptr) << i;
+    EXPECT_EQ(pnp->failure, internal::RegistrationFailure::kTooFewCorrespondences) << i;
+    EXPECT_EQ(relative->failure, internal::RegistrationFailure::kNone) << i;
+    EXPECT_TRUE(relative->tried.empty()) << i;  // the partner with most inliers held.
+    EXPECT_GE(relative->partner, 0) << i;
+    EXPECT_LT(relative->partner, i) << i;
+    EXPECT_EQ(relative->baseline, internal::BaselineSource::kNearPoints) << i;
+    EXPECT_GE(relative->support, internal::kMinScaleSupport) << i;
+    EXPECT_EQ(reports[i].message, internal::Message(*relative));
+  }
   EXPECT_TRUE(sfm.Finish().IsSolutionUsable());
   double rotation_deg = 0.0, centre_m = 0.0;
   Compare(sfm.Reconstruction(), &rotation_deg, &centre_m);
@@ -175,19 +203,42 @@ TEST_F(IncrementalSfmTest, WithoutRelativeRegistrationTooFewInliersDoNotRegister
   o.relative_registration = false;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  for (int i = 0; i < kShortRun; ++i) sfm.AddView(sequence_->names[i], View(i));
+  for (int i = 0; i < kShortRun; ++i) {
+    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+    if (i < 2) continue;
+    const internal::SfmInspector inspect(sfm);
+    const internal::PnpRegistration* pnp = inspect.last_pnp(i);
+    const internal::RelativeRegistration* relative = inspect.last_relative(i);
+    ASSERT_NE(pnp, nullptr) << i;
+    ASSERT_NE(relative, nullptr) << i;
+    EXPECT_EQ(pnp->failure, internal::RegistrationFailure::kTooFewCorrespondences) << i;
+    EXPECT_LT(pnp->correspondences, o.pnp_min_confirmed_inliers) << i;
+    EXPECT_EQ(relative->failure, internal::RegistrationFailure::kRelativeDisabled) << i;
+    EXPECT_EQ(r.message, internal::NotRegisteredMessage(*pnp, *relative));
+  }
   EXPECT_EQ(sfm.num_registered(), 2);
 }
 
 // A PnP pose with fewer inliers than pnp_min_inliers registers when an
-// essential matrix gives the same rotation, and the message says so.
+// essential matrix gives the same rotation, and the result names that view.
 TEST_F(IncrementalSfmTest, FewPnpInliersRegisterWhenAnEssentialMatrixConfirmsTheRotation) {
   SfmOptions o = TestOptions();
   o.pnp_min_inliers = 1000000;
   o.relative_registration = false;
   IncrementalSfm sfm(o);
   sfm.SetCalibration(Calibration());
-  AddShortRun(&sfm, {"rotation confirmed by the essential matrix with view"});
+  const std::vector<SfmViewReport> reports = AddShortRun(&sfm);
+  const internal::SfmInspector inspect(sfm);
+  for (int i = 2; i < kShortRun; ++i) {
+    const internal::PnpRegistration* pnp = inspect.last_pnp(i);
+    ASSERT_NE(pnp, nullptr) << i;
+    EXPECT_EQ(pnp->failure, internal::RegistrationFailure::kNone) << i;
+    EXPECT_GE(pnp->inliers, o.pnp_min_confirmed_inliers) << i;
+    EXPECT_GE(pnp->confirmed_by, 0) << i;
+    EXPECT_LT(pnp->confirmed_by, i) << i;
+    EXPECT_EQ(inspect.last_relative(i), nullptr) << i;  // never needed.
+    EXPECT_EQ(reports[i].message, internal::Message(*pnp));
+  }
 }
 
 TEST_F(IncrementalSfmTest, GuessedIntrinsicsAreRefined) {

@@ -22,6 +22,10 @@
 
 namespace rise {
 
+namespace internal {
+class SfmInspector;
+}
+
 // Which intrinsics RISE estimates, shared by all views of one camera; the
 // rest stay at the calibration (or guess). kFocal keeps fy / fx.
 enum class IntrinsicsRefinement { kNone, kFocal, kFocalRadial /* f and k1, COLMAP's SIMPLE_RADIAL */ };
@@ -148,6 +152,7 @@ class IncrementalSfm {
   const IncrementalSolver& solver() const;
 
  private:
+  friend class internal::SfmInspector;
   struct State;
   std::unique_ptr<State> state_;
 };

@@ -1,0 +1,31 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#ifndef RISE_SRC_SFM_INCREMENTAL_SFM_INSPECTOR_H_
+#define RISE_SRC_SFM_INCREMENTAL_SFM_INSPECTOR_H_
+
+#include "rise/sfm/incremental_sfm.h"
+
+#include "registration.h"
+
+namespace rise::internal {
+
+// Read access to an IncrementalSfm's typed registration results, so that
+// tests check the reason a view did or did not register rather than match
+// the report's English.
+class SfmInspector {
+ public:
+  explicit SfmInspector(const IncrementalSfm& sfm) : sfm_(sfm) {}
+
+  // The latest attempt to register the view by PnP, or by a relative pose
+  // (in AddView or a retry after a later view); nullptr if none was made.
+  // A registered view's is the one that registered it. Valid until the next
+  // AddView.
+  const PnpRegistration* last_pnp(int view) const;
+  const RelativeRegistration* last_relative(int view) const;
+
+ private:
+  const IncrementalSfm& sfm_;
+};
+
+}  // namespace rise::internal
+
+#endif  // RISE_SRC_SFM_INCREMENTAL_SFM_INSPECTOR_H_
