@@ -43,6 +43,7 @@ struct SfmArgs {
   double loss_scale = 1.0;
   std::string refine_intrinsics = "auto";
   bool final_batch = false;
+  bool keep_outliers = false;
   std::string output;
   std::string report;
   bool quiet = false;
@@ -103,6 +104,7 @@ int RunSfm(const SfmArgs& args) {
   options.kernel.type = *loss;
   options.kernel.scale = args.loss_scale;
   options.final_batch = args.final_batch;
+  options.remove_outliers = !args.keep_outliers;
   // RISE's evaluation and re-triangulation, and OpenCV's detection and matching.
   options.incremental.num_threads = args.threads;
   cv::setNumThreads(args.threads);
@@ -352,7 +354,8 @@ int RunSfm(const SfmArgs& args) {
   j["settings"] = {{"features", args.features}, {"max_features", args.max_features}, {"every", args.every},
                    {"max_dim", args.max_dim}, {"window", args.window}, {"loss", args.loss},
                    {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
-                   {"final_batch", args.final_batch}, {"calibration", args.calib}, {"threads", args.threads}};
+                   {"final_batch", args.final_batch}, {"keep_outliers", args.keep_outliers},
+                   {"calibration", args.calib}, {"threads", args.threads}};
   nlohmann::json cams = nlohmann::json::array();
   for (const SfmReconstruction::Camera& c : rec.cameras) {
     cams.push_back({{"width", c.width}, {"height", c.height},
@@ -364,7 +367,8 @@ int RunSfm(const SfmArgs& args) {
     per_view.push_back({{"view", r.view}, {"name", r.name}, {"skipped", r.skipped}, {"message", r.message},
                         {"features", r.features}, {"matches", r.matches}, {"registered", r.registered},
                         {"late", r.late}, {"registered_views", r.registered_views}, {"points", r.points},
-                        {"observations", r.observations}, {"rms_px", r.rms_px},
+                        {"observations", r.observations}, {"observations_removed", r.observations_removed},
+                        {"rms_px", r.rms_px},
                         {"time_s", {{"features", r.time_features_s}, {"matching", r.time_matching_s},
                                     {"registration", r.time_registration_s}, {"update", r.time_update_s}}}});
   }
@@ -409,6 +413,8 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
                   "auto (radial without --calib, none with it) | none | focal | radial (f and k1)")
       ->capture_default_str();
   cmd->add_flag("--final-batch", args->final_batch, "polish with batch dog-leg after the last view");
+  cmd->add_flag("--keep-outliers", args->keep_outliers,
+                "keep observations above 4 px in the solver (they are still filtered from the outputs)");
   cmd->add_option("--threads", args->threads,
                   "threads for feature detection and matching (OpenCV) and RISE (results are deterministic per count)")
       ->check(CLI::Range(1, 1024))

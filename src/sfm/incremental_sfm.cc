@@ -97,8 +97,8 @@ struct IncrementalSfm::State {
   // The run's counts so far.
   void Fill(SfmViewReport* r) const {
     r->registered_views = scene.num_registered();
-    r->points = static_cast<int>(scene.points.size());
-    r->observations = static_cast<int>(scene.observations.size());
+    r->points = scene.num_points();
+    r->observations = scene.num_observations();
     r->rms_px = scene.RmsError();
   }
 };
@@ -219,9 +219,16 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
   }
   r.time_registration_s = t_reg.ElapsedSeconds();
   if (staged) {
+    const int before = static_cast<int>(scene.solver.updates().size());
     r.update = scene.solver.Update();
     r.time_update_s = r.update.time_s;
-    if (r.update.failed) r.message += "; RISE update failed: " + r.update.message;
+    if (r.update.failed) {
+      r.message += "; RISE update failed: " + r.update.message;
+    } else if (st.o.remove_outliers) {
+      Timer t_outliers;
+      r.observations_removed = scene.RemoveOutliers(before);
+      r.time_update_s += t_outliers.ElapsedSeconds();
+    }
   }
   st.Fill(&r);
   return r;

@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "scene.h"
 
+#include <algorithm>
 #include <cmath>
 
+#include "rise/core/check.h"
 #include "rise/core/triangulation.h"
 
 #include "geometry.h"
@@ -77,11 +79,59 @@ void Scene::AddPose(int view, const Vector6d& pose, bool gauge) {
 
 void Scene::AddObservation(int point, int view, int keypoint) {
   View& v = views[view];
-  solver.AddFactor(cameras.ObservationFactor(v.camera, v.pose_var, points[point].var, v.features.keypoints[keypoint]),
-                   o.kernel);
-  observations.push_back({view, keypoint, point});
+  const int f = solver.AddFactor(
+      cameras.ObservationFactor(v.camera, v.pose_var, points[point].var, v.features.keypoints[keypoint]), o.kernel);
+  observations.push_back({view, keypoint, point, f, false});
   v.point_of[keypoint] = point;
   points[point].observations.push_back({view, keypoint});
+  points[point].entries.push_back(static_cast<int>(observations.size()) - 1);
+}
+
+int Scene::RemoveOutliers(int since) {
+  int removed = 0;
+  auto moved = [&](int var) { return solver.last_moved(var) > since; };
+  for (size_t i = 0; i < points.size(); ++i) {
+    Point& p = points[i];
+    if (p.observations.empty()) continue;
+    bool visit = moved(p.var);
+    for (size_t k = 0; k < p.observations.size() && !visit; ++k) visit = moved(views[p.observations[k].image].pose_var);
+    if (!visit) continue;
+    const Eigen::Vector3d X = PointOf(static_cast<int>(i));
+    std::vector<char> out(p.observations.size(), 0);
+    int kept = 0;
+    for (size_t k = 0; k < p.observations.size(); ++k) {
+      const double e = ErrorIn(p.observations[k].image, X, p.observations[k].feature);
+      out[k] = !(e >= 0.0 && e <= o.max_error_px);
+      kept += out[k] ? 0 : 1;
+    }
+    if (kept == static_cast<int>(p.observations.size())) continue;
+    if (kept < 2) std::fill(out.begin(), out.end(), 1);  // one ray fixes no point.
+    std::vector<FeatureRef> observations_left;
+    std::vector<int> entries_left;
+    for (size_t k = 0; k < p.observations.size(); ++k) {
+      if (!out[k]) {
+        observations_left.push_back(p.observations[k]);
+        entries_left.push_back(p.entries[k]);
+        continue;
+      }
+      Observation& ob = observations[p.entries[k]];
+      const Status s = solver.RemoveFactor(ob.factor);
+      RISE_CHECK(s.ok()) << s.message();  // each observation's factor is removed once, here.
+      ob.removed = true;
+      views[ob.image].point_of[ob.keypoint] = -1;
+      ++removed;
+    }
+    p.observations = std::move(observations_left);
+    p.entries = std::move(entries_left);
+  }
+  removed_observations += removed;
+  return removed;
+}
+
+int Scene::num_points() const {
+  int n = 0;
+  for (const Point& p : points) n += p.observations.size() >= 2 ? 1 : 0;
+  return n;
 }
 
 void Scene::ObservePoints(int view, const std::vector<std::pair<int, int>>& corr) {
@@ -142,6 +192,7 @@ double Scene::RmsError() const {
   double ss = 0.0;
   int n = 0;
   for (const Observation& f : observations) {
+    if (f.removed) continue;
     const double e = ErrorIn(f.image, PointOf(f.point), f.keypoint);
     if (e >= 0.0) ss += e * e, ++n;
   }

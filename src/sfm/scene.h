@@ -41,13 +41,16 @@ struct View {
 // (one reprojection factor each, at most one per image).
 struct Point {
   int var = -1;
-  std::vector<FeatureRef> observations;
+  std::vector<FeatureRef> observations;  // in the solver; empty once removed as an outlier.
+  std::vector<int> entries;              // per observation: its index in Scene::observations.
   std::array<std::uint8_t, 3> rgb{{0, 0, 0}};
 };
 
 // One reprojection factor (the solver also has the first pair's scale factor).
 struct Observation {
   int image = 0, keypoint = 0, point = 0;
+  int factor = -1;
+  bool removed = false;  // taken out of the solver as an outlier.
 };
 
 // What the reconstruction knows and where it is estimated: views, cameras,
@@ -107,6 +110,15 @@ struct Scene {
   // New points from tracks with two or more registered views, and new
   // observations of existing points in registered views.
   void ExtendTracks();
+
+  // Takes observations worse than max_error_px (or behind their camera) out
+  // of the solver, for points that moved, or whose views moved, in an update
+  // after `since` (a count of updates); a point left with one observation
+  // loses it too. Returns the observations removed.
+  int RemoveOutliers(int since);
+  int num_observations() const { return static_cast<int>(observations.size()) - removed_observations; }
+  int num_points() const;  // points still in the solver (two or more observations).
+  int removed_observations = 0;
 
   // RMS pixel error over every observation in front of its camera (0: none).
   double RmsError() const;

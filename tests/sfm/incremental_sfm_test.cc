@@ -19,6 +19,7 @@
 #include <opencv2/core.hpp>
 
 #include "rise/core/so3.h"
+#include "rise/model/problem.h"
 #include "rise/sfm/export.h"
 #include "rise/sfm/synthetic_sequence.h"
 
@@ -162,6 +163,50 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   EXPECT_LT(errors[errors.size() / 2], 0.5);
 }
 
+
+// Observations that reproject above max_error_px after an update leave the
+// solver (IncrementalSolver::RemoveFactor). At 0.3 px (PnP and
+// triangulation admit only that much, and the updates move them) some do
+// (10 here); the counts add up (every reprojection factor is in
+// the solver or removed, beside the first pair's scale factor), the map
+// keeps the clean run's bounds, and with the removal off nothing leaves.
+TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
+  for (bool remove : {true, false}) {
+    SCOPED_TRACE(remove ? "remove_outliers" : "keep them");
+    SfmOptions o = TestOptions();
+    o.max_error_px = 0.3;
+    o.remove_outliers = remove;
+    IncrementalSfm sfm(o);
+    sfm.SetCalibration(Calibration());
+    int removed = 0;
+    SfmViewReport last;
+    for (int i = 0; i < kShortRun; ++i) {
+      last = sfm.AddView(sequence_->names[i], View(i));
+      ASSERT_FALSE(last.update.failed) << last.update.message;
+      removed += last.observations_removed;
+      const Problem& problem = sfm.solver().problem();
+      EXPECT_EQ(problem.num_removed_factors(), removed) << last.name;
+      if (i >= 1) {
+        EXPECT_EQ(last.observations + removed + 1, problem.num_factors()) << last.name;
+      }
+    }
+    ASSERT_EQ(sfm.num_registered(), kShortRun);
+    if (remove) {
+      EXPECT_GT(removed, 0) << "no observation left the solver: the test does not cover removal";
+    } else {
+      EXPECT_EQ(removed, 0);
+    }
+    ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+    const SfmReconstruction rec = sfm.Reconstruction();
+    double rotation_deg = 0.0, centre_m = 0.0;
+    Compare(rec, &rotation_deg, &centre_m);
+    std::printf("%s: %d removed, %zu points, rotation %.3f deg, centres %.4f m\n", remove ? "remove" : "keep",
+                removed, rec.points.size(), rotation_deg, centre_m);
+    EXPECT_LT(rotation_deg, 0.5);
+    EXPECT_LT(centre_m, 0.01 * 4.0);
+    for (const SfmReconstruction::Point& p : rec.points) EXPECT_GE(p.observations.size(), 2u);
+  }
+}
 
 // With PnP out of reach (no view may register by it), every view after the
 // first pair takes its relative pose from an essential matrix and its

@@ -54,6 +54,11 @@ struct SfmOptions {
   bool relative_registration = true;
   double min_angle_deg = 1.0;        // a new point needs rays this far apart.
   double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
+  // After each update, observations of what it moved that reproject worse
+  // than max_error_px (or behind their camera) leave the solver
+  // (IncrementalSolver::RemoveFactor); a point left with one goes too. Its
+  // keypoints may rejoin later when they reproject well again.
+  bool remove_outliers = true;
   IncrementalOptions incremental;    // RISE (see SfmOptions::Defaults()).
   // After the last view, at most this many batch dog-leg iterations in rounds
   // of 5 with re-triangulation between them (IncrementalSolver's
@@ -82,8 +87,9 @@ struct SfmViewReport {
   bool registered = false;   // registered now (as one of the first pair, or by PnP).
   std::vector<int> late;     // earlier views registered in this step (they failed before).
   int registered_views = 0;  // so far.
-  int points = 0;            // 3-D points so far.
-  int observations = 0;      // reprojection factors so far.
+  int points = 0;            // 3-D points so far (with two or more observations).
+  int observations = 0;      // reprojection factors in the solver so far.
+  int observations_removed = 0;  // by this view's update (SfmOptions::remove_outliers).
   double rms_px = 0.0;       // RMS reprojection error over every observation at the estimate.
   double time_features_s = 0.0, time_matching_s = 0.0, time_registration_s = 0.0, time_update_s = 0.0;
   UpdateSummary update;      // the RISE update run for this view (update.update == 0: none).
