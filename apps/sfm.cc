@@ -44,6 +44,7 @@ struct SfmArgs {
   std::string refine_intrinsics = "auto";
   bool final_batch = false;
   bool keep_outliers = false;
+  bool no_guided_matching = false;
   std::string output;
   std::string report;
   bool quiet = false;
@@ -105,6 +106,7 @@ int RunSfm(const SfmArgs& args) {
   options.kernel.scale = args.loss_scale;
   options.final_batch = args.final_batch;
   options.remove_outliers = !args.keep_outliers;
+  options.guided_matching = !args.no_guided_matching;
   // RISE's evaluation and re-triangulation, and OpenCV's detection and matching.
   options.incremental.num_threads = args.threads;
   cv::setNumThreads(args.threads);
@@ -355,6 +357,7 @@ int RunSfm(const SfmArgs& args) {
                    {"max_dim", args.max_dim}, {"window", args.window}, {"loss", args.loss},
                    {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
                    {"final_batch", args.final_batch}, {"keep_outliers", args.keep_outliers},
+                   {"guided_matching", !args.no_guided_matching},
                    {"calibration", args.calib}, {"threads", args.threads}};
   nlohmann::json cams = nlohmann::json::array();
   for (const SfmReconstruction::Camera& c : rec.cameras) {
@@ -368,6 +371,7 @@ int RunSfm(const SfmArgs& args) {
                         {"features", r.features}, {"matches", r.matches}, {"registered", r.registered},
                         {"late", r.late}, {"registered_views", r.registered_views}, {"points", r.points},
                         {"observations", r.observations}, {"observations_removed", r.observations_removed},
+                        {"observations_guided", r.observations_guided},
                         {"rms_px", r.rms_px},
                         {"time_s", {{"features", r.time_features_s}, {"matching", r.time_matching_s},
                                     {"registration", r.time_registration_s}, {"update", r.time_update_s}}}});
@@ -415,6 +419,8 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   cmd->add_flag("--final-batch", args->final_batch, "polish with batch dog-leg after the last view");
   cmd->add_flag("--keep-outliers", args->keep_outliers,
                 "keep observations above 4 px in the solver (they are still filtered from the outputs)");
+  cmd->add_flag("--no-guided-matching", args->no_guided_matching,
+                "do not project map points into a registered view to continue their tracks");
   cmd->add_option("--threads", args->threads,
                   "threads for feature detection and matching (OpenCV) and RISE (results are deterministic per count)")
       ->check(CLI::Range(1, 1024))

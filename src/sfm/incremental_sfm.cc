@@ -177,6 +177,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
     return r;
   }
   Timer t_reg;
+  const int guided_before = scene.guided_observations;
   if (st.initialized && st.o.retriangulate) st.Retriangulate();
   bool staged = false;
   if (!st.initialized) {
@@ -218,6 +219,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
     }
   }
   r.time_registration_s = t_reg.ElapsedSeconds();
+  r.observations_guided = scene.guided_observations - guided_before;
   if (staged) {
     const int before = static_cast<int>(scene.solver.updates().size());
     r.update = scene.solver.Update();

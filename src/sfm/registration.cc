@@ -96,6 +96,7 @@ PartnerFailure RegisterRelativeTo(
   }
   scene->AddPose(view, pose_at(scale), /*gauge=*/false);
   scene->ObservePoints(view, corr);
+  scene->ContinueTracks(view);
   scene->ExtendTracks();
   result->partner = partner;
   result->baseline = baseline;
@@ -200,6 +201,7 @@ PnpRegistration RegisterByPnp(int view, const std::vector<ViewPair>& pairs, cons
   std::vector<std::pair<int, int>> kept;
   for (int i : inliers) kept.push_back(corr[i]);
   scene->ObservePoints(view, kept);
+  scene->ContinueTracks(view);
   scene->ExtendTracks();
   return result;
 }

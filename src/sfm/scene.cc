@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "rise/core/check.h"
 #include "rise/core/triangulation.h"
@@ -140,6 +141,63 @@ void Scene::ObservePoints(int view, const std::vector<std::pair<int, int>>& corr
     const double e = ErrorIn(view, PointOf(point), k);
     if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, view, k);
   }
+}
+
+int Scene::ContinueTracks(int view) {
+  const View& v = views[view];
+  if (!o.guided_matching || !v.index || v.index->empty() || v.features.descriptors.empty()) return 0;
+  const double* pose = PoseOf(view);
+  const PinholeIntrinsics K = IntrinsicsOf(view);
+  const double radius = o.max_error_px;
+  // Points the view does not observe that project into its image, with the
+  // descriptor of their last observation as the query.
+  std::vector<int> candidates;
+  std::vector<Eigen::Vector2d> projected;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Point& p = points[i];
+    if (p.observations.size() < 2 || Sees(static_cast<int>(i), view)) continue;
+    const FeatureRef& last = p.observations.back();
+    const cv::Mat& Dl = views[last.image].features.descriptors;
+    if (Dl.type() != v.features.descriptors.type() || Dl.cols != v.features.descriptors.cols) continue;
+    const Eigen::Vector3d X = PointOf(static_cast<int>(i));
+    double px[2];
+    if (!ProjectPinholeRadTan(pose, K.data(), X.data(), px, nullptr, nullptr, nullptr)) continue;
+    if (!(px[0] >= -radius && px[1] >= -radius && px[0] < v.features.width + radius &&
+          px[1] < v.features.height + radius)) {
+      continue;
+    }
+    candidates.push_back(static_cast<int>(i));
+    projected.emplace_back(px[0], px[1]);
+  }
+  if (candidates.empty()) return 0;
+  cv::Mat queries(static_cast<int>(candidates.size()), v.features.descriptors.cols, v.features.descriptors.type());
+  for (size_t c = 0; c < candidates.size(); ++c) {
+    const FeatureRef& last = points[candidates[c]].observations.back();
+    views[last.image].features.descriptors.row(last.feature).copyTo(queries.row(static_cast<int>(c)));
+  }
+  // The view's nearest neighbour of the query must be distinct (Lowe's
+  // ratio against the second) and lie where the pose puts the point. A
+  // bound on the distance within the radius alone admitted enough wrong
+  // matches to cost KITTI a fifth of its accuracy (docs/benchmarks.md).
+  std::vector<std::vector<cv::DMatch>> knn;
+  v.index->Knn(queries, 2, &knn);
+  std::vector<std::pair<float, int>> best_for(v.features.keypoints.size(), {std::numeric_limits<float>::max(), -1});
+  for (size_t c = 0; c < knn.size() && c < candidates.size(); ++c) {
+    if (knn[c].size() < 2 || !(knn[c][0].distance < 0.8f * knn[c][1].distance)) continue;
+    const int k = knn[c][0].trainIdx;
+    if (k < 0 || k >= static_cast<int>(v.features.keypoints.size()) || v.point_of[k] >= 0) continue;
+    if ((v.features.keypoints[k] - projected[c]).norm() > radius) continue;
+    if (knn[c][0].distance < best_for[k].first) best_for[k] = {knn[c][0].distance, candidates[c]};  // one point per keypoint.
+  }
+  int added = 0;
+  for (size_t k = 0; k < best_for.size(); ++k) {
+    const int point = best_for[k].second;
+    if (point < 0 || Sees(point, view)) continue;
+    AddObservation(point, view, static_cast<int>(k));
+    ++added;
+  }
+  guided_observations += added;
+  return added;
 }
 
 void Scene::ExtendTracks() {

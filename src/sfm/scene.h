@@ -107,6 +107,12 @@ struct Scene {
   void AddObservation(int point, int view, int keypoint);
   // Observations in a just registered view of the points it reprojects well.
   void ObservePoints(int view, const std::vector<std::pair<int, int>>& corr);
+  // Guided matching (SfmOptions::guided_matching) into a just registered
+  // view: points it does not observe, projected within max_error_px of a
+  // free keypoint that is the nearest neighbour of their last observation's
+  // descriptor (ratio 0.8 to the second). Returns the observations added.
+  int ContinueTracks(int view);
+  int guided_observations = 0;  // added by ContinueTracks since the last report.
   // New points from tracks with two or more registered views, and new
   // observations of existing points in registered views.
   void ExtendTracks();

@@ -208,6 +208,45 @@ TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
   }
 }
 
+// Guided matching: with a window of one view, tracks end where a match to
+// the previous view is missed; projecting the map into each registered view
+// continues them. It must find observations, give longer tracks than the
+// same run without it, and keep the clean run's bounds.
+TEST_F(IncrementalSfmTest, GuidedMatchingContinuesTracksPastTheWindow) {
+  double track[2] = {0.0, 0.0};
+  for (bool guided : {false, true}) {
+    SCOPED_TRACE(guided ? "guided" : "window only");
+    SfmOptions o = TestOptions();
+    o.window = 1;
+    o.guided_matching = guided;
+    IncrementalSfm sfm(o);
+    sfm.SetCalibration(Calibration());
+    int found = 0;
+    for (int i = 0; i < kShortRun; ++i) {
+      const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+      ASSERT_TRUE(i == 0 || r.registered) << r.name << ": " << r.message;
+      found += r.observations_guided;
+    }
+    if (guided) {
+      EXPECT_GT(found, 0);
+    } else {
+      EXPECT_EQ(found, 0);
+    }
+    ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+    const SfmReconstruction rec = sfm.Reconstruction();
+    size_t observations = 0;
+    for (const SfmReconstruction::Point& p : rec.points) observations += p.observations.size();
+    track[guided ? 1 : 0] = static_cast<double>(observations) / rec.points.size();
+    double rotation_deg = 0.0, centre_m = 0.0;
+    Compare(rec, &rotation_deg, &centre_m);
+    std::printf("%s: %d guided observations, %.3f per point, rotation %.3f deg, centres %.4f m\n",
+                guided ? "guided" : "window only", found, track[guided ? 1 : 0], rotation_deg, centre_m);
+    EXPECT_LT(rotation_deg, 0.5);
+    EXPECT_LT(centre_m, 0.01 * 4.0);
+  }
+  EXPECT_GT(track[1], track[0]);
+}
+
 // With PnP out of reach (no view may register by it), every view after the
 // first pair takes its relative pose from an essential matrix and its
 // baseline from the points it sees; RISE then reaches the same bounds.

@@ -59,6 +59,11 @@ struct SfmOptions {
   // (IncrementalSolver::RemoveFactor); a point left with one goes too. Its
   // keypoints may rejoin later when they reproject well again.
   bool remove_outliers = true;
+  // After a view registers, map points it does not observe yet are projected
+  // into it and take the keypoint within max_error_px whose descriptor is
+  // their last observation's nearest neighbour in the view (Lowe's ratio),
+  // so tracks continue past the matching window (COLMAP's track completion).
+  bool guided_matching = true;
   IncrementalOptions incremental;    // RISE (see SfmOptions::Defaults()).
   // After the last view, at most this many batch dog-leg iterations in rounds
   // of 5 with re-triangulation between them (IncrementalSolver's
@@ -90,6 +95,7 @@ struct SfmViewReport {
   int points = 0;            // 3-D points so far (with two or more observations).
   int observations = 0;      // reprojection factors in the solver so far.
   int observations_removed = 0;  // by this view's update (SfmOptions::remove_outliers).
+  int observations_guided = 0;   // found by projecting map points (SfmOptions::guided_matching).
   double rms_px = 0.0;       // RMS reprojection error over every observation at the estimate.
   double time_features_s = 0.0, time_matching_s = 0.0, time_registration_s = 0.0, time_update_s = 0.0;
   UpdateSummary update;      // the RISE update run for this view (update.update == 0: none).
