@@ -224,8 +224,12 @@ FeatureIndex::FeatureIndex(const ViewFeatures& features) {
   } else {
     // Randomized kd-trees: brute force took 2/3 of a KITTI run at 3500 SIFT
     // features per view. cv::flann seeds its RNG, so runs repeat exactly.
+    // 32 leaves visited per query: 64 cost 40% more matching on every
+    // staged sequence for no registration and no accuracy (KITTI's centres
+    // were 0.049% / 0.095% of the path at 64, 0.047% / 0.089% at 32); 16
+    // lost a Lund view (docs/benchmarks.md).
     matcher_ = cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4),
-                                                  cv::makePtr<cv::flann::SearchParams>(64));
+                                                  cv::makePtr<cv::flann::SearchParams>(32));
   }
   matcher_->add(std::vector<cv::Mat>{features.descriptors});
   matcher_->train();
