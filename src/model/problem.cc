@@ -46,6 +46,7 @@ void Problem::RemoveFactor(int i) {
   for (int v : entry.factor->variables()) {
     std::vector<int>& list = variables_[v].factors;
     list.erase(std::remove(list.begin(), list.end(), i), list.end());
+    ++variables_[v].removed_factors;
   }
 }
 

@@ -128,6 +128,7 @@ std::vector<std::string> BatchEngine::StructureWarnings() const {
   int weak = 0, unobserved = 0;
   std::string first;
   for (int v : layout_.eliminated) {
+    if (problem_->LostAllFactors(v)) continue;  // taken out on purpose (an outlier's point): held.
     const size_t n = problem_->factors_of(v).size();
     if (n == 0) ++unobserved;
     if (n < 2) {
@@ -135,7 +136,7 @@ std::vector<std::string> BatchEngine::StructureWarnings() const {
       ++weak;
     }
   }
-  for (int v : layout_.reduced) unobserved += problem_->factors_of(v).empty();
+  for (int v : layout_.reduced) unobserved += problem_->factors_of(v).empty() && !problem_->LostAllFactors(v);
   if (weak > 0) {
     std::ostringstream os;
     os << weak << " points (first: " << first << ") have fewer than 2 observations: their depth is"

@@ -598,6 +598,20 @@ TEST(BatchSolverTest, RemovedFactorsEqualNeverAddedOnes) {
     EXPECT_LE(worst, 1e-9);
     EXPECT_EQ(a.values(ids.points[5])[0], bal.point(5)[0]) << "the point without observations moved";
   }
+  // A point emptied on purpose is held, not reported as unobservable.
+  Problem emptied;
+  AddBalToProblem(bal, kernel, &emptied);
+  for (int i = 0; i < static_cast<int>(bal.observations.size()); ++i) {
+    if (bal.observations[i].point == 5) emptied.RemoveFactor(i);
+  }
+  EXPECT_TRUE(emptied.LostAllFactors(ids.points[5]));
+  EXPECT_FALSE(emptied.LostAllFactors(ids.points[6]));
+  const Summary se = Solve(Method::kDogLeg, &emptied);
+  ASSERT_TRUE(se.IsSolutionUsable()) << se.BriefReport();
+  for (const std::string& w : se.warnings) {
+    EXPECT_EQ(w.find("fewer than 2"), std::string::npos) << w;
+    EXPECT_EQ(w.find("touched by no factor"), std::string::npos) << w;
+  }
 }
 
 TEST(BatchSolverTest, DogLegIsBitwiseDeterministicWithTwoThreads) {

@@ -43,6 +43,10 @@ class Problem {
   // no longer list it. Removing it again changes nothing.
   void RemoveFactor(int i);
   bool IsRemoved(int i) const { return factors_[i].removed; }
+  // Every factor of the variable was removed (it is held, not unobserved).
+  bool LostAllFactors(int variable) const {
+    return variables_[variable].factors.empty() && variables_[variable].removed_factors > 0;
+  }
   int num_removed_factors() const { return num_removed_; }
 
   void SetConstant(int variable, bool constant);
@@ -100,6 +104,7 @@ class Problem {
     int role_index;
     bool constant = false;
     std::vector<int> factors;
+    int removed_factors = 0;
   };
   struct FactorEntry {
     std::unique_ptr<Factor> factor;
