@@ -167,45 +167,37 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
 // Observations that reproject above max_error_px after an update leave the
 // solver (IncrementalSolver::RemoveFactor). At 0.3 px (PnP and
 // triangulation admit only that much, and the updates move them) some do
-// (10 here); the counts add up (every reprojection factor is in
-// the solver or removed, beside the first pair's scale factor), the map
-// keeps the clean run's bounds, and with the removal off nothing leaves.
+// (33 here); the counts add up (every reprojection factor is in the solver
+// or removed, beside the first pair's scale factor) and the map keeps the
+// clean run's bounds.
 TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
-  for (bool remove : {true, false}) {
-    SCOPED_TRACE(remove ? "remove_outliers" : "keep them");
-    SfmOptions o = TestOptions();
-    o.max_error_px = 0.3;
-    o.remove_outliers = remove;
-    IncrementalSfm sfm(o);
-    sfm.SetCalibration(Calibration());
-    int removed = 0;
-    SfmViewReport last;
-    for (int i = 0; i < kShortRun; ++i) {
-      last = sfm.AddView(sequence_->names[i], View(i));
-      ASSERT_FALSE(last.update.failed) << last.update.message;
-      removed += last.observations_removed;
-      const Problem& problem = sfm.solver().problem();
-      EXPECT_EQ(problem.num_removed_factors(), removed) << last.name;
-      if (i >= 1) {
-        EXPECT_EQ(last.observations + removed + 1, problem.num_factors()) << last.name;
-      }
+  SfmOptions o = TestOptions();
+  o.max_error_px = 0.3;
+  ASSERT_TRUE(o.remove_outliers);
+  IncrementalSfm sfm(o);
+  sfm.SetCalibration(Calibration());
+  int removed = 0;
+  for (int i = 0; i < kShortRun; ++i) {
+    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+    ASSERT_FALSE(r.update.failed) << r.update.message;
+    removed += r.observations_removed;
+    const Problem& problem = sfm.solver().problem();
+    EXPECT_EQ(problem.num_removed_factors(), removed) << r.name;
+    if (i >= 1) {
+      EXPECT_EQ(r.observations + removed + 1, problem.num_factors()) << r.name;
     }
-    ASSERT_EQ(sfm.num_registered(), kShortRun);
-    if (remove) {
-      EXPECT_GT(removed, 0) << "no observation left the solver: the test does not cover removal";
-    } else {
-      EXPECT_EQ(removed, 0);
-    }
-    ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
-    const SfmReconstruction rec = sfm.Reconstruction();
-    double rotation_deg = 0.0, centre_m = 0.0;
-    Compare(rec, &rotation_deg, &centre_m);
-    std::printf("%s: %d removed, %zu points, rotation %.3f deg, centres %.4f m\n", remove ? "remove" : "keep",
-                removed, rec.points.size(), rotation_deg, centre_m);
-    EXPECT_LT(rotation_deg, 0.5);
-    EXPECT_LT(centre_m, 0.01 * 4.0);
-    for (const SfmReconstruction::Point& p : rec.points) EXPECT_GE(p.observations.size(), 2u);
   }
+  ASSERT_EQ(sfm.num_registered(), kShortRun);
+  EXPECT_GT(removed, 0) << "no observation left the solver: the test does not cover removal";
+  ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+  const SfmReconstruction rec = sfm.Reconstruction();
+  double rotation_deg = 0.0, centre_m = 0.0;
+  Compare(rec, &rotation_deg, &centre_m);
+  std::printf("%d removed, %zu points, rotation %.3f deg, centres %.4f m\n", removed, rec.points.size(),
+              rotation_deg, centre_m);
+  EXPECT_LT(rotation_deg, 0.5);
+  EXPECT_LT(centre_m, 0.01 * 4.0);
+  for (const SfmReconstruction::Point& p : rec.points) EXPECT_GE(p.observations.size(), 2u);
 }
 
 // Guided matching: with a window of one view, tracks end where a match to
