@@ -9,14 +9,14 @@ rise_add_library(model
   DEPS rise::core)
 
 rise_add_library(linear
-  SRCS linear/block_jacobian.cc linear/schur_complement.cc linear/cholmod_cholesky.cc linear/sparse_qr.cc
+  SRCS linear/block_jacobian.cc linear/schur_complement.cc linear/cholmod_cholesky.cc linear/sparse_qr.cc linear/marginals.cc
        linear/square_root_factor.cc linear/schur_square_root_factor.cc linear/schur_point_blocks.cc linear/schur_factor_passes.cc linear/incremental_support.cc
   DEPS rise::model
   PRIVATE_DEPS SuiteSparse::CHOLMOD SuiteSparse::SPQR SuiteSparse::COLAMD SuiteSparse::CCOLAMD SuiteSparse::AMD SuiteSparse::Config)
 
 rise_add_library(solve
   SRCS solve/summary.cc solve/trust_region.cc solve/batch_engine.cc solve/batch_solvers.cc solve/ceres_reference.cc
-       solve/incremental.cc solve/incremental_step.cc solve/incremental_options.cc solve/incremental_refine.cc solve/incremental_system.cc solve/refine_alone.cc
+       solve/incremental.cc solve/incremental_step.cc solve/incremental_options.cc solve/incremental_refine.cc solve/incremental_system.cc solve/refine_alone.cc solve/covariance.cc
   DEPS rise::model rise::linear
   PRIVATE_DEPS Ceres::ceres)
 

@@ -98,6 +98,33 @@ ceres::LossFunction* MakeLoss(const RobustKernel& kernel) {
   return nullptr;
 }
 
+// The rise Problem as a ceres::Problem over `params` (a copy of its
+// parameters); variables no factor touches are left out, as Ceres requires.
+void BuildCeresProblem(const Problem& problem, std::vector<double>* params, ceres::Problem* ceres_problem) {
+  auto block = [&](int v) { return params->data() + problem.parameter_offset(v); };
+  for (int v = 0; v < problem.num_variables(); ++v) {
+    if (problem.factors_of(v).empty()) continue;  // Ceres rejects blocks outside every residual.
+    ceres_problem->AddParameterBlock(block(v), problem.dim(v));
+    if (problem.manifold(v) != Manifold::kEuclidean) {
+      ceres_problem->SetManifold(block(v), new RiseManifold(problem.manifold(v), problem.dim(v)));
+    }
+    if (problem.IsConstant(v)) ceres_problem->SetParameterBlockConstant(block(v));
+  }
+  for (int f = 0; f < problem.num_factors(); ++f) {
+    if (problem.IsRemoved(f)) continue;
+    std::vector<double*> blocks;
+    for (int v : problem.factor(f).variables()) blocks.push_back(block(v));
+    const RobustKernel& kernel = problem.kernel(f);
+    if (kernel.mode == KernelMode::kPerComponent && kernel.type != LossType::kNone) {
+      for (int c = 0; c < problem.factor(f).residual_dim(); ++c) {
+        ceres_problem->AddResidualBlock(new FactorCost(problem, f, c), MakeLoss(kernel), blocks);
+      }
+    } else {
+      ceres_problem->AddResidualBlock(new FactorCost(problem, f, -1), MakeLoss(kernel), blocks);
+    }
+  }
+}
+
 class Recorder final : public ceres::IterationCallback {
  public:
   Recorder(Summary* summary, const rise::IterationCallback& user) : summary_(summary), user_(user) {}
@@ -147,27 +174,7 @@ Summary SolveWithCeres(const CeresReferenceOptions& options, Problem* problem) {
   problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem ceres_problem(problem_options);
   auto block = [&](int v) { return params.data() + problem->parameter_offset(v); };
-  for (int v = 0; v < problem->num_variables(); ++v) {
-    if (problem->factors_of(v).empty()) continue;  // Ceres rejects blocks outside every residual.
-    ceres_problem.AddParameterBlock(block(v), problem->dim(v));
-    if (problem->manifold(v) != Manifold::kEuclidean) {
-      ceres_problem.SetManifold(block(v), new RiseManifold(problem->manifold(v), problem->dim(v)));
-    }
-    if (problem->IsConstant(v)) ceres_problem.SetParameterBlockConstant(block(v));
-  }
-  for (int f = 0; f < problem->num_factors(); ++f) {
-    if (problem->IsRemoved(f)) continue;
-    std::vector<double*> blocks;
-    for (int v : problem->factor(f).variables()) blocks.push_back(block(v));
-    const RobustKernel& kernel = problem->kernel(f);
-    if (kernel.mode == KernelMode::kPerComponent && kernel.type != LossType::kNone) {
-      for (int c = 0; c < problem->factor(f).residual_dim(); ++c) {
-        ceres_problem.AddResidualBlock(new FactorCost(*problem, f, c), MakeLoss(kernel), blocks);
-      }
-    } else {
-      ceres_problem.AddResidualBlock(new FactorCost(*problem, f, -1), MakeLoss(kernel), blocks);
-    }
-  }
+  BuildCeresProblem(*problem, &params, &ceres_problem);
 
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::SPARSE_SCHUR;
@@ -229,6 +236,47 @@ Summary SolveWithCeres(const CeresReferenceOptions& options, Problem* problem) {
   }
   if (summary.IsSolutionUsable()) problem->set_parameters(params);
   return summary;
+}
+
+Result<std::vector<Eigen::MatrixXd>> CovarianceWithCeres(const Problem& problem,
+                                                         const std::vector<int>& variables,
+                                                         bool minimum_norm,
+                                                         int num_threads) {
+  std::vector<double> params = problem.parameters();
+  ceres::Problem::Options problem_options;
+  problem_options.manifold_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem ceres_problem(problem_options);
+  BuildCeresProblem(problem, &params, &ceres_problem);
+  ceres::Covariance::Options co;
+  co.algorithm_type = minimum_norm ? ceres::DENSE_SVD : ceres::SPARSE_QR;
+  if (minimum_norm) co.null_space_rank = -1;
+  co.num_threads = num_threads;
+  ceres::Covariance covariance(co);
+  std::vector<std::pair<const double*, const double*>> pairs;
+  for (int v : variables) {
+    if (v < 0 || v >= problem.num_variables() || problem.IsConstant(v) || problem.factors_of(v).empty()) {
+      return Status::InvalidArgument("Ceres covariance of variable " + std::to_string(v) +
+                                     ": not a free variable with a factor");
+    }
+    const double* b = params.data() + problem.parameter_offset(v);
+    pairs.emplace_back(b, b);
+  }
+  const int saved_minloglevel = FLAGS_minloglevel;
+  FLAGS_minloglevel = std::max(saved_minloglevel, 2);
+  const bool computed = covariance.Compute(pairs, &ceres_problem);
+  FLAGS_minloglevel = saved_minloglevel;
+  if (!computed) return Status::Numerical("ceres::Covariance::Compute failed (rank-deficient or undefined Jacobian)");
+  std::vector<Eigen::MatrixXd> blocks;
+  for (int v : variables) {
+    const int d = problem.dim(v);
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> c(d, d);
+    const double* b = params.data() + problem.parameter_offset(v);
+    if (!covariance.GetCovarianceBlockInTangentSpace(b, b, c.data())) {
+      return Status::Numerical("ceres::Covariance has no block for " + problem.VariableName(v));
+    }
+    blocks.emplace_back(c);
+  }
+  return blocks;
 }
 
 }  // namespace rise

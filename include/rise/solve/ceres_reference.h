@@ -2,6 +2,11 @@
 #ifndef RISE_SOLVE_CERES_REFERENCE_H_
 #define RISE_SOLVE_CERES_REFERENCE_H_
 
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "rise/core/status.h"
 #include "rise/model/problem.h"
 #include "rise/solve/batch_solvers.h"
 #include "rise/solve/summary.h"
@@ -22,6 +27,15 @@ struct CeresReferenceOptions {
 
 // Runs Ceres and fills the same Summary as rise's solvers.
 Summary SolveWithCeres(const CeresReferenceOptions& options, Problem* problem);
+
+// ceres::Covariance of the same Problem at its current estimate (SPARSE_QR;
+// DENSE_SVD with the null space dropped when minimum_norm): per variable,
+// its tangent-space block. The reference rise's ComputeCovariance is checked
+// and timed against.
+Result<std::vector<Eigen::MatrixXd>> CovarianceWithCeres(const Problem& problem,
+                                                         const std::vector<int>& variables,
+                                                         bool minimum_norm,
+                                                         int num_threads = 1);
 
 }  // namespace rise
 

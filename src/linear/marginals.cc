@@ -1,0 +1,200 @@
+// SPDX-License-Identifier: BSD-3-Clause
+#include "rise/linear/marginals.h"
+
+#include <algorithm>
+#include <cstring>
+#include <numeric>
+#include <string>
+
+#include <cholmod.h>
+
+#include "rise/core/check.h"
+
+namespace rise {
+
+Eigen::SparseMatrix<double> InverseOnFactorPattern(const Eigen::SparseMatrix<double>& L) {
+  RISE_CHECK(L.isCompressed() && L.rows() == L.cols());
+  const int n = static_cast<int>(L.cols());
+  Eigen::SparseMatrix<double> Z = L;
+  const int* outer = L.outerIndexPtr();
+  const int* inner = L.innerIndexPtr();
+  const double* lx = L.valuePtr();
+  double* zx = Z.valuePtr();
+  // pos[i]: where row i sits in the current column's pattern, -1 elsewhere.
+  std::vector<int> pos(n, -1);
+  std::vector<double> acc;
+  // L^T Z = L^-1 is lower triangular with diagonal 1 / L_jj, so column j of Z
+  // below the diagonal needs only Z's later columns, on rows of L's column j.
+  for (int j = n - 1; j >= 0; --j) {
+    const int b = outer[j];
+    const int e = outer[j + 1];
+    RISE_CHECK(e > b && inner[b] == j && lx[b] != 0.0) << "column " << j << " of L has no nonzero diagonal first";
+    for (int p = b + 1; p < e; ++p) pos[inner[p]] = p - b;
+    acc.assign(e - b, 0.0);
+    // acc_i = sum_k L_kj Z_ki over k, i in the pattern; each (k, i) pair with
+    // k < i is read once from column k of Z and serves both acc_i and acc_k.
+    for (int p = b + 1; p < e; ++p) {
+      const int k = inner[p];
+      const double lkj = lx[p];
+      const int kb = outer[k];
+      const int ke = outer[k + 1];
+      acc[p - b] += lkj * zx[kb];
+      int matched = 0;
+      for (int q = kb + 1; q < ke; ++q) {
+        const int t = pos[inner[q]];
+        if (t < 0) continue;
+        acc[t] += lkj * zx[q];
+        acc[p - b] += lx[b + t] * zx[q];
+        ++matched;
+      }
+      // A factor's pattern is closed under elimination (column k holds every
+      // later row of column j); a pattern that is not would give a wrong Z.
+      RISE_CHECK(matched == e - p - 1) << "L's pattern is not a Cholesky factor's (column " << k << ")";
+    }
+    double diagonal_sum = 0.0;
+    for (int p = b + 1; p < e; ++p) {
+      zx[p] = -acc[p - b] / lx[b];
+      diagonal_sum += lx[p] * zx[p];
+    }
+    zx[b] = (1.0 / lx[b] - diagonal_sum) / lx[b];
+    for (int p = b + 1; p < e; ++p) pos[inner[p]] = -1;
+  }
+  return Z;
+}
+
+namespace {
+
+// Z(r, c) of the lower triangle, r >= c, on the pattern (0 if absent: the
+// caller asks only for entries a factor's pattern holds).
+double LowerEntry(const Eigen::SparseMatrix<double>& Z, int r, int c) {
+  const int* inner = Z.innerIndexPtr();
+  const int b = Z.outerIndexPtr()[c];
+  const int e = Z.outerIndexPtr()[c + 1];
+  const int* it = std::lower_bound(inner + b, inner + e, r);
+  return (it != inner + e && *it == r) ? Z.valuePtr()[it - inner] : 0.0;
+}
+
+struct Cholmod {
+  cholmod_common common;
+  cholmod_factor* L = nullptr;
+  Cholmod() {
+    cholmod_start(&common);
+    common.nmethods = 1;
+    common.method[0].ordering = CHOLMOD_AMD;
+    common.postorder = 1;
+    // Supernodal is always L L^T, so an indefinite matrix fails at its pivot
+    // (a simplicial L D L^T would carry a negative D through).
+    common.supernodal = CHOLMOD_SUPERNODAL;
+    common.quick_return_if_not_posdef = 1;
+    common.print = 0;
+  }
+  ~Cholmod() {
+    if (L != nullptr) cholmod_free_factor(&L, &common);
+    cholmod_finish(&common);
+  }
+  Cholmod(const Cholmod&) = delete;
+  Cholmod& operator=(const Cholmod&) = delete;
+};
+
+}  // namespace
+
+Result<MarginalBlocks> ComputeMarginalBlocks(const Eigen::SparseMatrix<double>& a_upper,
+                                             const std::vector<int>& block_start,
+                                             const std::vector<int>& wanted,
+                                             const MarginalBlocksOptions& options,
+                                             int* failed_column) {
+  if (failed_column != nullptr) *failed_column = -1;
+  const int n = static_cast<int>(a_upper.cols());
+  RISE_CHECK(a_upper.rows() == n && !block_start.empty() && block_start.back() == n);
+  const int num_blocks = static_cast<int>(block_start.size()) - 1;
+  for (int w : wanted) RISE_CHECK(w >= 0 && w < num_blocks);
+  MarginalBlocks out;
+  if (n == 0) {
+    out.blocks.assign(wanted.size(), Eigen::MatrixXd());
+    return out;
+  }
+  Eigen::SparseMatrix<double> A = a_upper.triangularView<Eigen::Upper>();
+  A.makeCompressed();
+  Eigen::VectorXd diagonal = A.diagonal();
+
+  Cholmod chol;
+  cholmod_sparse As;
+  std::memset(&As, 0, sizeof(As));
+  As.nrow = As.ncol = static_cast<size_t>(n);
+  As.nzmax = static_cast<size_t>(A.nonZeros());
+  As.p = A.outerIndexPtr();
+  As.i = A.innerIndexPtr();
+  As.x = A.valuePtr();
+  As.stype = 1;
+  As.itype = CHOLMOD_INT;
+  As.xtype = CHOLMOD_REAL;
+  As.dtype = CHOLMOD_DOUBLE;
+  As.sorted = 1;
+  As.packed = 1;
+  chol.L = cholmod_analyze(&As, &chol.common);
+  if (chol.L == nullptr) {
+    return Status::Numerical("CHOLMOD cannot analyze the information matrix (" + std::to_string(n) +
+                             " columns, status " + std::to_string(chol.common.status) + ")");
+  }
+  cholmod_factorize(&As, chol.L, &chol.common);
+  const int* perm = static_cast<const int*>(chol.L->Perm);
+  if (chol.common.status == CHOLMOD_NOT_POSDEF || chol.L->minor < chol.L->n) {
+    const int column = perm[chol.L->minor];
+    if (failed_column != nullptr) *failed_column = column;
+    return Status::Numerical("the information matrix is not positive definite (breakdown at column " +
+                             std::to_string(column) + ")");
+  }
+  if (chol.common.status < CHOLMOD_OK) {
+    return Status::Numerical("CHOLMOD factorization failed with status " + std::to_string(chol.common.status));
+  }
+  if (!cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/1, /*to_super=*/0, /*to_packed=*/1, /*to_monotonic=*/1, chol.L,
+                             &chol.common)) {
+    return Status::Numerical("CHOLMOD cannot convert the factor (status " + std::to_string(chol.common.status) + ")");
+  }
+  const int* lp = static_cast<const int*>(chol.L->p);
+  const int* li = static_cast<const int*>(chol.L->i);
+  const double* lx = static_cast<const double*>(chol.L->x);
+  Eigen::SparseMatrix<double> L(n, n);
+  {
+    std::vector<Eigen::Triplet<double>> entries;
+    entries.reserve(static_cast<size_t>(lp[n]));
+    for (int c = 0; c < n; ++c) {
+      for (int q = lp[c]; q < lp[c + 1]; ++q) entries.emplace_back(li[q], c, lx[q]);
+    }
+    // Keeps CHOLMOD's explicit zeros: the recurrence needs the symbolic pattern.
+    L.setFromTriplets(entries.begin(), entries.end());
+    L.makeCompressed();
+  }
+  if (L.nonZeros() != lp[n]) return Status::Numerical("CHOLMOD's factor has duplicate entries");
+  for (int k = 0; k < n; ++k) {
+    const double pivot = L.valuePtr()[L.outerIndexPtr()[k]];
+    const int column = perm[k];
+    if (!(pivot > 0.0 && pivot * pivot >= options.min_pivot_ratio * diagonal[column])) {
+      if (failed_column != nullptr) *failed_column = column;
+      return Status::Numerical("the information matrix is rank deficient (pivot^2 / diagonal = " +
+                               std::to_string(pivot * pivot / diagonal[column]) + " at column " +
+                               std::to_string(column) + ")");
+    }
+  }
+  out.factor_nonzeros = L.nonZeros();
+  const Eigen::SparseMatrix<double> Z = InverseOnFactorPattern(L);
+  std::vector<int> position(n);
+  for (int k = 0; k < n; ++k) position[perm[k]] = k;
+  out.blocks.reserve(wanted.size());
+  for (int w : wanted) {
+    const int start = block_start[w];
+    const int dim = block_start[w + 1] - start;
+    Eigen::MatrixXd block(dim, dim);
+    for (int a = 0; a < dim; ++a) {
+      for (int c = 0; c <= a; ++c) {
+        const int pa = position[start + a];
+        const int pc = position[start + c];
+        block(a, c) = block(c, a) = LowerEntry(Z, std::max(pa, pc), std::min(pa, pc));
+      }
+    }
+    out.blocks.push_back(std::move(block));
+  }
+  return out;
+}
+
+}  // namespace rise
