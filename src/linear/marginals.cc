@@ -12,8 +12,10 @@
 
 namespace rise {
 
-Eigen::SparseMatrix<double> InverseOnFactorPattern(const Eigen::SparseMatrix<double>& L) {
-  RISE_CHECK(L.isCompressed() && L.rows() == L.cols());
+Result<Eigen::SparseMatrix<double>> InverseOnFactorPattern(const Eigen::SparseMatrix<double>& L) {
+  if (!L.isCompressed() || L.rows() != L.cols()) {
+    return Status::InvalidArgument("InverseOnFactorPattern: L must be square and compressed");
+  }
   const int n = static_cast<int>(L.cols());
   Eigen::SparseMatrix<double> Z = L;
   const int* outer = L.outerIndexPtr();
@@ -28,7 +30,10 @@ Eigen::SparseMatrix<double> InverseOnFactorPattern(const Eigen::SparseMatrix<dou
   for (int j = n - 1; j >= 0; --j) {
     const int b = outer[j];
     const int e = outer[j + 1];
-    RISE_CHECK(e > b && inner[b] == j && lx[b] != 0.0) << "column " << j << " of L has no nonzero diagonal first";
+    if (!(e > b && inner[b] == j && lx[b] != 0.0)) {
+      return Status::InvalidArgument("InverseOnFactorPattern: column " + std::to_string(j) +
+                                     " of L does not start with a nonzero diagonal");
+    }
     for (int p = b + 1; p < e; ++p) pos[inner[p]] = p - b;
     acc.assign(e - b, 0.0);
     // acc_i = sum_k L_kj Z_ki over k, i in the pattern; each (k, i) pair with
@@ -49,7 +54,12 @@ Eigen::SparseMatrix<double> InverseOnFactorPattern(const Eigen::SparseMatrix<dou
       }
       // A factor's pattern is closed under elimination (column k holds every
       // later row of column j); a pattern that is not would give a wrong Z.
-      RISE_CHECK(matched == e - p - 1) << "L's pattern is not a Cholesky factor's (column " << k << ")";
+      if (matched != e - p - 1) {
+        for (int r = b + 1; r < e; ++r) pos[inner[r]] = -1;
+        return Status::InvalidArgument("InverseOnFactorPattern: the pattern of L is not closed under elimination "
+                                       "(column " + std::to_string(k) + " lacks rows of column " +
+                                       std::to_string(j) + ")");
+      }
     }
     double diagonal_sum = 0.0;
     for (int p = b + 1; p < e; ++p) {
@@ -72,6 +82,21 @@ double LowerEntry(const Eigen::SparseMatrix<double>& Z, int r, int c) {
   const int e = Z.outerIndexPtr()[c + 1];
   const int* it = std::lower_bound(inner + b, inner + e, r);
   return (it != inner + e && *it == r) ? Z.valuePtr()[it - inner] : 0.0;
+}
+
+// The dim x dim block of Z at (first, first) of the original order, Z in the
+// order position[] maps to.
+Eigen::MatrixXd DiagonalBlock(const Eigen::SparseMatrix<double>& Z, const std::vector<int>* position, int first,
+                              int dim) {
+  Eigen::MatrixXd block(dim, dim);
+  for (int a = 0; a < dim; ++a) {
+    for (int c = 0; c <= a; ++c) {
+      const int pa = position != nullptr ? (*position)[first + a] : first + a;
+      const int pc = position != nullptr ? (*position)[first + c] : first + c;
+      block(a, c) = block(c, a) = LowerEntry(Z, std::max(pa, pc), std::min(pa, pc));
+    }
+  }
+  return block;
 }
 
 struct Cholmod {
@@ -177,23 +202,29 @@ Result<MarginalBlocks> ComputeMarginalBlocks(const Eigen::SparseMatrix<double>& 
     }
   }
   out.factor_nonzeros = L.nonZeros();
-  const Eigen::SparseMatrix<double> Z = InverseOnFactorPattern(L);
+  Result<Eigen::SparseMatrix<double>> Z = InverseOnFactorPattern(L);
+  if (!Z.ok()) return Z.status();  // CHOLMOD keeps the symbolic pattern: a bug if it happens.
   std::vector<int> position(n);
   for (int k = 0; k < n; ++k) position[perm[k]] = k;
   out.blocks.reserve(wanted.size());
-  for (int w : wanted) {
-    const int start = block_start[w];
-    const int dim = block_start[w + 1] - start;
-    Eigen::MatrixXd block(dim, dim);
-    for (int a = 0; a < dim; ++a) {
-      for (int c = 0; c <= a; ++c) {
-        const int pa = position[start + a];
-        const int pc = position[start + c];
-        block(a, c) = block(c, a) = LowerEntry(Z, std::max(pa, pc), std::min(pa, pc));
-      }
+  for (int w : wanted) out.blocks.push_back(DiagonalBlock(*Z, &position, block_start[w], block_start[w + 1] - block_start[w]));
+  return out;
+}
+
+Result<std::vector<Eigen::MatrixXd>> MarginalBlocksOfFactor(const Eigen::SparseMatrix<double>& L,
+                                                            const std::vector<std::pair<int, int>>& blocks) {
+  for (const auto& [first, dim] : blocks) {
+    if (first < 0 || dim < 0 || first + dim > L.cols()) {
+      return Status::InvalidArgument("MarginalBlocksOfFactor: block (" + std::to_string(first) + ", " +
+                                     std::to_string(dim) + ") outside the factor's " + std::to_string(L.cols()) +
+                                     " columns");
     }
-    out.blocks.push_back(std::move(block));
   }
+  Result<Eigen::SparseMatrix<double>> Z = InverseOnFactorPattern(L);
+  if (!Z.ok()) return Z.status();
+  std::vector<Eigen::MatrixXd> out;
+  out.reserve(blocks.size());
+  for (const auto& [first, dim] : blocks) out.push_back(DiagonalBlock(*Z, nullptr, first, dim));
   return out;
 }
 

@@ -301,6 +301,26 @@ long long SquareRootFactor::nonzeros() const {
   return nnz;
 }
 
+Eigen::SparseMatrix<double> SquareRootFactor::TransposeToLower() const {
+  const int n = size();
+  Eigen::SparseMatrix<double> L(n, n);
+  L.resizeNonZeros(static_cast<Eigen::Index>(nonzeros()));
+  int* outer = L.outerIndexPtr();
+  int* inner = L.innerIndexPtr();
+  double* values = L.valuePtr();
+  int k = 0;
+  for (int i = 0; i < n; ++i) {
+    outer[i] = k;
+    const SparseRow& row = rows_[i];
+    for (size_t e = 0; e < row.cols.size(); ++e, ++k) {
+      inner[k] = row.cols[e];
+      values[k] = row.values[e];
+    }
+  }
+  outer[n] = k;
+  return L;
+}
+
 Eigen::MatrixXd SquareRootFactor::ToDense() const {
   Eigen::MatrixXd R = Eigen::MatrixXd::Zero(size(), size());
   for (int i = 0; i < size(); ++i) {

@@ -51,7 +51,9 @@ TEST(MarginalsTest, InverseOnTheFactorPatternMatchesTheDenseInverse) {
   ASSERT_EQ(llt.info(), Eigen::Success);
   Eigen::SparseMatrix<double> L = llt.matrixL();
   L.makeCompressed();
-  const Eigen::SparseMatrix<double> Z = InverseOnFactorPattern(L);
+  Result<Eigen::SparseMatrix<double>> result = InverseOnFactorPattern(L);
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  const Eigen::SparseMatrix<double>& Z = *result;
   const Eigen::MatrixXd inverse = Eigen::MatrixXd(A).inverse();
   int checked = 0;
   for (int c = 0; c < Z.outerSize(); ++c) {
@@ -63,6 +65,34 @@ TEST(MarginalsTest, InverseOnTheFactorPatternMatchesTheDenseInverse) {
   }
   // Fill makes the pattern more than the diagonal and A's own entries.
   EXPECT_GT(checked, A.nonZeros() / 2);
+  // The same blocks through the factor-order entry point.
+  Result<std::vector<Eigen::MatrixXd>> b = MarginalBlocksOfFactor(L, {{blocks[3], blocks[4] - blocks[3]}, {0, 1}});
+  ASSERT_TRUE(b.ok()) << b.status().message();
+  const int s3 = blocks[3], d3 = blocks[4] - blocks[3];
+  EXPECT_LE(((*b)[0] - inverse.block(s3, s3, d3, d3)).norm(), 1e-10 * inverse.block(s3, s3, d3, d3).norm());
+  EXPECT_NEAR((*b)[1](0, 0), inverse(0, 0), 1e-10 * inverse(0, 0));
+  EXPECT_FALSE(MarginalBlocksOfFactor(L, {{static_cast<int>(L.cols()) - 1, 2}}).ok());
+}
+
+TEST(MarginalsTest, AFactorWithoutItsFillIsRefusedNotMisread) {
+  // Column 0 reaches rows 1 and 2, so eliminating it fills (2, 1); an L
+  // without that entry is no Cholesky factor, and Z_21 would be missing.
+  Eigen::SparseMatrix<double> L(3, 3);
+  std::vector<Eigen::Triplet<double>> t = {{0, 0, 2.0}, {1, 0, 0.5}, {2, 0, 0.5}, {1, 1, 1.5}, {2, 2, 1.0}};
+  L.setFromTriplets(t.begin(), t.end());
+  L.makeCompressed();
+  Result<Eigen::SparseMatrix<double>> z = InverseOnFactorPattern(L);
+  ASSERT_FALSE(z.ok());
+  EXPECT_EQ(z.status().code(), Status::Code::kInvalidArgument);
+  EXPECT_NE(z.status().message().find("not closed"), std::string::npos) << z.status().message();
+  std::vector<Eigen::Triplet<double>> filled = t;
+  filled.emplace_back(2, 1, 0.0);  // a structural zero is fine.
+  L.setFromTriplets(filled.begin(), filled.end());
+  L.makeCompressed();
+  ASSERT_TRUE(InverseOnFactorPattern(L).ok());
+  const Eigen::MatrixXd dense = Eigen::MatrixXd(L);
+  const Eigen::MatrixXd inverse = (dense * dense.transpose()).inverse();
+  EXPECT_NEAR(InverseOnFactorPattern(L)->coeff(2, 1), inverse(2, 1), 1e-14);
 }
 
 TEST(MarginalsTest, DiagonalBlocksMatchTheDenseInverseUnderAnyOrdering) {

@@ -12,6 +12,8 @@
 #include "rise/core/timer.h"
 #include "rise/model/se3_factors.h"
 #include "rise/solve/batch_solvers.h"
+#include "rise/solve/covariance.h"
+#include "solve/incremental_inspector.h"
 
 namespace rise {
 namespace {
@@ -380,6 +382,54 @@ TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtIni
   // The objective cache agrees with a full evaluation at the end.
   EXPECT_NEAR(rise.objective(), rise.problem().Objective(), 1e-9 * rise.objective());
   RecordProperty("rejected", rejected);
+}
+
+TEST(IncrementalTest, CovarianceFromTheSolversFactorEqualsAFreshOneAtItsLinearizationPoint) {
+  const PoseChain c = MakeChain(80, 20, 1.0, 6);
+  IncrementalOptions o;
+  o.method = IncrementalMethod::kRise;
+  o.factorization = IncrementalFactorization::kRowSparse;
+  o.relinearize_every = 30;  // updates between relinearizations fold rows by Givens.
+  IncrementalSolver rise(o);
+  int checked = 0;
+  for (int k = 0; k < 80; ++k) {
+    Feed(c, k, k + 1, RobustKernel(), &rise, true);
+    const UpdateSummary u = rise.Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    if (k != 25 && k != 79) continue;
+    Result<Covariance> from_r = rise.ComputeCovariance();
+    ASSERT_TRUE(from_r.ok()) << from_r.status().message();
+    EXPECT_EQ(from_r->source, "incremental factor");
+    ASSERT_EQ(from_r->variables.size(), static_cast<size_t>(k));  // pose 0 is held.
+    // The same factors at the linearization point, factored afresh.
+    internal::IncrementalInspector inspector(rise);
+    Problem at_lin;
+    for (int v = 0; v <= k; ++v) {
+      at_lin.AddVariable(Manifold::kSe3, VariableRole::kPose, inspector.linearization_point().data() + 6 * v, 6);
+    }
+    at_lin.SetConstant(0, true);
+    for (const auto& e : c.edges) {
+      if (e.j <= k) at_lin.AddFactor(std::make_unique<Se3BetweenFactor>(e.i, e.j, e.z, c.sqrt_info));
+    }
+    Result<Covariance> fresh = ComputeCovariance(at_lin, from_r->variables);
+    ASSERT_TRUE(fresh.ok()) << fresh.status().message();
+    for (size_t i = 0; i < fresh->blocks.size(); ++i) {
+      EXPECT_LE((from_r->blocks[i] - fresh->blocks[i]).norm(), 1e-9 * fresh->blocks[i].norm())
+          << "pose " << from_r->variables[i] << " after update " << k + 1;
+    }
+    ++checked;
+  }
+  EXPECT_EQ(checked, 2);
+  // Staged variables have no covariance yet; a moved one sends the query to
+  // the estimate.
+  Feed(c, 80, 80, RobustKernel(), &rise, true);
+  const double values[6] = {0, 0, 0, 1, 2, 3};
+  const int staged = rise.AddVariable(Manifold::kSe3, VariableRole::kPose, values, 6);
+  EXPECT_EQ(rise.ComputeCovariance({staged}).status().code(), Status::Code::kInvalidArgument);
+  rise.SetValues(40, rise.problem().values(40));
+  Result<Covariance> moved = rise.ComputeCovariance({40});
+  ASSERT_TRUE(moved.ok()) << moved.status().message();
+  EXPECT_EQ(moved->source, "estimate");
 }
 
 TEST(IncrementalTest, SetValuesMovesTheEstimateAndForcesARelinearization) {

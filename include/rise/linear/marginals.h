@@ -2,6 +2,7 @@
 #ifndef RISE_LINEAR_MARGINALS_H_
 #define RISE_LINEAR_MARGINALS_H_
 
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -17,8 +18,15 @@ namespace rise {
 // block of a variable, and every block between variables that share a
 // factor, comes out without forming the dense inverse.
 // L: lower triangular, column-major, row indices sorted, diagonal first and
-// nonzero. Returns the lower triangle of the inverse with L's pattern.
-Eigen::SparseMatrix<double> InverseOnFactorPattern(const Eigen::SparseMatrix<double>& L);
+// nonzero. Returns the lower triangle of the inverse with L's pattern, or
+// InvalidArgument when L breaks those rules or its pattern is not closed
+// (a factor whose structural zeros were dropped).
+Result<Eigen::SparseMatrix<double>> InverseOnFactorPattern(const Eigen::SparseMatrix<double>& L);
+
+// The diagonal blocks (first column, size) of (L L^T)^-1 for a factor in its
+// own column order, e.g. the incremental solver's R = L^T.
+Result<std::vector<Eigen::MatrixXd>> MarginalBlocksOfFactor(const Eigen::SparseMatrix<double>& L,
+                                                            const std::vector<std::pair<int, int>>& blocks);
 
 // The diagonal blocks of A^-1 for a symmetric positive definite A: CHOLMOD
 // factors A with an AMD ordering, then InverseOnFactorPattern.

@@ -83,6 +83,9 @@ class SquareRootFactor final : public SquareRootInformation {
   double residual_squared() const { return residual_squared_; }
   long long nonzeros() const override;
   Eigen::MatrixXd ToDense() const override;
+  // L = R^T as CSC (column i = row i, structural zeros kept), e.g. for
+  // marginal covariances from R's own pattern (rise/linear/marginals.h).
+  Eigen::SparseMatrix<double> TransposeToLower() const;
 
   // Entries written by Givens rotations since construction (a count of the
   // work AddRow did, to weigh against refactoring from scratch).

@@ -44,6 +44,9 @@ struct CovarianceOptions {
 // GetCovarianceBlockInTangentSpace.
 struct Covariance {
   std::string gauge;                    // "constant variables" | "minimum norm".
+  // "estimate": a factorization of J^T J at the current estimate;
+  // "incremental factor": the online solver's R (IncrementalSolver::ComputeCovariance).
+  std::string source = "estimate";
   std::vector<int> variables;           // as requested.
   std::vector<Eigen::MatrixXd> blocks;  // dim x dim, one per entry of `variables`.
   int num_parameters = 0;               // free tangent dimensions in the information matrix.

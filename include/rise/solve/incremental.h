@@ -11,6 +11,7 @@
 #include "rise/core/status.h"
 #include "rise/model/problem.h"
 #include "rise/solve/batch_solvers.h"
+#include "rise/solve/covariance.h"
 #include "rise/solve/summary.h"
 
 namespace rise {
@@ -255,6 +256,14 @@ class IncrementalSolver {
   int last_moved(int variable) const;
   // The factorization in use (kAuto until the first update).
   IncrementalFactorization factorization() const;
+  // Marginal covariances after any update (rise/solve/covariance.h). With the
+  // row-sparse factor they come from R itself, the model at the linearization
+  // point (with its regularization and damping rows, if any), at no
+  // refactorization; otherwise, or when R cannot serve (stale, or a gauge
+  // other than the constant variables), from a fresh factorization at the
+  // estimate. Covariance::source says which. Staged variables are refused.
+  Result<Covariance> ComputeCovariance(const std::vector<int>& variables = {},
+                                       const CovarianceOptions& options = CovarianceOptions()) const;
 
  private:
   friend class internal::IncrementalInspector;
