@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-add_executable(rise_cli rise.cc bal.cc bench.cc report.cc)
+add_executable(rise_cli rise.cc bal.cc bench.cc report.cc covariance_report.cc)
 set_target_properties(rise_cli PROPERTIES OUTPUT_NAME rise)
 target_link_libraries(rise_cli PRIVATE rise::rise CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(rise_cli PRIVATE ${RISE_WARNINGS})

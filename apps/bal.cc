@@ -69,6 +69,7 @@ struct BalArgs {
   std::string linear_solver = "schur";
   std::vector<int> constant_cameras;
   std::string output, ply, report;
+  std::string covariance, covariance_gauge = "constant";
   bool quiet = false;
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
@@ -79,8 +80,8 @@ struct BalArgs {
 
 // Prints the outcome, then stages every requested output and publishes them
 // together: a failure in any of them leaves every one of the user's files as it was.
-int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& bal, const Summary& summary,
-            double read_time, const nlohmann::json* online_steps) {
+int Publish(const BalArgs& args, const SolverChoice& choice, const RobustKernel& kernel, const BalProblem& bal,
+            const Summary& summary, double read_time, const nlohmann::json* online_steps) {
   const char* kCmd = "bal";
   // Printed with --quiet too: it drops the progress, not the result.
   for (const std::string& w : summary.warnings) std::cout << "warning: " << w << "\n";
@@ -93,6 +94,16 @@ int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& b
   Status s;
   if (s.ok() && !args.output.empty()) s = WriteBal(bal, args.output, &outputs);
   if (s.ok() && !args.ply.empty()) s = WritePly(bal, args.ply, &outputs);
+  nlohmann::json covariance;
+  if (s.ok() && !args.covariance.empty()) {
+    // At the refined estimate, in the gauge of the held cameras (whichever
+    // solver ran: the online one leaves only the estimate).
+    Problem problem;
+    const BalProblemIds ids = AddBalToProblem(bal, kernel, &problem);
+    for (int c : args.constant_cameras) problem.SetConstant(ids.cameras[c], true);
+    s = StageCovariance(problem, *ParseCovarianceGauge(args.covariance_gauge), choice.threads, args.covariance,
+                        &outputs, &covariance);
+  }
   if (s.ok() && !args.report.empty()) {
     nlohmann::json j = SummaryToJson(summary);
     j["input"] = args.input;
@@ -107,6 +118,7 @@ int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& b
     j["constant_cameras"] = args.constant_cameras;
     j["read_time_s"] = read_time;
     if (online_steps != nullptr) j["online_steps"] = *online_steps;
+    if (!covariance.is_null()) j["covariance"] = covariance;
     s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
   return CommitOutputs(kCmd, s, &outputs);
@@ -205,7 +217,16 @@ int RunBal(const BalArgs& args) {
     PrintError(kCmd, "--loss-scale " + std::to_string(args.loss_scale) + ": must be finite and > 0");
     return 2;
   }
-  if (!OutputsWritable(kCmd, {{"--output", args.output}, {"--ply", args.ply}, {"--report", args.report}})) return 1;
+  if (Result<CovarianceGauge> g = ParseCovarianceGauge(args.covariance_gauge); !g.ok()) {
+    PrintError(kCmd, g.status().message());
+    return 2;
+  }
+  if (!OutputsWritable(kCmd, {{"--output", args.output},
+                              {"--ply", args.ply},
+                              {"--report", args.report},
+                              {"--covariance", args.covariance}})) {
+    return 1;
+  }
   SolverChoice choice = args.choice;
   if (args.linear_solver == "sparse-qr") {
     choice.linear_solver = LinearSolverType::kSparseQr;
@@ -241,7 +262,7 @@ int RunBal(const BalArgs& args) {
     }
     nlohmann::json steps;
     const Summary summary = RunOnline(args, kernel, &*bal, &steps);
-    return Publish(args, choice, *bal, summary, read_time, &steps);
+    return Publish(args, choice, kernel, *bal, summary, read_time, &steps);
   }
   Problem problem;
   const BalProblemIds ids = AddBalToProblem(*bal, kernel, &problem);
@@ -267,7 +288,7 @@ int RunBal(const BalArgs& args) {
     return 2;
   }
   CopyEstimateToBal(problem, ids, &*bal);
-  return Publish(args, choice, *bal, *summary, read_time, nullptr);
+  return Publish(args, choice, kernel, *bal, *summary, read_time, nullptr);
 }
 }  // namespace
 
@@ -311,6 +332,12 @@ void RegisterBal(CLI::App* app, int* exit_code) {
   cmd->add_option("--output", args->output, "write the refined problem as BAL");
   cmd->add_option("--ply", args->ply, "write points and camera centres as PLY");
   cmd->add_option("--report", args->report, "write a JSON report");
+  cmd->add_option("--covariance", args->covariance,
+                  "write the marginal covariance of every free camera (9x9) and point (3x3) at the estimate as JSON");
+  cmd->add_option("--covariance-gauge", args->covariance_gauge,
+                  "constant: held by --constant-cameras (two fix BA's 7-DoF similarity) | min-norm: pseudo-inverse "
+                  "(dense, small problems)")
+      ->capture_default_str();
   cmd->add_flag("--quiet", args->quiet, "no progress (header and per-iteration table); the result line stays");
   cmd->callback([args, exit_code, max_it] {
     args->max_iterations_given = max_it->count() > 0;

@@ -12,6 +12,8 @@
 
 #include "rise/core/status.h"
 #include "rise/io/atomic_file.h"
+#include "rise/model/problem.h"
+#include "rise/solve/covariance.h"
 #include "rise/solve/summary.h"
 
 namespace rise::app {
@@ -46,6 +48,15 @@ void PrintError(const std::string& command, const std::string& message);
 // failure alike: commits `outputs` unless staging them failed (`staged`),
 // prints the staging or commit error, and returns the exit code (0, or 1).
 int CommitOutputs(const std::string& command, Status staged, FileTransaction* outputs);
+
+// --covariance FILE (rise bal, rise posegraph): "constant" | "min-norm".
+Result<CovarianceGauge> ParseCovarianceGauge(const std::string& name);
+// Marginal covariances of every free variable of `problem` at its estimate
+// (rise/solve/covariance.h), staged as JSON at `path` with the other
+// outputs; *report (unless null) gets what a --report lists of them. A
+// singular information matrix fails here, so no output is written.
+Status StageCovariance(const Problem& problem, CovarianceGauge gauge, int threads, const std::string& path,
+                       FileTransaction* outputs, nlohmann::json* report);
 
 // Checked before any input is read: each (option, path) with a non-empty path
 // must be writable (CheckWritable). Prints the first failure and returns false.

@@ -38,6 +38,7 @@ struct PoseGraphArgs {
   bool paper_preset = false;
   int threads = 1;
   std::string report, output;
+  std::string covariance, covariance_gauge = "constant";
   bool quiet = false;
 };
 
@@ -141,7 +142,13 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   const InformationConvention convention = args.information == "sqrt"   ? InformationConvention::kSquareRoot
                                            : args.information == "info" ? InformationConvention::kInformation
                                                                         : InformationConvention::kAuto;
-  if (!OutputsWritable(kCmd, {{"--output", args.output}, {"--report", args.report}})) return 1;
+  if (Result<CovarianceGauge> g = ParseCovarianceGauge(args.covariance_gauge); !g.ok()) {
+    PrintError(kCmd, g.status().message());
+    return 2;
+  }
+  if (!OutputsWritable(kCmd, {{"--output", args.output}, {"--report", args.report}, {"--covariance", args.covariance}})) {
+    return 1;
+  }
 
   const Timer timer;
   Result<PoseGraph> graph = ReadPoseGraph(args.input, convention);
@@ -215,11 +222,18 @@ int RunPoseGraph(const PoseGraphArgs& args) {
 
   FileTransaction outputs;
   Status s;
-  if (!args.output.empty()) {
-    PoseGraph solved = *graph;
-    solved.poses = run->estimate;
-    solved.has_initial_poses = true;
-    s = WritePoseGraphG2o(solved, args.output, &outputs);
+  PoseGraph solved = *graph;
+  solved.poses = run->estimate;
+  solved.has_initial_poses = true;
+  if (!args.output.empty()) s = WritePoseGraphG2o(solved, args.output, &outputs);
+  nlohmann::json covariance;
+  if (s.ok() && !args.covariance.empty()) {
+    // At the solved poses, each part's first pose held (the solvers' gauge).
+    Problem problem;
+    const PoseGraphIds ids = AddPoseGraphToProblem(solved, o.kernel, &problem);
+    for (const std::vector<int>& part : parts) problem.SetConstant(ids.poses[part[0]], true);
+    s = StageCovariance(problem, *ParseCovarianceGauge(args.covariance_gauge), args.threads, args.covariance,
+                        &outputs, &covariance);
   }
   if (s.ok() && !args.report.empty()) {
     nlohmann::json j = SummaryToJson(run->summary);
@@ -248,6 +262,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
       j["paper_preset"] = args.paper_preset;
       j["robustification"] = args.robustification;
     }
+    if (!covariance.is_null()) j["covariance"] = covariance;
     s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
   return CommitOutputs(kCmd, s, &outputs);
@@ -307,6 +322,11 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
   cmd->add_option("--report", args->report, "write a JSON report");
+  cmd->add_option("--covariance", args->covariance,
+                  "write the marginal covariance (6x6, tangent (w, t)) of every free pose at the estimate as JSON");
+  cmd->add_option("--covariance-gauge", args->covariance_gauge,
+                  "constant: each part's first pose held | min-norm: pseudo-inverse (dense, small graphs)")
+      ->capture_default_str();
   cmd->add_option("--output", args->output, "write the solved graph as g2o (VERTEX_SE3:QUAT + EDGE_SE3:QUAT)");
   cmd->add_flag("--quiet", args->quiet, "no progress (header, per-iteration or per-update lines); the result line stays");
   cmd->callback([args, exit_code, max_it] {

@@ -9,3 +9,8 @@ target_compile_options(rise_kernels_benchmark PRIVATE ${RISE_WARNINGS})
 add_executable(rise_incremental_benchmark incremental_benchmark.cc)
 target_link_libraries(rise_incremental_benchmark PRIVATE rise::rise CLI11::CLI11)
 target_compile_options(rise_incremental_benchmark PRIVATE ${RISE_WARNINGS})
+
+# Marginal covariances, rise vs ceres::Covariance on the same problem.
+add_executable(rise_covariance_benchmark covariance_benchmark.cc)
+target_link_libraries(rise_covariance_benchmark PRIVATE rise::rise CLI11::CLI11)
+target_compile_options(rise_covariance_benchmark PRIVATE ${RISE_WARNINGS})

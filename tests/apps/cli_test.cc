@@ -19,7 +19,11 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <Eigen/Dense>
+
 #include "rise/io/bal.h"
+#include "rise/model/problem.h"
+#include "rise/solve/covariance.h"
 #include "rise/io/colmap_text.h"
 #include "rise/sfm/synthetic_sequence.h"
 #include "testing/datasets.h"
@@ -417,6 +421,7 @@ TEST_F(CliTest, UsageErrorsExitTwoAndWriteNothing) {
       {"bal", input.string(), "--threads", "0"},
       {"bal", input.string(), "--loss", "l2"},
       {"bal", input.string(), "--linear-solver", "dense"},
+      {"bal", input.string(), "--covariance", (dir_ / "c.json").string(), "--covariance-gauge", "fixed"},
       {"bal", input.string(), "--no-such-flag"},
       {"bal"},
       {"bal", "--output", out_bal.string()},
@@ -466,6 +471,103 @@ TEST_F(CliTest, BalWritesNoOutputWhenALaterOutputFails) {
   EXPECT_EQ(Lines(r.err).size(), 1u) << Describe(r);
   EXPECT_TRUE(ReadFile(out_bal) == sentinel) << out_bal << " was overwritten";
   EXPECT_FALSE(fs::exists(out_ply));
+}
+
+// ------------------------------------------------------------- covariance
+
+// Each block as the file has it (row-major nested arrays).
+Eigen::MatrixXd BlockOf(const nlohmann::json& block) {
+  const nlohmann::json& rows = block.at("covariance");
+  Eigen::MatrixXd m(rows.size(), rows.size());
+  for (size_t r = 0; r < rows.size(); ++r) {
+    for (size_t c = 0; c < rows.size(); ++c) m(r, c) = rows[r][c].get<double>();
+  }
+  return m;
+}
+
+TEST_F(CliTest, BalWritesTheCovarianceOfEveryFreeVariableAtTheRefinedEstimate) {
+  const fs::path input = Generate();
+  const fs::path output = dir_ / "out.bal";
+  const fs::path covariance = dir_ / "covariance.json";
+  const fs::path report = dir_ / "report.json";
+  const CliResult r = Run({"bal", input.string(), "--quiet", "--threads", "1", "--constant-cameras", "0,1",
+                           "--output", output.string(), "--covariance", covariance.string(), "--report",
+                           report.string()});
+  ASSERT_EQ(r.exit_code, 0) << Describe(r);
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(covariance));
+  EXPECT_EQ(j.at("gauge"), "constant variables");
+  EXPECT_EQ(j.at("source"), "estimate");
+  // The same blocks as the library computes at the written estimate, to the
+  // last bit (the file round-trips doubles).
+  Result<BalProblem> refined = ReadBal(output);
+  ASSERT_TRUE(refined.ok()) << refined.status().message();
+  Problem problem;
+  const BalProblemIds ids = AddBalToProblem(*refined, RobustKernel{LossType::kPseudoHuber, 1.0}, &problem);
+  problem.SetConstant(ids.cameras[0], true);
+  problem.SetConstant(ids.cameras[1], true);
+  Result<Covariance> expected = ComputeCovariance(problem, {});
+  ASSERT_TRUE(expected.ok()) << expected.status().message();
+  const nlohmann::json& blocks = j.at("blocks");
+  ASSERT_EQ(blocks.size(), expected->variables.size());
+  ASSERT_EQ(blocks.size(), static_cast<size_t>(refined->num_cameras() - 2 + refined->num_points()));
+  EXPECT_EQ(blocks[0].at("role"), "camera");
+  EXPECT_EQ(blocks[0].at("index"), 2);
+  EXPECT_EQ(blocks.back().at("role"), "point");
+  EXPECT_EQ(blocks.back().at("index"), refined->num_points() - 1);
+  for (size_t i = 0; i < blocks.size(); ++i) {
+    const Eigen::MatrixXd m = BlockOf(blocks[i]);
+    EXPECT_EQ(m.rows(), problem.dim(expected->variables[i]));
+    EXPECT_LE((m - expected->blocks[i]).norm(), 1e-12 * expected->blocks[i].norm()) << i;
+  }
+  const nlohmann::json rep = nlohmann::json::parse(ReadFile(report));
+  EXPECT_EQ(rep.at("covariance").at("blocks"), blocks.size());
+  EXPECT_EQ(rep.at("covariance").at("gauge"), "constant variables");
+}
+
+TEST_F(CliTest, CovarianceWithAFreeGaugeWritesNothingAndSaysHowToFixIt) {
+  const fs::path input = Generate();
+  const fs::path output = dir_ / "out.bal";
+  const fs::path covariance = dir_ / "covariance.json";
+  const CliResult r = Run({"bal", input.string(), "--quiet", "--threads", "1", "--output", output.string(),
+                           "--covariance", covariance.string()});
+  EXPECT_EQ(r.exit_code, 1) << Describe(r);
+  EXPECT_EQ(Lines(r.err).size(), 1u) << Describe(r);
+  EXPECT_TRUE(Contains(r.err, "two cameras")) << r.err;
+  EXPECT_FALSE(fs::exists(output));
+  EXPECT_FALSE(fs::exists(covariance));
+  // The minimum-norm gauge needs no held camera.
+  const CliResult m = Run({"bal", input.string(), "--quiet", "--threads", "1", "--covariance", covariance.string(),
+                           "--covariance-gauge", "min-norm"});
+  ASSERT_EQ(m.exit_code, 0) << Describe(m);
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(covariance)).at("gauge"), "minimum norm");
+}
+
+TEST_F(CliTest, PoseGraphWritesASixBySixCovariancePerFreePose) {
+  const fs::path instances = dir_ / "instances";
+  ASSERT_EQ(Run({"spheres", "--instances", "1", "--steps", "8", "--slices", "6", "--methods", "dogleg",
+                 "--write-instances", instances.string()})
+                .exit_code,
+            0);
+  for (const char* solver : {"dogleg", "rise"}) {
+    SCOPED_TRACE(solver);
+    const fs::path covariance = dir_ / (std::string(solver) + ".json");
+    const CliResult r = Run({"posegraph", (instances / "sphere_seed1.txt").string(), "--solver", solver, "--quiet",
+                             "--threads", "1", "--covariance", covariance.string()});
+    ASSERT_EQ(r.exit_code, 0) << Describe(r);
+    const nlohmann::json j = nlohmann::json::parse(ReadFile(covariance));
+    const nlohmann::json& blocks = j.at("blocks");
+    ASSERT_EQ(blocks.size(), 47u);  // pose 0 is held.
+    for (size_t i = 0; i < blocks.size(); ++i) {
+      EXPECT_EQ(blocks[i].at("role"), "pose");
+      EXPECT_EQ(blocks[i].at("index"), static_cast<int>(i) + 1);
+      const Eigen::MatrixXd m = BlockOf(blocks[i]);
+      ASSERT_EQ(m.rows(), 6);
+      EXPECT_LE((m - m.transpose()).norm(), 1e-15 * m.norm());
+      EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(m).eigenvalues().minCoeff(), 0.0);
+    }
+    // Uncertainty grows away from the held pose.
+    EXPECT_GT(BlockOf(blocks.back()).trace(), BlockOf(blocks[0]).trace());
+  }
 }
 
 // ------------------------------------------------------------------ bench
