@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 rise_add_test(NAME solve/trust_region_test SRCS trust_region_test.cc DEPS rise::rise)
 rise_add_test(NAME solve/batch_solvers_test SRCS batch_solvers_test.cc DEPS rise::rise)
+rise_add_test(NAME solve/method_test SRCS method_test.cc DEPS rise::rise)
 rise_add_test(NAME solve/degeneracy_test SRCS degeneracy_test.cc DEPS rise::rise)
 # Accuracy regression on the staged BAL problems (expected values in bal_expected.json).
 rise_add_test(NAME solve/bal_regression_test SRCS bal_regression_test.cc
