@@ -65,9 +65,10 @@ Status SfmOptions::Validate() const {
 }
 
 struct IncrementalSfm::State {
-  explicit State(const SfmOptions& options) : o(options), scene(o) {}
+  explicit State(const SfmOptions& options) : o(options), status(o.Validate()), scene(o) {}
 
   SfmOptions o;
+  Status status;  // of o: invalid options refuse every view.
   internal::Scene scene;
   std::vector<internal::ViewPair> pairs;
   internal::Retriangulator retriangulator;
@@ -103,10 +104,7 @@ struct IncrementalSfm::State {
   }
 };
 
-IncrementalSfm::IncrementalSfm(const SfmOptions& options) : state_(std::make_unique<State>(options)) {
-  const Status s = options.Validate();
-  RISE_CHECK(s.ok()) << s.message();
-}
+IncrementalSfm::IncrementalSfm(const SfmOptions& options) : state_(std::make_unique<State>(options)) {}
 
 IncrementalSfm::~IncrementalSfm() = default;
 
@@ -130,6 +128,7 @@ SfmViewReport IncrementalSfm::SkipView(const std::string& name, const std::strin
 }
 
 SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& image) {
+  if (!state_->status.ok()) return AddView(name, state_->status, 0.0);
   Timer t_features;
   Result<ViewFeatures> features = DetectFeatures(image, state_->o.features);
   return AddView(name, std::move(features), t_features.ElapsedSeconds());
@@ -141,6 +140,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
                                       double exif_focal_px) {
   State& st = *state_;
   internal::Scene& scene = st.scene;
+  if (!st.status.ok()) return SkipView(name, "invalid options: " + st.status.message());
   if (!features.ok()) return SkipView(name, features.status().message());
   std::string error;
   const int camera = scene.cameras.CameraFor(features->width, features->height, exif_focal_px, &error);
@@ -239,6 +239,12 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
 Summary IncrementalSfm::Finish() {
   State& st = *state_;
   IncrementalSolver& solver = st.scene.solver;
+  if (!st.status.ok()) {
+    Summary failed;
+    failed.method = "rise sfm";
+    failed.message = "invalid options: " + st.status.message();
+    return failed;
+  }
   if (!st.initialized || solver.failed()) return solver.summary();
   // Rounds of batch dog-leg iterations (Schur, the batch stopping rules),
   // re-triangulating between rounds until that moves nothing.
@@ -308,6 +314,7 @@ int IncrementalSfm::num_registered() const { return state_->scene.num_registered
 bool IncrementalSfm::initialized() const { return state_->initialized; }
 
 const SfmOptions& IncrementalSfm::options() const { return state_->o; }
+const Status& IncrementalSfm::status() const { return state_->status; }
 
 const IncrementalSolver& IncrementalSfm::solver() const { return state_->scene.solver; }
 

@@ -16,9 +16,7 @@
 namespace rise {
 
 IncrementalSolver::IncrementalSolver(const IncrementalOptions& options)
-    : options_(options), state_(std::make_unique<State>()) {
-  const Status s = options_.Validate();
-  RISE_CHECK(s.ok()) << s.message();
+    : options_(options), options_status_(options.Validate()), state_(std::make_unique<State>()) {
   state_->radius = options_.initial_radius;
   summary_.method = IncrementalMethodName(options_.method);
   // Online, nothing "converges": the estimate is usable after every update.
@@ -29,6 +27,14 @@ IncrementalSolver::IncrementalSolver(const IncrementalOptions& options)
   summary_.linear_solves = 0;
   summary_.total_time_s = 0.0;
   summary_.num_threads = options_.num_threads;
+  if (!options_status_.ok()) {
+    // The failed state Update already refuses from, as a batch solver's
+    // Summary reports invalid options.
+    failed_ = true;
+    state_->failure = "invalid options: " + options_status_.message();
+    summary_.termination = TerminationType::kFailure;
+    summary_.message = state_->failure;
+  }
 }
 
 IncrementalSolver::~IncrementalSolver() = default;

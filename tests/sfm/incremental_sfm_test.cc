@@ -105,6 +105,23 @@ SfmOptions TestOptions() {
   return o;
 }
 
+TEST(IncrementalSfmOptionsTest, InvalidOptionsAreReportedInsteadOfAborting) {
+  SfmOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  o.window = 0;
+  IncrementalSfm sfm(o);
+  EXPECT_NE(sfm.status().message().find("window"), std::string::npos) << sfm.status().message();
+  const SfmViewReport r = sfm.AddView("a.png", cv::Mat(64, 64, CV_8UC1, cv::Scalar(128)));
+  EXPECT_TRUE(r.skipped);
+  EXPECT_NE(r.message.find("window"), std::string::npos) << r.message;
+  const Summary s = sfm.Finish();
+  EXPECT_EQ(s.termination, TerminationType::kFailure);
+  EXPECT_NE(s.message.find("window"), std::string::npos) << s.message;
+  o = SfmOptions();
+  o.incremental.regularization = 2.0;
+  EXPECT_NE(IncrementalSfm(o).status().message().find("regularization"), std::string::npos);
+}
+
 TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   IncrementalSfm sfm(TestOptions());
   sfm.SetCalibration(Calibration());

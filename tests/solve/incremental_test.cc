@@ -494,5 +494,23 @@ TEST(IncrementalTest, OptionsAreValidated) {
   EXPECT_STREQ(IncrementalMethodName(IncrementalMethod::kIsam), "isam");
 }
 
+TEST(IncrementalTest, InvalidOptionsFailTheSolverInsteadOfAborting) {
+  IncrementalOptions o;
+  o.initial_radius = -1.0;
+  IncrementalSolver rise(o);
+  EXPECT_FALSE(rise.status().ok());
+  EXPECT_NE(rise.status().message().find("initial_radius"), std::string::npos) << rise.status().message();
+  EXPECT_TRUE(rise.failed());
+  EXPECT_EQ(rise.summary().termination, TerminationType::kFailure);
+  const double x0[6] = {0, 0, 0, 0, 0, 0};
+  rise.AddVariable(Manifold::kSe3, VariableRole::kPose, x0, 6);
+  const UpdateSummary u = rise.Update();
+  EXPECT_TRUE(u.failed);
+  EXPECT_NE(u.message.find("initial_radius"), std::string::npos) << u.message;
+  EXPECT_FALSE(rise.RefineInBatch(DogLegOptions()).IsSolutionUsable());
+  EXPECT_TRUE(IncrementalSolver(IncrementalOptions()).status().ok());
+}
+
+
 }  // namespace
 }  // namespace rise

@@ -135,6 +135,8 @@ struct SfmReconstruction {
 // fail to register are retried after every later registration.
 class IncrementalSfm {
  public:
+  // Invalid options never abort: status() says why, every view is skipped
+  // with that message and Finish() returns a kFailure Summary.
   explicit IncrementalSfm(const SfmOptions& options);
   ~IncrementalSfm();
   IncrementalSfm(const IncrementalSfm&) = delete;
@@ -161,6 +163,7 @@ class IncrementalSfm {
   int num_registered() const;
   bool initialized() const;
   const SfmOptions& options() const;
+  const Status& status() const;  // SfmOptions::Validate() of the options given.
   const IncrementalSolver& solver() const;
 
  private:

@@ -192,6 +192,8 @@ struct UpdateSummary {
 // ratio compares S there with S at the proposal, as Algorithm 4 does.
 class IncrementalSolver {
  public:
+  // Invalid options never abort: status() names the bad field and the solver
+  // is failed from the start (every Update refused with that message).
   explicit IncrementalSolver(const IncrementalOptions& options);
   ~IncrementalSolver();
   IncrementalSolver(const IncrementalSolver&) = delete;
@@ -218,6 +220,8 @@ class IncrementalSolver {
   // S of one incorporated factor at the estimate (cached: no evaluation).
   double factor_objective(int factor) const;
   bool failed() const { return failed_; }
+  // OK, or InvalidArgument naming the first bad field of the options given.
+  const Status& status() const { return options_status_; }
   // The whole run: method, termination (kNoConvergence: usable after every
   // update; kFailure after an early termination), totals; one IterationRecord
   // per update (cost = S / 2, as everywhere).
@@ -275,6 +279,7 @@ class IncrementalSolver {
   void Record(const Proposal& p, UpdateSummary* u);
   UpdateSummary Fail(const std::string& message, UpdateSummary u);
   IncrementalOptions options_;
+  Status options_status_;
   Problem problem_;
   std::unique_ptr<State> state_;
   double objective_ = 0.0;
