@@ -2,68 +2,24 @@
 // rise bal: batch bundle adjustment of a BAL file.
 #include <iostream>
 #include <sstream>
-#include <thread>
 
 #include "commands.h"
 #include "rise/core/timer.h"
 #include "rise/io/bal.h"
 #include "rise/io/synthetic_bal.h"
-#include "rise/online/feeds.h"
-#include "rise/solve/batch_solvers.h"
-#include "rise/solve/ceres_reference.h"
-#include "solver_choice.h"
+#include "rise/online/solve.h"
 
 namespace rise::app {
-
-Result<Summary> RunSolver(const SolverChoice& choice, Problem* problem, const IterationCallback& callback) {
-  if (choice.solver == "dogleg") {
-    DogLegOptions o = choice.paper_preset ? DogLegOptions::PaperPreset() : DogLegOptions();
-    o.settings.stop.max_iterations = choice.max_iterations;
-    o.settings.num_threads = choice.threads;
-    o.settings.linear_solver.type = choice.linear_solver;
-    o.settings.callback = callback;
-    return SolveDogLeg(o, problem);
-  }
-  if (choice.solver == "gn") {
-    GaussNewtonOptions o = choice.paper_preset ? GaussNewtonOptions::PaperPreset() : GaussNewtonOptions();
-    o.settings.stop.max_iterations = choice.max_iterations;
-    o.settings.num_threads = choice.threads;
-    o.settings.linear_solver.type = choice.linear_solver;
-    o.settings.callback = callback;
-    return SolveGaussNewton(o, problem);
-  }
-  if (choice.solver == "lm") {
-    LevenbergMarquardtOptions o =
-        choice.paper_preset ? LevenbergMarquardtOptions::PaperPreset() : LevenbergMarquardtOptions();
-    o.settings.stop.max_iterations = choice.max_iterations;
-    o.settings.num_threads = choice.threads;
-    o.settings.linear_solver.type = choice.linear_solver;
-    o.settings.callback = callback;
-    return SolveLevenbergMarquardt(o, problem);
-  }
-  if (choice.solver == "ceres-lm" || choice.solver == "ceres-dogleg") {
-    CeresReferenceOptions o;
-    o.method = choice.solver == "ceres-lm" ? CeresReferenceOptions::Method::kLevenbergMarquardt
-                                           : CeresReferenceOptions::Method::kDogLeg;
-    o.stop.max_iterations = choice.max_iterations;
-    o.num_threads = choice.threads;
-    o.callback = callback;
-    return SolveWithCeres(o, problem);
-  }
-  return Status::InvalidArgument("unknown solver '" + choice.solver +
-                                 "': expected dogleg, gn, lm, ceres-lm or ceres-dogleg");
-}
-
-int DefaultThreads() {
-  const unsigned n = std::thread::hardware_concurrency();
-  return n == 0 ? 1 : static_cast<int>(n);
-}
 
 namespace {
 
 struct BalArgs {
   std::string input;
-  SolverChoice choice;
+  std::string solver = "dogleg";
+  int max_iterations = 100;
+  int threads = 1;
+  // The paper's Sec. VI settings instead of the BA defaults (SolveOptions::paper_preset).
+  bool paper_preset = false;
   std::string loss = "pseudo-huber";
   double loss_scale = 1.0;
   std::string linear_solver = "schur";
@@ -72,14 +28,14 @@ struct BalArgs {
   bool quiet = false;
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
-  int relinearize_every = 0;  // as BalOnlineDefaults (rise/online/feeds.h): fluid relinearization only.
+  int relinearize_every = IncrementalOptions().relinearize_every;  // fluid relinearization only.
   int final_relinearizations = 100;
   bool retriangulate = true;
 };
 
 // Prints the outcome, then stages every requested output and publishes them
 // together: a failure in any of them leaves every one of the user's files as it was.
-int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& bal, const Summary& summary,
+int Publish(const BalArgs& args, const SolveOptions& solve, const BalProblem& bal, const Summary& summary,
             double read_time, const nlohmann::json* online_steps) {
   const char* kCmd = "bal";
   // Printed with --quiet too: it drops the progress, not the result.
@@ -96,11 +52,11 @@ int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& b
   if (s.ok() && !args.report.empty()) {
     nlohmann::json j = SummaryToJson(summary);
     j["input"] = args.input;
-    j["solver"] = choice.solver;
+    j["solver"] = MethodName(solve.method);
     j["loss"] = args.loss;
     j["loss_scale"] = args.loss_scale;
-    j["linear_solver"] = LinearSolverTypeName(choice.linear_solver);
-    j["paper_preset"] = choice.paper_preset;
+    j["linear_solver"] = LinearSolverTypeName(solve.linear_solver.type);
+    j["paper_preset"] = solve.paper_preset;
     j["num_cameras"] = bal.num_cameras();
     j["num_points"] = bal.num_points();
     j["num_observations"] = bal.num_observations();
@@ -112,20 +68,10 @@ int Publish(const BalArgs& args, const SolverChoice& choice, const BalProblem& b
   return CommitOutputs(kCmd, s, &outputs);
 }
 
-bool IsOnline(const std::string& solver) { return solver == "rise" || solver == "isam"; }
-
-// RISE or iSAM fed camera by camera (rise/online/feeds.h), one line per camera.
-Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* bal, nlohmann::json* steps) {
-  OnlineRunOptions o =
-      BalOnlineDefaults(args.choice.solver == "rise" ? IncrementalMethod::kRise : IncrementalMethod::kIsam);
-  o.incremental.relinearize_every = args.relinearize_every;
-  o.incremental.num_threads = args.choice.threads;
-  o.kernel = kernel;
-  o.final_relinearizations = args.final_relinearizations;
-  o.retriangulate = args.retriangulate;
-  o.constant_cameras = args.constant_cameras;
+// RISE or iSAM fed camera by camera: one line per camera, and each step for the report.
+FeedCallback OnlineProgress(const BalArgs& args, nlohmann::json* steps) {
   *steps = nlohmann::json::array();
-  o.progress = [&](const FeedStep& s) {
+  return [&args, steps](const FeedStep& s) {
     const UpdateSummary& u = s.update;
     if (!args.quiet) {
       std::printf("%5d  %s %5d  +%d variables +%d factors  %d/%d retriangulated  cost %.6e  %s rho %9.3g radius %9.3g  "
@@ -167,28 +113,6 @@ Summary RunOnline(const BalArgs& args, const RobustKernel& kernel, BalProblem* b
                       {"evaluate_time_s", u.evaluate_time_s},
                       {"failed", u.failed}});
   };
-  // initial_cost over every observation at the input, as the batch solvers
-  // report it (the online summary's own starts with the first pair only).
-  Problem input;
-  AddBalToProblem(*bal, kernel, &input);
-  const double initial_cost = input.Cost(args.choice.threads);
-  int estimated = 0;
-  const OnlineRun run = SolveBalOnline(*bal, o, bal);
-  estimated = run.factors;
-  Summary summary = run.summary;
-  summary.initial_cost = initial_cost;
-  // final_cost over every observation too: ones whose camera or point never
-  // entered (no second view) count at their input values, as in batch.
-  Problem output;
-  AddBalToProblem(*bal, kernel, &output);
-  summary.final_cost = output.Cost(args.choice.threads);
-  if (estimated < bal->num_observations()) {
-    summary.warnings.push_back(std::to_string(bal->num_observations() - estimated) + " of " +
-                               std::to_string(bal->num_observations()) +
-                               " observations never entered (their camera or point was not seen twice): "
-                               "kept at the input");
-  }
-  return summary;  // on failure the estimate is not written (Publish checks).
 }
 
 int RunBal(const BalArgs& args) {
@@ -206,15 +130,25 @@ int RunBal(const BalArgs& args) {
     return 2;
   }
   if (!OutputsWritable(kCmd, {{"--output", args.output}, {"--ply", args.ply}, {"--report", args.report}})) return 1;
-  SolverChoice choice = args.choice;
+  Result<Method> method = ParseMethod(args.solver);
+  if (!method.ok()) {
+    PrintError(kCmd, "--solver: " + method.status().message());
+    return 2;
+  }
+  BalSolveOptions options;
+  options.solve.method = *method;
+  options.solve.paper_preset = args.paper_preset;
+  options.solve.max_iterations = args.paper_preset && !args.max_iterations_given ? 500 : args.max_iterations;
+  options.solve.num_threads = args.threads;
+  options.kernel = kernel;
+  options.constant_cameras = args.constant_cameras;
   if (args.linear_solver == "sparse-qr") {
-    choice.linear_solver = LinearSolverType::kSparseQr;
+    options.solve.linear_solver.type = LinearSolverType::kSparseQr;
   } else if (args.linear_solver != "schur") {
     PrintError(kCmd, "--linear-solver '" + args.linear_solver + "': expected schur or sparse-qr");
     return 2;
   }
 
-  if (choice.paper_preset && !args.max_iterations_given) choice.max_iterations = 500;
   Timer timer;
   Result<BalProblem> bal = ReadBal(args.input);
   if (!bal.ok()) {
@@ -229,54 +163,50 @@ int RunBal(const BalArgs& args) {
     }
   }
   const double read_time = timer.ElapsedSeconds();
-  if (IsOnline(choice.solver)) {
+  if (IsIncremental(options.solve.method)) {
     if (!args.quiet) {
       std::cout << "rise bal: " << args.input << ": " << bal->num_cameras() << " cameras, " << bal->num_points()
                 << " points, " << bal->num_observations() << " observations (read in " << read_time << " s)\n"
-                << "solver " << choice.solver << " (camera by camera, relinearizing "
+                << "solver " << args.solver << " (camera by camera, relinearizing "
                 << (args.relinearize_every > 0 ? "everything every " + std::to_string(args.relinearize_every) + " cameras"
                                                : std::string("what moved"))
                 << ", then up to " << args.final_relinearizations << " final batch dog-leg iterations), loss "
-                << args.loss << " (scale " << args.loss_scale << "), threads " << choice.threads << std::endl;
+                << args.loss << " (scale " << args.loss_scale << "), threads " << args.threads << std::endl;
     }
+    options.online.incremental.relinearize_every = args.relinearize_every;
+    options.online.final_relinearizations = args.final_relinearizations;
+    options.online.retriangulate = args.retriangulate;
     nlohmann::json steps;
-    const Summary summary = RunOnline(args, kernel, &*bal, &steps);
-    return Publish(args, choice, *bal, summary, read_time, &steps);
+    options.online.progress = OnlineProgress(args, &steps);
+    const Summary summary = Solve(options, &*bal);  // on failure the estimate is not written (Publish checks).
+    return Publish(args, options.solve, *bal, summary, read_time, &steps);
   }
-  Problem problem;
-  const BalProblemIds ids = AddBalToProblem(*bal, kernel, &problem);
-  for (int c : args.constant_cameras) problem.SetConstant(ids.cameras[c], true);
   if (!args.quiet) {
     std::cout << "rise bal: " << args.input << ": " << bal->num_cameras() << " cameras, " << bal->num_points()
               << " points, " << bal->num_observations() << " observations (read in " << read_time << " s)\n"
-              << "solver " << choice.solver << ", loss " << args.loss << " (scale " << args.loss_scale
-              << "), threads " << choice.threads << ", linear solver " << LinearSolverTypeName(choice.linear_solver)
+              << "solver " << args.solver << ", loss " << args.loss << " (scale " << args.loss_scale
+              << "), threads " << args.threads << ", linear solver "
+              << LinearSolverTypeName(options.solve.linear_solver.type)
               << "\n"
               << IterationTableHeader() << std::endl;
   }
-  IterationCallback print;
   if (!args.quiet) {
-    print = [](const IterationRecord& r) {
+    options.solve.callback = [](const IterationRecord& r) {
       std::cout << IterationTableRow(r) << std::endl;
       return true;
     };
   }
-  Result<Summary> summary = RunSolver(choice, &problem, print);
-  if (!summary.ok()) {
-    PrintError(kCmd, summary.status().message());
-    return 2;
-  }
-  CopyEstimateToBal(problem, ids, &*bal);
-  return Publish(args, choice, *bal, *summary, read_time, nullptr);
+  const Summary summary = Solve(options, &*bal);
+  return Publish(args, options.solve, *bal, summary, read_time, nullptr);
 }
 }  // namespace
 
 void RegisterBal(CLI::App* app, int* exit_code) {
   auto args = std::make_shared<BalArgs>();
-  args->choice.threads = DefaultThreads();
+  args->threads = DefaultThreads();
   CLI::App* cmd = app->add_subcommand("bal", "Refine a BAL problem (plain text or .bz2) in batch");
   cmd->add_option("INPUT", args->input, "BAL file (text or bzip2)")->required();
-  cmd->add_option("--solver", args->choice.solver,
+  cmd->add_option("--solver", args->solver,
                   "dogleg | gn | lm | ceres-lm | ceres-dogleg (batch) | rise | isam (camera by camera)")
       ->check(CLI::IsMember({"dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg", "rise", "isam"}))
       ->capture_default_str();
@@ -295,14 +225,14 @@ void RegisterBal(CLI::App* app, int* exit_code) {
       ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))
       ->capture_default_str();
   cmd->add_option("--loss-scale", args->loss_scale, "robust kernel scale b, in pixels")->capture_default_str();
-  CLI::Option* max_it = cmd->add_option("--max-iterations", args->choice.max_iterations, "k_max")
+  CLI::Option* max_it = cmd->add_option("--max-iterations", args->max_iterations, "k_max")
                             ->check(CLI::NonNegativeNumber)
                             ->capture_default_str();
   cmd->add_flag("--paper-preset",
-                args->choice.paper_preset,
+                args->paper_preset,
                 "the paper's settings: Delta_0 = 1, eps1 = eps2 = eps3 = 0.01, k_max = 500 (unless --max-iterations), "
                 "lambda_0 = 1e-6, no Jacobian scaling");
-  cmd->add_option("--threads", args->choice.threads, "threads (results are deterministic per count)")
+  cmd->add_option("--threads", args->threads, "threads (results are deterministic per count)")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
   cmd->add_option("--linear-solver", args->linear_solver, "schur | sparse-qr")->capture_default_str();

@@ -6,7 +6,7 @@
 
 #include "commands.h"
 #include "rise/io/bal.h"
-#include "solver_choice.h"
+#include "rise/solve/method.h"
 
 namespace rise::app {
 namespace {
@@ -48,20 +48,21 @@ int RunBenchBal(const BenchArgs& args) {
     }
     std::map<std::string, Summary> results;
     for (const std::string& solver : args.solvers) {
+      Result<Method> method = ParseMethod(solver);
+      if (!method.ok()) {
+        PrintError("bench", method.status().message());
+        return 2;
+      }
+      SolveOptions options;
+      options.method = *method;
+      options.num_threads = args.threads;
+      options.max_iterations = args.max_iterations;
       Summary best;
       for (int rep = 0; rep < args.repetitions; ++rep) {
         Problem problem;
         AddBalToProblem(*bal, kernel, &problem);
-        SolverChoice choice;
-        choice.solver = solver;
-        choice.threads = args.threads;
-        choice.max_iterations = args.max_iterations;
-        Result<Summary> s = RunSolver(choice, &problem, nullptr);
-        if (!s.ok()) {
-          PrintError("bench", s.status().message());
-          return 2;
-        }
-        if (rep == 0 || s->total_time_s < best.total_time_s) best = *s;
+        const Summary s = Solve(options, &problem);
+        if (rep == 0 || s.total_time_s < best.total_time_s) best = s;
       }
       results[solver] = best;
     }

@@ -40,6 +40,8 @@ struct ErrorStats {
   double mean = 0.0, median = 0.0, rms = 0.0;
 };
 ErrorStats DescribeErrors(std::vector<double> errors);
+// The --threads default: the hardware's threads (1 when unknown).
+int DefaultThreads();
 // Prints "rise <command>: error: <message>" to stderr.
 void PrintError(const std::string& command, const std::string& message);
 // The shared end of the commands that write files, so they all report a

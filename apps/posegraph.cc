@@ -12,9 +12,9 @@
 #include "rise/io/atomic_file.h"
 #include "rise/io/pose_graph.h"
 
+#include "rise/online/solve.h"
+
 #include "commands.h"
-#include "pose_graph_solve.h"
-#include "solver_choice.h"
 
 namespace rise::app {
 namespace {
@@ -30,8 +30,8 @@ struct PoseGraphArgs {
   std::string information = "auto";
   std::string robustification = "irls";
   int relinearize_every = 100;
-  double reorder_work_ratio = IncrementalOptions().reorder_work_ratio;
-  double relinearize_model_error = IncrementalOptions().relinearize_model_error;
+  double reorder_work_ratio = IncrementalOptions::PoseGraph().reorder_work_ratio;
+  double relinearize_model_error = IncrementalOptions::PoseGraph().relinearize_model_error;
   std::string parametrization = "se3";
   int max_iterations = 100;
   bool max_iterations_given = false;
@@ -112,8 +112,13 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     PrintError(kCmd, "--loss: " + loss.status().message());
     return 2;
   }
+  Result<Method> method = ParseMethod(args.solver);
+  if (!method.ok()) {
+    PrintError(kCmd, "--solver: " + method.status().message());
+    return 2;
+  }
   PoseGraphSolveOptions o;
-  o.method = args.solver;
+  o.solve.method = *method;
   o.kernel = RobustKernel{
       *loss, args.loss_scale, args.kernel_mode == "block" ? KernelMode::kPerBlock : KernelMode::kPerComponent};
   if (Status s = o.kernel.Validate(); !s.ok()) {
@@ -125,13 +130,14 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     PrintError(kCmd, how.status().message());
     return 2;
   }
-  o.batch_robustification = *how;
-  o.paper_preset = args.paper_preset;
-  o.max_iterations = args.max_iterations_given ? args.max_iterations : (args.paper_preset ? -1 : args.max_iterations);
-  o.relinearize_every = args.relinearize_every;
-  o.reorder_work_ratio = args.reorder_work_ratio;
-  o.relinearize_model_error = args.relinearize_model_error;
-  o.num_threads = args.threads;
+  o.solve.robustification = *how;
+  o.solve.paper_preset = args.paper_preset;
+  o.solve.max_iterations =
+      args.max_iterations_given ? args.max_iterations : (args.paper_preset ? -1 : args.max_iterations);
+  o.solve.num_threads = args.threads;
+  o.incremental.relinearize_every = args.relinearize_every;
+  o.incremental.reorder_work_ratio = args.reorder_work_ratio;
+  o.incremental.relinearize_model_error = args.relinearize_model_error;
   Result<PoseParametrization> parametrization = ParsePoseParametrization(args.parametrization);
   if (!parametrization.ok()) {
     PrintError(kCmd, "--parametrization: " + parametrization.status().message());
@@ -150,7 +156,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     return 1;
   }
   const double read_time = timer.ElapsedSeconds();
-  const bool incremental = IsIncrementalMethod(args.solver);
+  const bool incremental = IsIncremental(*method);
   // A graph in several parts has no data fixing the parts to each other.
   const std::vector<std::vector<int>> parts = PoseGraphComponents(*graph);
   std::string parts_warning;
@@ -178,12 +184,12 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     o.update_callback = [](const UpdateSummary& u) {
       if (u.relinearized || u.failed || u.update == 1) std::cout << UpdateRow(u) << std::endl;
     };
-    o.batch_callback = [](const IterationRecord& r) {
+    o.solve.callback = [](const IterationRecord& r) {
       std::cout << IterationTableRow(r) << std::endl;
       return true;
     };
   }
-  Result<PoseGraphRun> run = SolvePoseGraph(*graph, o);
+  Result<PoseGraphRun> run = Solve(o, *graph);
   if (!run.ok()) {
     PrintError(kCmd, run.status().message());
     return 2;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <thread>
 
 #include "commands.h"
 
@@ -54,6 +55,11 @@ std::string IterationTableRow(const IterationRecord& r) {
                 r.iteration, r.cost, r.cost_change, r.gradient_max_norm, r.step_norm, r.radius, r.rho,
                 r.accepted ? "yes" : "no", StepKindName(r.step_kind), r.iteration_time_s, r.cumulative_time_s);
   return buf;
+}
+
+int DefaultThreads() {
+  const unsigned n = std::thread::hardware_concurrency();
+  return n == 0 ? 1 : static_cast<int>(n);
 }
 
 void PrintError(const std::string& command, const std::string& message) {

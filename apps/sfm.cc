@@ -17,7 +17,6 @@
 #include <opencv2/videoio.hpp>
 
 #include "commands.h"
-#include "solver_choice.h"
 #include "rise/core/timer.h"
 #include "rise/io/atomic_file.h"
 #include "rise/io/bal.h"
@@ -87,7 +86,7 @@ int RunSfm(const SfmArgs& args) {
   const char* kCmd = "sfm";
   Timer total;
   // ---- options (usage errors exit 2) ----
-  SfmOptions options = SfmOptions::Defaults();
+  SfmOptions options;
   Result<FeatureType> type = ParseFeatureType(args.features);
   if (!type.ok()) {
     PrintError(kCmd, "--features: " + type.status().message());

@@ -19,10 +19,10 @@
 
 #include "rise/io/atomic_file.h"
 #include "rise/io/sphere_generator.h"
+#include "rise/online/solve.h"
 
 #include "commands.h"
 #include "external_tool.h"
-#include "pose_graph_solve.h"
 
 namespace rise::app {
 namespace {
@@ -41,27 +41,27 @@ struct Reference {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 struct MethodInfo {
-  const char* key;
+  Method method;
   const char* name;
-  bool incremental;
   Reference paper;
+  const char* key() const { return MethodName(method); }
+  bool incremental() const { return IsIncremental(method); }
 };
 
 const MethodInfo kMethods[] = {
-    {"dogleg", "Powell's Dog-Leg", false, {{8.285e3, 8.282e3, 71.40}, {16.06, 15.73, 1.960}, {34.48, 34, 4.171}, 0}},
-    {"gn", "Gauss-Newton", false, {{4.544e6, 3.508e6, 4.443e6}, {226.2, 226.0, 2.028}, {499.9, 500, 2.500}, 998}},
-    {"lm",
+    {Method::kDogLeg, "Powell's Dog-Leg", {{8.285e3, 8.282e3, 71.40}, {16.06, 15.73, 1.960}, {34.48, 34, 4.171}, 0}},
+    {Method::kGaussNewton, "Gauss-Newton", {{4.544e6, 3.508e6, 4.443e6}, {226.2, 226.0, 2.028}, {499.9, 500, 2.500}, 998}},
+    {Method::kLevenbergMarquardt,
      "Levenberg-Marquardt",
-     false,
      {{9.383e3, 8.326e3, 2.650e3}, {126.7, 127.0, 43.51}, {338.2, 328, 138.9}, 311}},
-    {"rise", "RISE", true, {{9.292e3, 9.180e3, 5.840e2}, {50.21, 50.18, 0.13}, {kNaN, kNaN, kNaN}, 0}},
-    {"isam", "iSAM", true, {{6.904e11, 1.811e4, 1.242e13}, {42.97, 42.95, 0.13}, {kNaN, kNaN, kNaN}, 586}},
+    {Method::kRise, "RISE", {{9.292e3, 9.180e3, 5.840e2}, {50.21, 50.18, 0.13}, {kNaN, kNaN, kNaN}, 0}},
+    {Method::kIsam, "iSAM", {{6.904e11, 1.811e4, 1.242e13}, {42.97, 42.95, 0.13}, {kNaN, kNaN, kNaN}, 586}},
 };
 constexpr int kPaperInstances = 1000;
 
 const MethodInfo* FindMethod(const std::string& key) {
   for (const MethodInfo& m : kMethods) {
-    if (key == m.key) return &m;
+    if (key == m.key()) return &m;
   }
   return nullptr;
 }
@@ -171,7 +171,7 @@ std::string CountOf(int count, int total) {
 std::string Tables(const std::vector<MethodResults>& results, int instances, const std::string& setup) {
   std::ostringstream md;
   bool any_batch = false, any_incremental = false;
-  for (const MethodResults& m : results) (m.info->incremental ? any_incremental : any_batch) = true;
+  for (const MethodResults& m : results) (m.info->incremental() ? any_incremental : any_batch) = true;
   const char* kStat[3] = {"mean", "median", "std"};
   auto pick = [](const Stats& s, int k) { return k == 0 ? s.mean : k == 1 ? s.median : s.std; };
   md << "## rise spheres: " << instances << " instance" << (instances == 1 ? "" : "s") << " (" << setup << ")\n\n"
@@ -183,7 +183,7 @@ std::string Tables(const std::vector<MethodResults>& results, int instances, con
        << "| method | statistic | objective S | time (s) | iterations | paper S | paper time (s) | paper iterations |\n"
        << "|---|---|---|---|---|---|---|---|\n";
     for (const MethodResults& m : results) {
-      if (m.info->incremental) continue;
+      if (m.info->incremental()) continue;
       const Stats obj = m.Of(&PoseGraphRun::objective);
       const Stats time = m.Of(&PoseGraphRun::time_s);
       const Stats it = m.Iterations();
@@ -206,7 +206,7 @@ std::string Tables(const std::vector<MethodResults>& results, int instances, con
           "|\n"
        << "|---|---|---|---|---|---|---|\n";
     for (const MethodResults& m : results) {
-      if (!m.info->incremental) continue;
+      if (!m.info->incremental()) continue;
       const Stats obj = m.Of(&PoseGraphRun::objective);
       const Stats time = m.Of(&PoseGraphRun::time_s);
       const Stats relin = m.Of(&PoseGraphRun::objective_relinearized);
@@ -236,7 +236,7 @@ std::string CsvText(const std::vector<MethodResults>& results, int instances) {
                     "%d,%llu,%s,%.17g,%.17g,%.17g,%.6f,%d,%d,%d,%s\n",
                     r.instance,
                     static_cast<unsigned long long>(r.seed),
-                    m.info->key,
+                    m.info->key(),
                     r.run.objective,
                     r.run.initial_objective,
                     r.run.objective_relinearized,
@@ -274,12 +274,12 @@ nlohmann::json ReportJson(const SpheresArgs& args,
       {"loss", args.loss},
       {"loss_scale", args.loss_scale},
       {"kernel_mode", "per-component"},
-      {"robustification", RobustificationName(solve.batch_robustification)},
-      {"incremental_robustification", RobustificationName(solve.incremental_robustification)},
+      {"robustification", RobustificationName(solve.solve.robustification)},
+      {"incremental_robustification", RobustificationName(solve.incremental.robustification)},
       {"incremental_parametrization", PoseParametrizationName(solve.pose_parametrization)},
       {"batch_preset", "paper"},
-      {"relinearize_every", solve.relinearize_every},
-      {"initial_radius", solve.initial_radius},
+      {"relinearize_every", solve.incremental.relinearize_every},
+      {"initial_radius", solve.incremental.initial_radius},
       {"incremental_init", "predict"},
       {"final_relinearize", args.final_relinearize},
       {"threads", args.threads},
@@ -290,12 +290,12 @@ nlohmann::json ReportJson(const SpheresArgs& args,
   for (const MethodResults& m : results) {
     nlohmann::json mj;
     mj["name"] = m.info->name;
-    mj["kind"] = m.info->incremental ? "incremental" : "batch";
+    mj["kind"] = m.info->incremental() ? "incremental" : "batch";
     mj["completed"] = m.Of(&PoseGraphRun::objective).n;
     mj["objective"] = StatsJson(m.Of(&PoseGraphRun::objective));
     mj["time_s"] = StatsJson(m.Of(&PoseGraphRun::time_s));
     mj["iterations"] = StatsJson(m.Iterations());
-    if (m.info->incremental) mj["objective_relinearized"] = StatsJson(m.Of(&PoseGraphRun::objective_relinearized));
+    if (m.info->incremental()) mj["objective_relinearized"] = StatsJson(m.Of(&PoseGraphRun::objective_relinearized));
     mj["interrupts"] = m.interrupts();
     mj["failures"] = m.failures();
     const Reference& p = m.info->paper;
@@ -303,7 +303,7 @@ nlohmann::json ReportJson(const SpheresArgs& args,
         {"instances", kPaperInstances},
         {"objective", {{"mean", p.objective[0]}, {"median", p.objective[1]}, {"std", p.objective[2]}}},
         {"time_s", {{"mean", p.time_s[0]}, {"median", p.time_s[1]}, {"std", p.time_s[2]}}}};
-    if (m.info->incremental) {
+    if (m.info->incremental()) {
       paper["failures"] = p.count;
     } else {
       paper["iterations"] = {{"mean", p.iterations[0]}, {"median", p.iterations[1]}, {"std", p.iterations[2]}};
@@ -325,7 +325,7 @@ nlohmann::json ReportJson(const SpheresArgs& args,
                      {"message", r.run.message}});
     }
     mj["per_instance"] = per;
-    methods[m.info->key] = mj;
+    methods[m.info->key()] = mj;
   }
   j["methods"] = methods;
   return j;
@@ -406,19 +406,19 @@ int RunSpheres(const SpheresArgs& args) {
     PrintError(kCmd, (batch_how.ok() ? incremental_how : batch_how).status().message());
     return 2;
   }
-  solve.batch_robustification = *batch_how;
-  solve.incremental_robustification = *incremental_how;
+  solve.solve.robustification = *batch_how;
+  solve.incremental.robustification = *incremental_how;
   Result<PoseParametrization> parametrization = ParsePoseParametrization(args.parametrization);
   if (!parametrization.ok()) {
     PrintError(kCmd, "--parametrization: " + parametrization.status().message());
     return 2;
   }
   solve.pose_parametrization = *parametrization;
-  solve.paper_preset = true;
-  solve.relinearize_every = args.relinearize_every;
-  solve.initial_radius = 1.0;
+  solve.solve.paper_preset = true;
+  solve.incremental.relinearize_every = args.relinearize_every;
+  solve.incremental.initial_radius = 1.0;
   solve.final_relinearize = args.final_relinearize;
-  solve.num_threads = args.threads;
+  solve.solve.num_threads = args.threads;
   if (!args.plot.empty()) {
     const std::string ext = fs::path(args.plot).extension().string();
     if (ext != ".svg" && ext != ".png") {
@@ -495,21 +495,21 @@ int RunSpheres(const SpheresArgs& args) {
     line << "[" << (k + 1) << "/" << args.instances << "] seed " << sphere.seed << ":";
     for (MethodResults& m : results) {
       PoseGraphSolveOptions o = solve;
-      o.method = m.info->key;
-      Result<PoseGraphRun> run = SolvePoseGraph(instance.graph, o);
+      o.solve.method = m.info->method;
+      Result<PoseGraphRun> run = Solve(o, instance.graph);
       if (!run.ok()) {
-        PrintError(kCmd, std::string(m.info->key) + ": " + run.status().message());
+        PrintError(kCmd, std::string(m.info->key()) + ": " + run.status().message());
         return 1;
       }
       char buf[160];
       std::snprintf(buf,
                     sizeof(buf),
                     " %s S=%s %.2fs %d%s%s;",
-                    m.info->key,
+                    m.info->key(),
                     Num(run->objective).c_str(),
                     run->time_s,
                     run->iterations,
-                    m.info->incremental ? " updates" : " it",
+                    m.info->incremental() ? " updates" : " it",
                     run->failed        ? " FAILED"
                     : run->interrupted ? " (k_max)"
                                        : "");

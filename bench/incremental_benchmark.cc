@@ -103,7 +103,7 @@ void PrintTotals(const char* name, const OnlineRun& run) {
 }
 
 // The pose-graph run's settings; a negative or zero tuning value means
-// IncrementalOptions' default.
+// IncrementalOptions::PoseGraph()'s.
 struct PoseGraphBenchSettings {
   int threads = 2;
   int relinearize_every = 100;
@@ -116,9 +116,9 @@ struct PoseGraphBenchSettings {
   bool compare_exact = false;
   bool rise_only = false;
 
-  // These settings on top of IncrementalOptions' defaults.
+  // These settings on top of IncrementalOptions::PoseGraph().
   IncrementalOptions Incremental() const {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.relinearize_every = relinearize_every;
     o.num_threads = threads;
     if (ordering_window > 0) o.ordering_window = ordering_window;
@@ -150,7 +150,7 @@ int PoseGraphBench(const std::string& path, const PoseGraphBenchSettings& b) {
   const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
   std::vector<std::array<double, 6>> rise_estimate;
   for (int m = 0; m < (rise_only ? 1 : 2); ++m) {
-    OnlineRunOptions o;
+    OnlineRunOptions o = OnlineRunOptions::PoseGraph();
     o.incremental = settings;
     o.incremental.method = methods[m];
     runs[m] = SolvePoseGraphOnline(*graph, o, m == 0 ? &rise_estimate : nullptr);
@@ -168,7 +168,7 @@ int PoseGraphBench(const std::string& path, const PoseGraphBenchSettings& b) {
   if (b.compare_exact) {
     // What the partial back-substitution costs in accuracy, online: RISE
     // again with every row solved, update by update.
-    OnlineRunOptions o;
+    OnlineRunOptions o = OnlineRunOptions::PoseGraph();
     o.incremental = settings;
     o.incremental.back_substitution_threshold = {0.0, 0.0};
     const OnlineRun exact = SolvePoseGraphOnline(*graph, o);
@@ -237,7 +237,7 @@ int PoseGraphBench(const std::string& path, const PoseGraphBenchSettings& b) {
 int RebuildProfile(const std::string& path, int threads) {
   Result<BalProblem> bal = ReadBal(path);
   if (!bal.ok()) return 1;
-  OnlineRunOptions o = BalOnlineDefaults(IncrementalMethod::kRise);
+  OnlineRunOptions o;  // online BA's defaults.
   o.incremental.num_threads = threads;
   IncrementalSolver solver(o.incremental);
   Problem& p = *solver.mutable_problem();
@@ -261,7 +261,7 @@ int RebuildProfile(const std::string& path, int threads) {
   return 0;
 }
 
-// Knobs for the online BA feed (defaults: BalOnlineDefaults).
+// Knobs for the online BA feed (defaults: OnlineRunOptions').
 struct BalBenchSettings {
   int threads = 2;
   int relinearize_every = -1;  // < 0: the default.
@@ -290,7 +290,8 @@ int BalBench(const std::string& path, const BalBenchSettings& b) {
     return 1;
   }
   const std::string name = std::filesystem::path(path).filename().string();
-  OnlineRunOptions o = BalOnlineDefaults(b.isam ? IncrementalMethod::kIsam : IncrementalMethod::kRise);
+  OnlineRunOptions o;  // online BA's defaults.
+  o.incremental.method = b.isam ? IncrementalMethod::kIsam : IncrementalMethod::kRise;
   o.incremental.num_threads = b.threads;
   if (b.relinearize_every >= 0) o.incremental.relinearize_every = b.relinearize_every;
   if (b.relinearize_threshold.size() == 2) o.incremental.relinearize_threshold = {b.relinearize_threshold[0], b.relinearize_threshold[1]};
@@ -411,15 +412,15 @@ int main(int argc, char** argv) {
   app.add_option("--window", g.window, "updates per row of the per-update table")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--batch-every", g.batch_every, "poses between batch re-solves")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--back-substitution-threshold", g.back_substitution_threshold,
-                 "pose graph: partial back-substitution threshold (default: IncrementalOptions')");
+                 "pose graph: partial back-substitution threshold (default: IncrementalOptions::PoseGraph()'s)");
   app.add_option("--ordering-window", g.ordering_window,
-                 "pose graph: updates whose variables a relinearization orders last (default: IncrementalOptions')");
+                 "pose graph: updates whose variables a relinearization orders last (default: IncrementalOptions::PoseGraph()'s)");
   app.add_option("--reorder-work-ratio", g.reorder_work_ratio,
                  "pose graph: Givens work beyond the first updates', in rebuilds, that triggers an early "
-                 "relinearization (default: IncrementalOptions')");
+                 "relinearization (default: IncrementalOptions::PoseGraph()'s)");
   app.add_option("--relinearize-model-error", g.relinearize_model_error,
                  "pose graph: relative error of the linear model's objective that triggers a relinearization "
-                 "(default: IncrementalOptions')");
+                 "(default: IncrementalOptions::PoseGraph()'s)");
   app.add_flag("--rise-only", g.rise_only, "pose graph: RISE alone (no iSAM run, no batch re-solves)");
   app.add_flag("--compare-exact", g.compare_exact,
                "pose graph: RISE again with every row back-substituted (the online objective's gap to it), and "

@@ -26,9 +26,10 @@ rise_add_library(io
   DEPS rise::model
   PRIVATE_DEPS BZip2::BZip2)
 
-# Online runs that feed problems to the incremental solvers step by step.
+# Online runs that feed problems to the incremental solvers step by step, and
+# Solve() for BAL problems and pose graphs with any method.
 rise_add_library(online
-  SRCS online/feeds.cc
+  SRCS online/feeds.cc online/solve.cc
   DEPS rise::io rise::solve)
 
 # rise sfm: calibration files, synthetic image sequences, features and
@@ -38,7 +39,7 @@ rise_add_library(sfm
   SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc sfm/cameras.cc sfm/scene.cc
        sfm/two_view.cc sfm/registration.cc sfm/retriangulation.cc sfm/batch_polish.cc sfm/incremental_sfm.cc
        sfm/export.cc
-  DEPS rise::model rise::io rise::solve opencv_core
+  DEPS rise::model rise::io rise::solve rise::online opencv_core
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d PkgConfig::LIBEXIF)
 
 add_library(rise INTERFACE)

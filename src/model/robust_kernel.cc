@@ -191,4 +191,14 @@ Result<LossType> ParseLossType(const std::string& name) {
   return Status::InvalidArgument("unknown loss '" + name + "': expected none, huber, pseudo-huber or cauchy");
 }
 
+const char* RobustificationName(Robustification how) {
+  return how == Robustification::kSqrtCost ? "sqrt-cost" : "irls";
+}
+
+Result<Robustification> ParseRobustification(const std::string& name) {
+  if (name == "sqrt-cost") return Robustification::kSqrtCost;
+  if (name == "irls") return Robustification::kIrls;
+  return Status::InvalidArgument("unknown robustification '" + name + "': expected sqrt-cost or irls");
+}
+
 }  // namespace rise

@@ -552,19 +552,28 @@ Status OnlineRunOptions::Validate() const {
   return Status::Ok();
 }
 
-OnlineRunOptions BalOnlineDefaults(IncrementalMethod method) {
+OnlineRunOptions OnlineRunOptions::PoseGraph() {
   OnlineRunOptions o;
-  o.incremental = IncrementalOptions::OnlineBundleAdjustment();
-  o.incremental.method = method;
-  o.final_regularization = 1e-8;
-  o.final_relinearizations = 100;
-  o.final_refinement = FinalRefinement::kBatchDogLeg;
-  o.retriangulate = true;
-  o.retriangulate_min_gain = 0.5;
-  o.retriangulate_min_objective = 2.0;
-  o.register_cameras = true;
-  o.kernel = RobustKernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
+  o.incremental = IncrementalOptions::PoseGraph();
+  o.kernel = RobustKernel();
+  o.final_relinearizations = 0;
+  o.final_refinement = FinalRefinement::kRelinearizations;
+  o.final_regularization = -1.0;
+  o.retriangulate = false;
+  o.retriangulate_min_gain = 0.0;
+  o.retriangulate_min_objective = 0.0;
+  o.register_cameras = false;
   return o;
+}
+
+Result<PoseParametrization> ParsePoseParametrization(const std::string& name) {
+  if (name == "se3") return PoseParametrization::kSe3;
+  if (name == "euler") return PoseParametrization::kEuler;
+  return Status::InvalidArgument("unknown parametrization '" + name + "': expected se3 or euler");
+}
+
+const char* PoseParametrizationName(PoseParametrization p) {
+  return p == PoseParametrization::kSe3 ? "se3" : "euler";
 }
 
 }  // namespace rise

@@ -42,12 +42,6 @@ Result<IntrinsicsRefinement> ParseIntrinsicsRefinement(const std::string& name) 
   return Status::InvalidArgument("intrinsics refinement '" + name + "': expected none, focal or radial");
 }
 
-SfmOptions SfmOptions::Defaults() {
-  SfmOptions o;
-  o.incremental = IncrementalOptions::OnlineBundleAdjustment();
-  return o;
-}
-
 Status SfmOptions::Validate() const {
   if (Status s = features.Validate(); !s.ok()) return s;
   if (Status s = kernel.Validate(); !s.ok()) return s;
@@ -61,6 +55,14 @@ Status SfmOptions::Validate() const {
   if (pnp_min_inliers < 6) return Status::InvalidArgument("pnp_min_inliers: must be >= 6");
   if (pnp_min_confirmed_inliers < 6) return Status::InvalidArgument("pnp_min_confirmed_inliers: must be >= 6");
   if (final_relinearizations < 0) return Status::InvalidArgument("final_relinearizations: must be >= 0");
+  if (!(final_tolerance >= 0.0 && final_tolerance < 1.0)) {
+    return Status::InvalidArgument("final_tolerance " + std::to_string(final_tolerance) + ": must be in [0, 1)");
+  }
+  if (!(final_regularization >= 0.0 && final_regularization < 1.0)) {
+    return Status::InvalidArgument("final_regularization " + std::to_string(final_regularization) +
+                                   ": must be in [0, 1)");
+  }
+  if (final_round_iterations < 1) return Status::InvalidArgument("final_round_iterations: must be >= 1");
   return Status::Ok();
 }
 
@@ -251,13 +253,13 @@ Summary IncrementalSfm::Finish() {
   DogLegOptions final_options;
   final_options.settings.num_threads = st.o.incremental.num_threads;
   final_options.settings.stop.max_iterations = st.o.final_relinearizations;
-  final_options.settings.stop.function_tolerance = 1e-6;
-  final_options.settings.regularization = 1e-8;
+  final_options.settings.stop.function_tolerance = st.o.final_tolerance;
+  final_options.settings.regularization = st.o.final_regularization;
   if (st.o.retriangulate) st.Retriangulate();
   const RefinementRounds rounds =
       RefineInRounds(&solver,
                      final_options,
-                     5,
+                     st.o.final_round_iterations,
                      st.o.retriangulate ? std::function<int()>([&st] { return st.Retriangulate(); }) : nullptr);
   Summary summary = solver.summary();
   if (rounds.converged) summary.termination = TerminationType::kConverged;

@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// IncrementalOptions: names, validation and the online bundle adjustment preset.
+// IncrementalOptions: names, validation and the pose-graph preset.
 #include <cmath>
 #include <sstream>
 
@@ -64,30 +64,15 @@ Status IncrementalOptions::Validate() const {
   return Status::InvalidArgument(os.str());
 }
 
-IncrementalOptions IncrementalOptions::OnlineBundleAdjustment() {
+IncrementalOptions IncrementalOptions::PoseGraph() {
   IncrementalOptions o;
-  // Points eliminated first, a dense root of cameras: a camera appended
-  // after its points causes no fill across them (the row-sparse R had to be
-  // relinearized at every camera: 40 s vs 6 s on ladybug-49-shrink, every 5
-  // cameras vs every camera). Relinearization is fluid: only what moved.
-  o.factorization = IncrementalFactorization::kSchur;
-  o.relinearize_every = 0;
-  // IRLS: weights frozen at the linearization point still majorize the
-  // concave kernel, so a stale linearization stays a safe model (the sqrt(C)
-  // one turns nonlinear at the kernel's 1 px scale: with the thresholds
-  // below it ended ladybug-73 at 9x the batch cost; it needs 0.5, where 56 of
-  // 72 updates fall back to full relinearizations).
-  o.robustification = Robustification::kIrls;
-  // Relinearize a variable once its step moves its factors' residuals by
-  // 16 px RMS (scaled metric, per factor): measured on the BAL ladder, 8 cost
-  // time with no gain, 32 ended ladybug-73 at +0.96% after 91 final
-  // iterations (docs/benchmarks.md).
-  o.relinearize_threshold = {16.0, 16.0};
-  o.jacobian_scaling = true;
-  o.initial_radius = 1e4;  // in the scaled metric, as the batch dog-leg (Ceres's default).
-  // While few views pin each camera a prior of 1e-4 J_i.J_i per column keeps
-  // the steps sane (final batch iterations use the batch solvers' 1e-8).
-  o.regularization = 1e-4;
+  o.initial_radius = 1.0;
+  o.relinearize_every = 100;
+  o.factorization = IncrementalFactorization::kAuto;
+  o.relinearize_threshold = {0.5, 0.5};  // safe for either robustification.
+  o.robustification = Robustification::kSqrtCost;
+  o.regularization = 0.0;
+  o.jacobian_scaling = false;
   return o;
 }
 

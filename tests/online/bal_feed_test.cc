@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Online BA (one camera per update, BalOnlineDefaults) against batch dog-leg
+// Online BA (one camera per update, OnlineRunOptions' defaults) against batch dog-leg
 // on small synthetic scenes: fast enough for the sanitizer pass.
 #include <algorithm>
 #include <cstdio>
@@ -40,7 +40,8 @@ void PrintStep(const FeedStep& s) {
 }
 
 OnlineRunOptions BaOptions(IncrementalMethod method) {
-  OnlineRunOptions o = BalOnlineDefaults(method);
+  OnlineRunOptions o;  // online BA's defaults.
+  o.incremental.method = method;
   o.final_relinearizations = 20;
   if (Verbose()) o.progress = PrintStep;
   return o;

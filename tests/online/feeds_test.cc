@@ -44,7 +44,7 @@ TEST(OnlinePoseGraphTest, InvalidOptionsAreAFailedRunNamingTheField) {
   e.j = 1;
   e.measurement = {0, 0, 0, 1, 0, 0};
   graph.edges.push_back(e);
-  OnlineRunOptions o;
+  OnlineRunOptions o = OnlineRunOptions::PoseGraph();
   EXPECT_TRUE(o.Validate().ok());
   o.final_regularization = 1.0;
   o.final_relinearizations = 3;
@@ -52,10 +52,10 @@ TEST(OnlinePoseGraphTest, InvalidOptionsAreAFailedRunNamingTheField) {
   EXPECT_TRUE(run.failed);
   EXPECT_EQ(run.summary.termination, TerminationType::kFailure);
   EXPECT_NE(run.summary.message.find("final_regularization"), std::string::npos) << run.summary.message;
-  o = OnlineRunOptions();
+  o = OnlineRunOptions::PoseGraph();
   o.final_round_iterations = 0;
   EXPECT_NE(o.Validate().message().find("final_round_iterations"), std::string::npos);
-  o = OnlineRunOptions();
+  o = OnlineRunOptions::PoseGraph();
   o.incremental.regularization = 2.0;
   EXPECT_FALSE(o.Validate().ok());
 }
@@ -66,7 +66,7 @@ TEST(OnlinePoseGraphTest, EulerParametrizationMatchesSe3OnASmallSphere) {
   sphere.slices = 10;
   sphere.seed = 3;
   const SphereInstance instance = GenerateSphereInstance(sphere);
-  OnlineRunOptions o;
+  OnlineRunOptions o = OnlineRunOptions::PoseGraph();
   o.incremental.method = IncrementalMethod::kRise;
   o.incremental.relinearize_every = 10;
   o.final_relinearizations = 5;
@@ -95,7 +95,7 @@ TEST(OnlinePoseGraphTest, Sphere2500EndsAtTheBatchOptimum) {
   ASSERT_TRUE(graph.ok()) << graph.status().message();
   // iSAM ends at the same point here (no robust kernel); `rise bench posegraph` times both.
   for (IncrementalMethod method : {IncrementalMethod::kRise}) {
-    OnlineRunOptions o;
+    OnlineRunOptions o = OnlineRunOptions::PoseGraph();
     o.incremental.method = method;
     o.incremental.relinearize_every = 100;
     o.incremental.num_threads = 2;
@@ -161,7 +161,7 @@ TEST(OnlinePoseGraphTest, EveryStagedGraphOnlineEndsNoWorseThanBatchDogLeg) {
     ASSERT_TRUE(bs.IsSolutionUsable()) << bs.BriefReport();
     const double batch_objective = batch.Objective();
 
-    OnlineRunOptions o;
+    OnlineRunOptions o = OnlineRunOptions::PoseGraph();
     o.incremental.method = IncrementalMethod::kRise;
     o.incremental.relinearize_every = 100;
     o.incremental.num_threads = 2;

@@ -99,7 +99,7 @@ class IncrementalSfmTest : public testing::RenderedSequenceTest {
 
 // Fewer features and a shorter window than the defaults keep the tests fast.
 SfmOptions TestOptions() {
-  SfmOptions o = SfmOptions::Defaults();
+  SfmOptions o;
   o.features.max_features = 2000;
   o.window = 3;
   return o;
@@ -120,6 +120,9 @@ TEST(IncrementalSfmOptionsTest, InvalidOptionsAreReportedInsteadOfAborting) {
   o = SfmOptions();
   o.incremental.regularization = 2.0;
   EXPECT_NE(IncrementalSfm(o).status().message().find("regularization"), std::string::npos);
+  o = SfmOptions();
+  o.final_round_iterations = 0;
+  EXPECT_NE(o.Validate().message().find("final_round_iterations"), std::string::npos);
 }
 
 TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {

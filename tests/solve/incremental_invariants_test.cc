@@ -196,7 +196,7 @@ class BaReplay {
 };
 
 IncrementalOptions BaOptions(IncrementalMethod method) {
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.method = method;
   o.factorization = IncrementalFactorization::kSchur;
   o.relinearize_every = 0;
@@ -535,7 +535,7 @@ void FeedChain(int n,
 TEST(IncrementalInvariantsTest, RowSparseFactorMatchesBatchAfterEveryPoseUpdate) {
   for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
     SCOPED_TRACE(IncrementalMethodName(method));
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.method = method;
     o.relinearize_every = 5;
     IncrementalSolver solver(o);
@@ -557,7 +557,7 @@ TEST(IncrementalInvariantsTest, RowSparseFactorMatchesBatchAfterEveryPoseUpdate)
 TEST(IncrementalInvariantsTest, RowSparseRemovalEqualsNeverAdding) {
   for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
     SCOPED_TRACE(IncrementalMethodName(method));
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.method = method;
     o.relinearize_every = 5;
     // Exact back-substitution: a partial one leaves h_gn within its threshold
@@ -592,7 +592,7 @@ TEST(IncrementalInvariantsTest, RowSparseRemovalEqualsNeverAdding) {
 }
 
 TEST(IncrementalInvariantsTest, SchurFactorWithOnlyRootVariablesMatchesBatch) {
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.factorization = IncrementalFactorization::kSchur;
   o.relinearize_every = 0;
   o.relinearize_threshold = {0.02, 0.02};

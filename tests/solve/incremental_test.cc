@@ -94,7 +94,7 @@ double MaxDiff(const std::vector<double>& a, const std::vector<double>& b) {
 TEST(IncrementalTest, SingleRelinearizedUpdateEqualsFirstBatchDogLegIteration) {
   const PoseChain c = MakeChain(30, 10, 1.0, 1);
   for (Robustification how : {Robustification::kSqrtCost, Robustification::kIrls}) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.relinearize_every = 1;
     o.robustification = how;
     IncrementalSolver rise(o);
@@ -125,7 +125,7 @@ TEST(IncrementalTest, GradientAndFactorMatchBatchLinearizationAfterGivensUpdates
   // -R^T d must equal J^T J and J^T r of all factors at the linearization
   // point, which for never-relinearized variables is their initial value.
   const PoseChain c = MakeChain(24, 8, 1.0, 2);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 5;
   o.reorder_work_ratio = 0.0;  // relinearizations at the period only.
   o.ordering = IncrementalOrdering::kNatural;
@@ -171,7 +171,7 @@ TEST(IncrementalTest, GivensWorkBeyondARefactorizationReordersBeforeThePeriod) {
   int early[2] = {0, 0};
   double objective[2] = {0.0, 0.0};
   for (int run = 0; run < 2; ++run) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.relinearize_every = 100;
     o.ordering_window = 1;
     o.relinearize_model_error = 0.0;  // only the work rule under test relinearizes early.
@@ -199,7 +199,7 @@ TEST(IncrementalTest, SteadyGivensWorkNeverReorders) {
   // the ordering's age, so the rule (work beyond the first updates', not
   // total work) never relinearizes early, however cheap a rebuild would be.
   const PoseChain c = MakeChain(300, 5, 1.0, 4);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_model_error = 0.0;
   o.reorder_work_ratio = 1.0;
   IncrementalSolver rise(o);
@@ -228,7 +228,7 @@ TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
   double objective[2] = {0.0, 0.0};
   int early[2] = {0, 0};
   for (int run = 0; run < 2; ++run) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.relinearize_every = 1000;
     o.reorder_work_ratio = 0.0;  // only the model's error relinearizes.
     o.relinearize_model_error = run == 0 ? 0.0 : 1e-3;
@@ -256,7 +256,7 @@ TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
 
   // Under a kernel the rescaled residuals are nonlinear at the kernel's
   // scale whatever the linearization's age: the test stays off.
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 1000;
   o.reorder_work_ratio = 0.0;
   ASSERT_GT(o.relinearize_model_error, 0.0);  // the default.
@@ -271,7 +271,7 @@ TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
 
 TEST(IncrementalTest, RiseStaysNearBatchOptimumOnline) {
   const PoseChain c = MakeChain(120, 20, 1.0, 3);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 25;
   IncrementalSolver rise(o);
   for (int k = 0; k < 120; ++k) {
@@ -321,7 +321,7 @@ TEST(IncrementalTest, TrustRegionSurvivesAnExactFitUntilTheFirstLoopClosure) {
       e.z = Se3Compose(e.z, Se3Exp(xi));
     }
   }
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 25;
   IncrementalSolver rise(o);
   int degenerate = 0;
@@ -358,7 +358,7 @@ TEST(IncrementalTest, TrustRegionSurvivesAnExactFitUntilTheFirstLoopClosure) {
 TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtInitialValues) {
   // A tiny trust region on a badly initialized problem forces rejections.
   const PoseChain c = MakeChain(40, 10, 4.0, 4);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 7;
   o.initial_radius = 1e-3;
   IncrementalSolver rise(o);
@@ -384,7 +384,7 @@ TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtIni
 
 TEST(IncrementalTest, SetValuesMovesTheEstimateAndForcesARelinearization) {
   const PoseChain c = MakeChain(30, 10, 1.0, 7);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 1000;  // only SetValues relinearizes:
   o.relinearize_model_error = 0.0;
   o.reorder_work_ratio = 0.0;
@@ -430,7 +430,7 @@ class HalfObserved final : public Factor {
 TEST(IncrementalTest, RegularizedRelinearizationWithAnUntouchedVariableDoesNotAbort) {
   for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
     SCOPED_TRACE(IncrementalMethodName(method));
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.method = method;
     o.factorization = IncrementalFactorization::kRowSparse;
     o.regularization = 1e-4;
@@ -447,7 +447,7 @@ TEST(IncrementalTest, RegularizedRelinearizationWithAnUntouchedVariableDoesNotAb
 
 TEST(IncrementalTest, IsamReportsSingularSystemAsEarlyTermination) {
   for (int relin : {1, 100}) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.method = IncrementalMethod::kIsam;
     o.relinearize_every = relin;
     IncrementalSolver isam(o);
@@ -473,7 +473,7 @@ TEST(IncrementalTest, IsamReportsSingularSystemAsEarlyTermination) {
 }
 
 TEST(IncrementalTest, RegularizationMakesAnUnderdeterminedDirectionSolvable) {
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.method = IncrementalMethod::kIsam;
   o.regularization = 1e-8;
   IncrementalSolver isam(o);
@@ -484,11 +484,11 @@ TEST(IncrementalTest, RegularizationMakesAnUnderdeterminedDirectionSolvable) {
 }
 
 TEST(IncrementalTest, OptionsAreValidated) {
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   EXPECT_TRUE(o.Validate().ok());
   o.relinearize_every = -1;
   EXPECT_NE(o.Validate().message().find("relinearize_every"), std::string::npos);
-  o = IncrementalOptions();
+  o = IncrementalOptions::PoseGraph();
   o.initial_radius = -1.0;
   EXPECT_FALSE(o.Validate().ok());
   EXPECT_STREQ(IncrementalMethodName(IncrementalMethod::kIsam), "isam");
@@ -510,7 +510,6 @@ TEST(IncrementalTest, InvalidOptionsFailTheSolverInsteadOfAborting) {
   EXPECT_FALSE(rise.RefineInBatch(DogLegOptions()).IsSolutionUsable());
   EXPECT_TRUE(IncrementalSolver(IncrementalOptions()).status().ok());
 }
-
 
 }  // namespace
 }  // namespace rise

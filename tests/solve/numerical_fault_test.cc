@@ -125,7 +125,7 @@ TEST(NumericalFaultTest, BatchSolversNameTheFactorWhoseJacobianIsNotFinite) {
 TEST(NumericalFaultTest, IncrementalSolversReportTheFaultyFactorAndKeepTheEstimate) {
   for (const IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
     SCOPED_TRACE(IncrementalMethodName(method));
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.method = method;
     o.relinearize_every = 1;
     {

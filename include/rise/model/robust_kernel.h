@@ -68,6 +68,9 @@ struct RobustKernel {
 // "none", "huber", "pseudo-huber", "cauchy" and back; unknown names are an error.
 const char* LossTypeName(LossType type);
 Result<LossType> ParseLossType(const std::string& name);
+// "sqrt-cost", "irls" and back; unknown names are an error.
+const char* RobustificationName(Robustification how);
+Result<Robustification> ParseRobustification(const std::string& name);
 
 }  // namespace rise
 

@@ -3,6 +3,7 @@
 #define RISE_ONLINE_FEEDS_H_
 
 #include <functional>
+#include <string>
 #include <vector>
 
 #include "rise/io/bal.h"
@@ -31,6 +32,9 @@ enum class PoseParametrization {
   kEuler,  // iSAM 1.6's: Manifold::kEuclidean (x, y, z, yaw, pitch, roll),
            // EulerPose3BetweenFactor (rise/model/euler_pose_factors.h). Gimbal lock included.
 };
+// "se3" / "euler" and back; InvalidArgument naming the valid names otherwise.
+Result<PoseParametrization> ParsePoseParametrization(const std::string& name);
+const char* PoseParametrizationName(PoseParametrization p);
 
 // What the final relinearizations after the last item are.
 enum class FinalRefinement {
@@ -38,20 +42,25 @@ enum class FinalRefinement {
   kBatchDogLeg,       // IncrementalSolver::RefineInBatch(): batch dog-leg iterations (Schur, IRLS, batch stopping rules).
 };
 
+// The defaults are online BA's, what `rise bal --solver rise` runs (measured
+// in docs/benchmarks.md): IncrementalOptions' defaults, pseudo-Huber b = 1 px,
+// re-triangulation of what moved, cameras registered against the estimate,
+// then up to 100 batch dog-leg iterations (regularization 1e-8). PoseGraph()
+// is what SolvePoseGraphOnline starts from in `rise posegraph` and `rise spheres`.
 struct OnlineRunOptions {
   IncrementalOptions incremental;
-  RobustKernel kernel;
+  RobustKernel kernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
   // After the last item, up to this many relinearizations of everything,
   // stopping early once one lowers S by less than final_tolerance (relative).
-  int final_relinearizations = 0;
+  int final_relinearizations = 100;
   double final_tolerance = 1e-6;
-  FinalRefinement final_refinement = FinalRefinement::kRelinearizations;
+  FinalRefinement final_refinement = FinalRefinement::kBatchDogLeg;
   // kBatchDogLeg: re-triangulation (when on) between rounds of this many
   // batch iterations (IncrementalSolver's RefineInRounds).
   int final_round_iterations = 5;
   // Regularization for those final steps (< 0: keep incremental.regularization).
   // Online BA wants it strong while few views pin each camera, weak at the end.
-  double final_regularization = -1.0;
+  double final_regularization = 1e-8;
   PoseParametrization pose_parametrization = PoseParametrization::kSe3;  // SolvePoseGraphOnline only.
   std::vector<int> constant_cameras;  // SolveBalOnline: BAL camera indices held constant.
   // SolveBalOnline: before every step, each point that moved, or one of whose
@@ -60,24 +69,27 @@ struct OnlineRunOptions {
   // lowers its objective. A two-view point that a step flung far away (or
   // behind its cameras) sits where the robust cost is flat, and no later step
   // brings it back. A moved point's factors are relinearized by the next step.
-  bool retriangulate = false;
+  bool retriangulate = true;
   // ... and moved only when that lowers its objective by more than this
   // fraction (0: any decrease); see MoveIfBetter. Only points whose mean
   // objective per observation exceeds retriangulate_min_objective (cached,
   // no evaluation) are tried: a point that fits cannot have been flung.
-  double retriangulate_min_gain = 0.0;
-  double retriangulate_min_objective = 0.0;
+  double retriangulate_min_gain = 0.5;
+  double retriangulate_min_objective = 2.0;
   // SolveBalOnline: a new camera is first registered against the points
   // already estimated (its file value refined alone over them), and its new
   // points are triangulated from the cameras' estimates, as an online SfM
   // does: the file's values are in the file's frame, which the online
   // estimate drifts away from (gauge), and enter far from it.
-  bool register_cameras = false;
+  bool register_cameras = true;
   FeedCallback progress;  // called after every step.
 
   // InvalidArgument naming the first bad field (incremental's included).
   // The Solve*Online functions check it and return a failed run, never abort.
   Status Validate() const;
+  // Pose graphs: IncrementalOptions::PoseGraph(), no kernel, no final steps
+  // (kRelinearizations when asked for), no re-triangulation or registration.
+  static OnlineRunOptions PoseGraph();
 };
 
 struct OnlineRun {
@@ -111,13 +123,6 @@ OnlineRun SolvePoseGraphOnline(const PoseGraph& graph, const OnlineRunOptions& o
 // every observation as a batch solve does. `estimate` (optional)
 // receives the cameras and points (points never added keep their input values).
 OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options, BalProblem* estimate = nullptr);
-
-// What `rise bal --solver rise|isam` runs: the Schur-structured factor with
-// fluid relinearization (no periodic full one), kSqrtCost, Jacobian-scaled
-// trust region (Delta_0 = 1e4), regularization 1e-4 online, re-triangulation
-// of what moved, pseudo-Huber b = 1 px; then up to 100 batch dog-leg
-// iterations (regularization 1e-8). Measured in docs/benchmarks.md.
-OnlineRunOptions BalOnlineDefaults(IncrementalMethod method);
 
 }  // namespace rise
 

@@ -14,6 +14,7 @@
 #include "rise/core/se3.h"
 #include "rise/core/status.h"
 #include "rise/model/robust_kernel.h"
+#include "rise/online/feeds.h"
 #include "rise/sfm/calibration.h"
 #include "rise/sfm/features.h"
 #include "rise/sfm/tracks.h"
@@ -33,6 +34,8 @@ const char* IntrinsicsRefinementName(IntrinsicsRefinement r);
 // "none" | "focal" | "radial"; InvalidArgument naming the value otherwise.
 Result<IntrinsicsRefinement> ParseIntrinsicsRefinement(const std::string& name);
 
+// The defaults are the measured ones: the online BA settings of
+// OnlineRunOptions (rise/online/feeds.h), which `rise bal --solver rise` runs too.
 struct SfmOptions {
   FeatureOptions features;
   MatchOptions matching;
@@ -40,7 +43,7 @@ struct SfmOptions {
   int window = 8;  // each new view is matched against this many previous views.
   IntrinsicsRefinement refine_intrinsics = IntrinsicsRefinement::kNone;
   // Reprojection factors' kernel, scale in pixels (pseudo-Huber by default).
-  RobustKernel kernel{LossType::kPseudoHuber, 1.0, KernelMode::kPerBlock};
+  RobustKernel kernel = OnlineRunOptions().kernel;
   // The first pair: enough verified matches and a median triangulation angle
   // of its inliers above this (a short baseline fixes depth badly).
   int init_min_inliers = 50;
@@ -64,20 +67,25 @@ struct SfmOptions {
   // their last observation's nearest neighbour in the view (Lowe's ratio),
   // so tracks continue past the matching window (COLMAP's track completion).
   bool guided_matching = true;
-  IncrementalOptions incremental;    // RISE (see SfmOptions::Defaults()).
+  // RISE with online BA's defaults: the Schur-structured factor, fluid
+  // relinearization, IRLS, Jacobian-scaled trust region from 1e4, regularization 1e-4.
+  IncrementalOptions incremental;
   // After the last view, at most this many batch dog-leg iterations in rounds
-  // of 5 with re-triangulation between them (IncrementalSolver's
-  // RefineInRounds), stopping by the batch rules (relative decrease < 1e-6).
-  int final_relinearizations = 100;
+  // of final_round_iterations with re-triangulation between them
+  // (IncrementalSolver's RefineInRounds), stopping by the batch rules
+  // (relative decrease < final_tolerance), with regularization final_regularization.
+  int final_relinearizations = OnlineRunOptions().final_relinearizations;
+  int final_round_iterations = OnlineRunOptions().final_round_iterations;
+  double final_tolerance = OnlineRunOptions().final_tolerance;
+  double final_regularization = OnlineRunOptions().final_regularization;
   bool final_batch = false;          // then a batch dog-leg polish over the filtered observations.
-  bool retriangulate = true;         // before every update, as SolveBalOnline does (rise/online/feeds.h):
-  double retriangulate_min_gain = 0.5;       // a point moves only where that halves its objective,
-  double retriangulate_min_objective = 2.0;  // and is tried only above this mean objective per observation.
-  // The RISE settings measured on BA (IncrementalOptions::OnlineBundleAdjustment,
-  // as BalOnlineDefaults): the Schur-structured factor, fluid relinearization,
-  // IRLS, Jacobian-scaled trust region from 1e4, regularization 1e-4 online
-  // and 1e-8 for the final batch iterations.
-  static SfmOptions Defaults();
+  // Before every update, as SolveBalOnline does (rise/online/feeds.h): a point
+  // moves only where that lowers its objective by retriangulate_min_gain, and
+  // is tried only above retriangulate_min_objective per observation.
+  bool retriangulate = OnlineRunOptions().retriangulate;
+  double retriangulate_min_gain = OnlineRunOptions().retriangulate_min_gain;
+  double retriangulate_min_objective = OnlineRunOptions().retriangulate_min_objective;
+  // OK, or InvalidArgument naming the first bad field.
   Status Validate() const;
 };
 

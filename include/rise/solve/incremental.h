@@ -48,15 +48,20 @@ struct VariableThresholds {
   double other = 0.0;  // cameras, poses, intrinsics, the rest.
 };
 
+// The defaults are online bundle adjustment's (a camera or view per update:
+// what `rise bal --solver rise` and `rise sfm` run, measured in
+// docs/benchmarks.md); PoseGraph() is what `rise posegraph` and `rise
+// spheres` run, the paper's settings plus two measured relinearization rules.
 struct IncrementalOptions {
   IncrementalMethod method = IncrementalMethod::kRise;
-  double initial_radius = 1.0;  // Delta_0 (the paper's value).
+  // Delta_0 in the scaled metric, as the batch dog-leg (Ceres's default); the paper's is 1.
+  double initial_radius = 1e4;
   double max_radius = 1e16;
   // Relinearize everything (and reorder, and factor from scratch) on every
   // N-th update; 1 relinearizes every time, 0 only when forced or when fluid
   // relinearization would touch full_relinearization_fraction of the factors.
-  // The paper used 100.
-  int relinearize_every = 100;
+  // The paper used 100; BA relinearizes fluidly, only what moved.
+  int relinearize_every = 0;
   IncrementalOrdering ordering = IncrementalOrdering::kConstrainedColamd;  // kRowSparse only.
   // kRowSparse: relinearize (and so reorder) before the period is up once the
   // Givens work that the aging ordering added since the last relinearization
@@ -84,18 +89,22 @@ struct IncrementalOptions {
   // kConstrainedColamd: the variables touched by the factors of this many
   // latest updates are ordered last (1: about the newest only, the paper's).
   int ordering_window = 50;
-  IncrementalFactorization factorization = IncrementalFactorization::kAuto;
+  // BA: points eliminated first, a dense root of cameras, so a camera appended
+  // after its points causes no fill across them (the row-sparse R had to be
+  // relinearized at every camera: 40 s vs 6 s on ladybug-49-shrink).
+  IncrementalFactorization factorization = IncrementalFactorization::kSchur;
   // Fluid relinearization (kSchur; iSAM2's relinearizeThreshold): before each
   // update, a variable whose accumulated step from its linearization point
   // changes its factors' whitened residuals by more than this, RMS per factor
   // (the metric above over sqrt(its number of factors)), moves its
   // linearization point to the estimate, and only its factors are
   // linearized again. Infinity turns it off; 0 relinearizes every variable
-  // that moved. The default is safe for either robustification; with kIrls
-  // BA measured best at 16 (OnlineBundleAdjustment(), docs/benchmarks.md);
-  // the kSqrtCost model is nonlinear at the kernel's scale (at 16 it ended
-  // ladybug-73 at 9x the batch cost).
-  VariableThresholds relinearize_threshold{0.5, 0.5};
+  // that moved. With kIrls BA measured best at 16 px (scaled metric, per
+  // factor): on the BAL ladder 8 cost time with no gain, 32 ended ladybug-73
+  // at +0.96% after 91 final iterations (docs/benchmarks.md). The kSqrtCost
+  // model is nonlinear at the kernel's scale (at 16 it ended ladybug-73 at 9x
+  // the batch cost): it needs 0.5 (PoseGraph()'s).
+  VariableThresholds relinearize_threshold{16.0, 16.0};
   // Wildfire (kSchur): a proposal moves a variable only where its step
   // differs from the accepted one by more than this; the rest keep their
   // estimate, so only the factors of what moved are evaluated again. The
@@ -114,17 +123,20 @@ struct IncrementalOptions {
   double full_relinearization_fraction = 0.5;
   // How kernels enter the linear model. kSqrtCost: the residual is sqrt(C)
   // with its exact Jacobian (|d|^2 is the objective itself, as in iSAM).
-  Robustification robustification = Robustification::kSqrtCost;
+  // kIrls (BA): weights frozen at the linearization point still majorize the
+  // concave kernel, so a stale linearization stays a safe model.
+  Robustification robustification = Robustification::kIrls;
   // Levenberg-style regularization, the incremental analogue of the batch
   // solvers' mu diag(J^T J): each column gets a prior row sqrt(mu J_i.J_i) e_i
   // (J_i from the rows it entered with; from all rows at a relinearization).
   // 0 = none (the paper; pose graphs with a fixed first pose). BA needs it:
-  // its 7-DoF gauge and two-view depths are otherwise singular.
-  double regularization = 0.0;
+  // its 7-DoF gauge and two-view depths are otherwise singular; 1e-4 keeps
+  // the steps sane while few views pin each camera.
+  double regularization = 1e-4;
   // Trust region in variables scaled by 1 / (1 + |J e_i|) (Ceres's jacobi
   // scaling, from R's column norms at each update). BA needs it: its blocks
   // mix radians, pixels of focal length and k2; the paper (pose graphs) does not.
-  bool jacobian_scaling = false;
+  bool jacobian_scaling = true;
   // R counts as singular when min |R_ii| <= tolerance * max |R_ii|.
   double singular_tolerance = 1e-12;
   // On a failed factorization at a relinearization RISE retries with
@@ -134,11 +146,11 @@ struct IncrementalOptions {
   double damping_max = 1e-2;
   int num_threads = 1;  // objective and relinearization; deterministic per count.
   Status Validate() const;
-  // Online bundle adjustment (a camera or view per update; what `rise bal
-  // --solver rise` and `rise sfm` run): the Schur-structured factor with
-  // fluid relinearization only, IRLS, a Jacobian-scaled trust region from
-  // 1e4, regularization 1e-4. Measured in docs/benchmarks.md.
-  static IncrementalOptions OnlineBundleAdjustment();
+  // Pose graphs (one pose per update): the paper's Delta_0 = 1, relinearization
+  // every 100 updates, kSqrtCost, no scaling or regularization, kAuto
+  // factorization (row-sparse R), with reorder_work_ratio and
+  // relinearize_model_error on and relinearize_threshold 0.5.
+  static IncrementalOptions PoseGraph();
 };
 
 // What one Update did.
