@@ -15,8 +15,9 @@ rise_add_library(linear
   PRIVATE_DEPS SuiteSparse::CHOLMOD SuiteSparse::SPQR SuiteSparse::COLAMD SuiteSparse::CCOLAMD SuiteSparse::AMD SuiteSparse::Config)
 
 rise_add_library(solve
-  SRCS solve/summary.cc solve/trust_region.cc solve/batch_engine.cc solve/batch_solvers.cc solve/ceres_reference.cc
-       solve/incremental.cc solve/incremental_step.cc solve/incremental_options.cc solve/incremental_refine.cc solve/incremental_system.cc solve/refine_alone.cc solve/covariance.cc solve/incremental_covariance.cc
+  SRCS solve/summary.cc solve/method.cc solve/trust_region.cc solve/batch_engine.cc solve/batch_solvers.cc solve/ceres_reference.cc
+       solve/incremental.cc solve/incremental_step.cc solve/incremental_options.cc solve/incremental_refine.cc solve/incremental_system.cc solve/refine_alone.cc
+       solve/covariance.cc solve/incremental_covariance.cc
   DEPS rise::model rise::linear
   PRIVATE_DEPS Ceres::ceres)
 
@@ -26,9 +27,10 @@ rise_add_library(io
   DEPS rise::model
   PRIVATE_DEPS BZip2::BZip2)
 
-# Online runs that feed problems to the incremental solvers step by step.
+# Online runs that feed problems to the incremental solvers step by step, and
+# Solve() for BAL problems and pose graphs with any method.
 rise_add_library(online
-  SRCS online/feeds.cc
+  SRCS online/feeds.cc online/solve.cc
   DEPS rise::io rise::solve)
 
 # rise sfm: calibration files, synthetic image sequences, features and
@@ -38,7 +40,7 @@ rise_add_library(sfm
   SRCS sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc sfm/cameras.cc sfm/scene.cc
        sfm/two_view.cc sfm/registration.cc sfm/retriangulation.cc sfm/batch_polish.cc sfm/incremental_sfm.cc
        sfm/export.cc
-  DEPS rise::model rise::io rise::solve opencv_core
+  DEPS rise::model rise::io rise::solve rise::online opencv_core
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d PkgConfig::LIBEXIF)
 
 add_library(rise INTERFACE)

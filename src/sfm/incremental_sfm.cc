@@ -42,12 +42,6 @@ Result<IntrinsicsRefinement> ParseIntrinsicsRefinement(const std::string& name) 
   return Status::InvalidArgument("intrinsics refinement '" + name + "': expected none, focal or radial");
 }
 
-SfmOptions SfmOptions::Defaults() {
-  SfmOptions o;
-  o.incremental = IncrementalOptions::OnlineBundleAdjustment();
-  return o;
-}
-
 Status SfmOptions::Validate() const {
   if (Status s = features.Validate(); !s.ok()) return s;
   if (Status s = kernel.Validate(); !s.ok()) return s;
@@ -61,13 +55,22 @@ Status SfmOptions::Validate() const {
   if (pnp_min_inliers < 6) return Status::InvalidArgument("pnp_min_inliers: must be >= 6");
   if (pnp_min_confirmed_inliers < 6) return Status::InvalidArgument("pnp_min_confirmed_inliers: must be >= 6");
   if (final_relinearizations < 0) return Status::InvalidArgument("final_relinearizations: must be >= 0");
+  if (!(final_tolerance >= 0.0 && final_tolerance < 1.0)) {
+    return Status::InvalidArgument("final_tolerance " + std::to_string(final_tolerance) + ": must be in [0, 1)");
+  }
+  if (!(final_regularization >= 0.0 && final_regularization < 1.0)) {
+    return Status::InvalidArgument("final_regularization " + std::to_string(final_regularization) +
+                                   ": must be in [0, 1)");
+  }
+  if (final_round_iterations < 1) return Status::InvalidArgument("final_round_iterations: must be >= 1");
   return Status::Ok();
 }
 
 struct IncrementalSfm::State {
-  explicit State(const SfmOptions& options) : o(options), scene(o) {}
+  explicit State(const SfmOptions& options) : o(options), status(o.Validate()), scene(o) {}
 
   SfmOptions o;
+  Status status;  // of o: invalid options refuse every view.
   internal::Scene scene;
   std::vector<internal::ViewPair> pairs;
   internal::Retriangulator retriangulator;
@@ -103,10 +106,7 @@ struct IncrementalSfm::State {
   }
 };
 
-IncrementalSfm::IncrementalSfm(const SfmOptions& options) : state_(std::make_unique<State>(options)) {
-  const Status s = options.Validate();
-  RISE_CHECK(s.ok()) << s.message();
-}
+IncrementalSfm::IncrementalSfm(const SfmOptions& options) : state_(std::make_unique<State>(options)) {}
 
 IncrementalSfm::~IncrementalSfm() = default;
 
@@ -130,6 +130,7 @@ SfmViewReport IncrementalSfm::SkipView(const std::string& name, const std::strin
 }
 
 SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& image) {
+  if (!state_->status.ok()) return AddView(name, state_->status, 0.0);
   Timer t_features;
   Result<ViewFeatures> features = DetectFeatures(image, state_->o.features);
   return AddView(name, std::move(features), t_features.ElapsedSeconds());
@@ -141,6 +142,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
                                       double exif_focal_px) {
   State& st = *state_;
   internal::Scene& scene = st.scene;
+  if (!st.status.ok()) return SkipView(name, "invalid options: " + st.status.message());
   if (!features.ok()) return SkipView(name, features.status().message());
   std::string error;
   const int camera = scene.cameras.CameraFor(features->width, features->height, exif_focal_px, &error);
@@ -239,19 +241,25 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
 Summary IncrementalSfm::Finish() {
   State& st = *state_;
   IncrementalSolver& solver = st.scene.solver;
+  if (!st.status.ok()) {
+    Summary failed;
+    failed.method = "rise sfm";
+    failed.message = "invalid options: " + st.status.message();
+    return failed;
+  }
   if (!st.initialized || solver.failed()) return solver.summary();
   // Rounds of batch dog-leg iterations (Schur, the batch stopping rules),
   // re-triangulating between rounds until that moves nothing.
   DogLegOptions final_options;
   final_options.settings.num_threads = st.o.incremental.num_threads;
   final_options.settings.stop.max_iterations = st.o.final_relinearizations;
-  final_options.settings.stop.function_tolerance = 1e-6;
-  final_options.settings.regularization = 1e-8;
+  final_options.settings.stop.function_tolerance = st.o.final_tolerance;
+  final_options.settings.regularization = st.o.final_regularization;
   if (st.o.retriangulate) st.Retriangulate();
   const RefinementRounds rounds =
       RefineInRounds(&solver,
                      final_options,
-                     5,
+                     st.o.final_round_iterations,
                      st.o.retriangulate ? std::function<int()>([&st] { return st.Retriangulate(); }) : nullptr);
   Summary summary = solver.summary();
   if (rounds.converged) summary.termination = TerminationType::kConverged;
@@ -308,6 +316,7 @@ int IncrementalSfm::num_registered() const { return state_->scene.num_registered
 bool IncrementalSfm::initialized() const { return state_->initialized; }
 
 const SfmOptions& IncrementalSfm::options() const { return state_->o; }
+const Status& IncrementalSfm::status() const { return state_->status; }
 
 const IncrementalSolver& IncrementalSfm::solver() const { return state_->scene.solver; }
 

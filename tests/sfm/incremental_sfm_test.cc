@@ -99,10 +99,30 @@ class IncrementalSfmTest : public testing::RenderedSequenceTest {
 
 // Fewer features and a shorter window than the defaults keep the tests fast.
 SfmOptions TestOptions() {
-  SfmOptions o = SfmOptions::Defaults();
+  SfmOptions o;
   o.features.max_features = 2000;
   o.window = 3;
   return o;
+}
+
+TEST(IncrementalSfmOptionsTest, InvalidOptionsAreReportedInsteadOfAborting) {
+  SfmOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  o.window = 0;
+  IncrementalSfm sfm(o);
+  EXPECT_NE(sfm.status().message().find("window"), std::string::npos) << sfm.status().message();
+  const SfmViewReport r = sfm.AddView("a.png", cv::Mat(64, 64, CV_8UC1, cv::Scalar(128)));
+  EXPECT_TRUE(r.skipped);
+  EXPECT_NE(r.message.find("window"), std::string::npos) << r.message;
+  const Summary s = sfm.Finish();
+  EXPECT_EQ(s.termination, TerminationType::kFailure);
+  EXPECT_NE(s.message.find("window"), std::string::npos) << s.message;
+  o = SfmOptions();
+  o.incremental.regularization = 2.0;
+  EXPECT_NE(IncrementalSfm(o).status().message().find("regularization"), std::string::npos);
+  o = SfmOptions();
+  o.final_round_iterations = 0;
+  EXPECT_NE(o.Validate().message().find("final_round_iterations"), std::string::npos);
 }
 
 TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {

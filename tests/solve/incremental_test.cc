@@ -96,7 +96,7 @@ double MaxDiff(const std::vector<double>& a, const std::vector<double>& b) {
 TEST(IncrementalTest, SingleRelinearizedUpdateEqualsFirstBatchDogLegIteration) {
   const PoseChain c = MakeChain(30, 10, 1.0, 1);
   for (Robustification how : {Robustification::kSqrtCost, Robustification::kIrls}) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.relinearize_every = 1;
     o.robustification = how;
     IncrementalSolver rise(o);
@@ -127,7 +127,7 @@ TEST(IncrementalTest, GradientAndFactorMatchBatchLinearizationAfterGivensUpdates
   // -R^T d must equal J^T J and J^T r of all factors at the linearization
   // point, which for never-relinearized variables is their initial value.
   const PoseChain c = MakeChain(24, 8, 1.0, 2);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 5;
   o.reorder_work_ratio = 0.0;  // relinearizations at the period only.
   o.ordering = IncrementalOrdering::kNatural;
@@ -173,7 +173,7 @@ TEST(IncrementalTest, GivensWorkBeyondARefactorizationReordersBeforeThePeriod) {
   int early[2] = {0, 0};
   double objective[2] = {0.0, 0.0};
   for (int run = 0; run < 2; ++run) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.relinearize_every = 100;
     o.ordering_window = 1;
     o.relinearize_model_error = 0.0;  // only the work rule under test relinearizes early.
@@ -201,7 +201,7 @@ TEST(IncrementalTest, SteadyGivensWorkNeverReorders) {
   // the ordering's age, so the rule (work beyond the first updates', not
   // total work) never relinearizes early, however cheap a rebuild would be.
   const PoseChain c = MakeChain(300, 5, 1.0, 4);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_model_error = 0.0;
   o.reorder_work_ratio = 1.0;
   IncrementalSolver rise(o);
@@ -230,7 +230,7 @@ TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
   double objective[2] = {0.0, 0.0};
   int early[2] = {0, 0};
   for (int run = 0; run < 2; ++run) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.relinearize_every = 1000;
     o.reorder_work_ratio = 0.0;  // only the model's error relinearizes.
     o.relinearize_model_error = run == 0 ? 0.0 : 1e-3;
@@ -258,7 +258,7 @@ TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
 
   // Under a kernel the rescaled residuals are nonlinear at the kernel's
   // scale whatever the linearization's age: the test stays off.
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 1000;
   o.reorder_work_ratio = 0.0;
   ASSERT_GT(o.relinearize_model_error, 0.0);  // the default.
@@ -273,7 +273,7 @@ TEST(IncrementalTest, AStaleLinearModelRelinearizesBeforeThePeriod) {
 
 TEST(IncrementalTest, RiseStaysNearBatchOptimumOnline) {
   const PoseChain c = MakeChain(120, 20, 1.0, 3);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 25;
   IncrementalSolver rise(o);
   for (int k = 0; k < 120; ++k) {
@@ -323,7 +323,7 @@ TEST(IncrementalTest, TrustRegionSurvivesAnExactFitUntilTheFirstLoopClosure) {
       e.z = Se3Compose(e.z, Se3Exp(xi));
     }
   }
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 25;
   IncrementalSolver rise(o);
   int degenerate = 0;
@@ -360,7 +360,7 @@ TEST(IncrementalTest, TrustRegionSurvivesAnExactFitUntilTheFirstLoopClosure) {
 TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtInitialValues) {
   // A tiny trust region on a badly initialized problem forces rejections.
   const PoseChain c = MakeChain(40, 10, 4.0, 4);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 7;
   o.initial_radius = 1e-3;
   IncrementalSolver rise(o);
@@ -386,7 +386,7 @@ TEST(IncrementalTest, RejectedStepKeepsLastAcceptedEstimateWithNewVariablesAtIni
 
 TEST(IncrementalTest, CovarianceFromTheSolversFactorEqualsAFreshOneAtItsLinearizationPoint) {
   const PoseChain c = MakeChain(80, 20, 1.0, 6);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.method = IncrementalMethod::kRise;
   o.factorization = IncrementalFactorization::kRowSparse;
   o.relinearize_every = 30;  // updates between relinearizations fold rows by Givens.
@@ -434,7 +434,7 @@ TEST(IncrementalTest, CovarianceFromTheSolversFactorEqualsAFreshOneAtItsLineariz
 
 TEST(IncrementalTest, SetValuesMovesTheEstimateAndForcesARelinearization) {
   const PoseChain c = MakeChain(30, 10, 1.0, 7);
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.relinearize_every = 1000;  // only SetValues relinearizes:
   o.relinearize_model_error = 0.0;
   o.reorder_work_ratio = 0.0;
@@ -480,7 +480,7 @@ class HalfObserved final : public Factor {
 TEST(IncrementalTest, RegularizedRelinearizationWithAnUntouchedVariableDoesNotAbort) {
   for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
     SCOPED_TRACE(IncrementalMethodName(method));
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.method = method;
     o.factorization = IncrementalFactorization::kRowSparse;
     o.regularization = 1e-4;
@@ -497,7 +497,7 @@ TEST(IncrementalTest, RegularizedRelinearizationWithAnUntouchedVariableDoesNotAb
 
 TEST(IncrementalTest, IsamReportsSingularSystemAsEarlyTermination) {
   for (int relin : {1, 100}) {
-    IncrementalOptions o;
+    IncrementalOptions o = IncrementalOptions::PoseGraph();
     o.method = IncrementalMethod::kIsam;
     o.relinearize_every = relin;
     IncrementalSolver isam(o);
@@ -523,7 +523,7 @@ TEST(IncrementalTest, IsamReportsSingularSystemAsEarlyTermination) {
 }
 
 TEST(IncrementalTest, RegularizationMakesAnUnderdeterminedDirectionSolvable) {
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   o.method = IncrementalMethod::kIsam;
   o.regularization = 1e-8;
   IncrementalSolver isam(o);
@@ -534,14 +534,31 @@ TEST(IncrementalTest, RegularizationMakesAnUnderdeterminedDirectionSolvable) {
 }
 
 TEST(IncrementalTest, OptionsAreValidated) {
-  IncrementalOptions o;
+  IncrementalOptions o = IncrementalOptions::PoseGraph();
   EXPECT_TRUE(o.Validate().ok());
   o.relinearize_every = -1;
   EXPECT_NE(o.Validate().message().find("relinearize_every"), std::string::npos);
-  o = IncrementalOptions();
+  o = IncrementalOptions::PoseGraph();
   o.initial_radius = -1.0;
   EXPECT_FALSE(o.Validate().ok());
   EXPECT_STREQ(IncrementalMethodName(IncrementalMethod::kIsam), "isam");
+}
+
+TEST(IncrementalTest, InvalidOptionsFailTheSolverInsteadOfAborting) {
+  IncrementalOptions o;
+  o.initial_radius = -1.0;
+  IncrementalSolver rise(o);
+  EXPECT_FALSE(rise.status().ok());
+  EXPECT_NE(rise.status().message().find("initial_radius"), std::string::npos) << rise.status().message();
+  EXPECT_TRUE(rise.failed());
+  EXPECT_EQ(rise.summary().termination, TerminationType::kFailure);
+  const double x0[6] = {0, 0, 0, 0, 0, 0};
+  rise.AddVariable(Manifold::kSe3, VariableRole::kPose, x0, 6);
+  const UpdateSummary u = rise.Update();
+  EXPECT_TRUE(u.failed);
+  EXPECT_NE(u.message.find("initial_radius"), std::string::npos) << u.message;
+  EXPECT_FALSE(rise.RefineInBatch(DogLegOptions()).IsSolutionUsable());
+  EXPECT_TRUE(IncrementalSolver(IncrementalOptions()).status().ok());
 }
 
 }  // namespace
