@@ -14,6 +14,9 @@ list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 option(RISE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(RISE_BUILD_BENCHMARKS "Build the Google Benchmark micro-benchmarks" ON)
 option(RISE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# A sanitized extension module loads only into a python with libasan
+# preloaded, so scripts/test.sh turns this off for its sanitizer pass.
+option(RISE_BUILD_PYTHON "Build the Python bindings (pybind11) and their pytest suite" ON)
 option(RISE_BUILD_FUZZERS "Build libFuzzer binaries of the readers (clang only; docs/fuzzing.md)" OFF)
 if(RISE_BUILD_FUZZERS AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "RISE_BUILD_FUZZERS needs clang (libFuzzer): configure with CMAKE_CXX_COMPILER=clang++")
@@ -52,12 +55,26 @@ add_subdirectory(apps)
 
 if(RISE_BUILD_TESTS)
   enable_testing()
+  # Real data lives beside the repository (../shared/datasets); RISE_DATASETS overrides.
+  if(DEFINED ENV{RISE_DATASETS})
+    set(RISE_DATASETS_DIR "$ENV{RISE_DATASETS}")
+  else()
+    get_filename_component(RISE_DATASETS_DIR "${PROJECT_SOURCE_DIR}/../shared/datasets" ABSOLUTE)
+  endif()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
 endif()
 if(RISE_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+if(RISE_BUILD_PYTHON)
+  # Debian's pybind11, numpy and pytest are the system interpreter's; a
+  # python3 earlier on PATH (pyenv, a venv) may lack them.
+  if(NOT PYTHON_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(PYTHON_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python the bindings are built for")
+  endif()
+  add_subdirectory(python)
 endif()
 
 # Installation: library, public headers, the rise binary, and an exported package.

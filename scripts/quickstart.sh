@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install-deps.sh
 cmake -S . -B build/release -DCMAKE_BUILD_TYPE=Release -DRISE_BUILD_TESTS=OFF -DRISE_BUILD_BENCHMARKS=OFF
-cmake --build build/release -j"$(nproc)" --target rise_cli
+cmake --build build/release -j"$(nproc)" --target rise_cli _rise
 mkdir -p build/quickstart
 build/release/apps/rise bal datasets/synthetic-ring-12-400.bal \
   --solver dogleg --loss pseudo-huber --loss-scale 1 \

@@ -8,7 +8,8 @@ cd "$(dirname "$0")/.."
 # Installs only what is missing (a no-op on a machine that ran command one).
 need=0
 for p in cmake g++ pkg-config libeigen3-dev libsuitesparse-dev libceres-dev libopencv-dev libexif-dev libbz2-dev libcli11-dev \
-         nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev; do
+         nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev python3-dev python3-numpy python3-pytest \
+         pybind11-dev; do
   dpkg -s "$p" >/dev/null 2>&1 || need=1
 done
 if [ "$need" = 1 ]; then bash scripts/install-deps.sh; fi
@@ -21,9 +22,11 @@ for config in release asan; do
     # halt_on_error keeps a sanitizer report fatal; leak checks cover rise's own allocations.
     # -O1 -g1 (line tables) as ASan recommends: UBSan's checks made the -O2 -g
     # build take 20 of CI's minutes; at -O1 -g1 it takes 11, and the tests
-    # run no slower.
+    # run no slower. The Python bindings are left out: a sanitized extension
+    # loads only into a python with libasan preloaded (the Release pass runs
+    # their pytest suite).
     flags=(-DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG"
-           -DRISE_SANITIZE=ON -DRISE_BUILD_BENCHMARKS=OFF)
+           -DRISE_SANITIZE=ON -DRISE_BUILD_BENCHMARKS=OFF -DRISE_BUILD_PYTHON=OFF)
     export ASAN_OPTIONS=halt_on_error=1:detect_leaks=1
     export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
   fi

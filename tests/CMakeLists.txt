@@ -1,10 +1,4 @@
 # SPDX-License-Identifier: BSD-3-Clause
-# Real data lives beside the repository (../shared/datasets); RISE_DATASETS overrides.
-if(DEFINED ENV{RISE_DATASETS})
-  set(RISE_DATASETS_DIR "$ENV{RISE_DATASETS}")
-else()
-  get_filename_component(RISE_DATASETS_DIR "${PROJECT_SOURCE_DIR}/../shared/datasets" ABSOLUTE)
-endif()
 
 add_library(rise_testing STATIC testing/datasets.cc testing/numeric_jacobian.cc)
 target_include_directories(rise_testing PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -1,0 +1,197 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The Python bindings against the library and the rise command line."""
+import json
+import os
+import pathlib
+import subprocess
+
+import numpy as np
+import pytest
+
+import rise
+
+DATASETS = pathlib.Path(os.environ.get("RISE_DATASETS", pathlib.Path(__file__).resolve().parents[3] / "shared" / "datasets"))
+
+
+def dataset(relative):
+    path = DATASETS / relative
+    if not path.exists():
+        pytest.skip(f"dataset {path} is absent (set RISE_DATASETS to the shared datasets folder)")
+    return path
+
+
+def test_a_problem_built_from_numpy_arrays_is_refined_like_the_file_it_came_from(tmp_path):
+    noisy, truth = rise.synthetic_bal(cameras=6, points=150, seed=3)
+    # Rebuild it from plain arrays, as a user with their own data would.
+    bal = rise.BalProblem(noisy.cameras, noisy.points, noisy.camera_index, noisy.point_index, noisy.observations)
+    assert (bal.num_cameras, bal.num_points, bal.num_observations) == (6, noisy.num_points, noisy.num_observations)
+    np.testing.assert_array_equal(bal.cameras, noisy.cameras)
+    problem, cameras, points = rise.bal_problem(bal, loss="pseudo-huber", scale=1.0)
+    assert problem.num_variables == 6 + bal.num_points
+    assert problem.num_factors == bal.num_observations
+    before = problem.cost()
+    summary = rise.solve(problem, method="dogleg", threads=1)
+    assert summary.termination == "converged", summary.brief_report()
+    assert summary.initial_cost == pytest.approx(before)
+    assert summary.final_cost == pytest.approx(problem.cost())
+    # The optimum fits the noisy observations at least as well as the truth does.
+    at_truth = rise.BalProblem(truth.cameras, truth.points, noisy.camera_index, noisy.point_index, noisy.observations)
+    truth_problem, _, _ = rise.bal_problem(at_truth, loss="pseudo-huber", scale=1.0)
+    assert summary.final_cost <= truth_problem.cost()
+    assert summary.final_cost < before
+    assert summary.iterations == len(summary.records)
+    # The estimate goes back into the BAL problem and round-trips through a file.
+    rise.copy_estimate_to_bal(problem, cameras, points, bal)
+    path = tmp_path / "refined.bal"
+    rise.write_bal(bal, path)
+    again = rise.read_bal(path)
+    np.testing.assert_array_equal(again.points, bal.points)
+    np.testing.assert_array_equal(again.cameras, bal.cameras)
+
+
+def test_every_batch_method_runs_and_a_callback_can_stop_it():
+    noisy, _ = rise.synthetic_bal(cameras=5, points=80, seed=4)
+    costs = {}
+    for method in ["dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg"]:
+        problem, _, _ = rise.bal_problem(noisy)
+        seen = []
+        s = rise.solve(problem, method=method, callback=lambda r: seen.append(r.cost))
+        assert s.usable, s.brief_report()
+        assert len(seen) == s.iterations
+        costs[method] = s.final_cost
+    assert costs["dogleg"] == pytest.approx(costs["ceres-lm"], rel=1e-3)
+    problem, _, _ = rise.bal_problem(noisy)
+    s = rise.solve(problem, callback=lambda r: r.iteration < 2)
+    assert s.iterations == 2
+    assert s.termination == "no_convergence"
+    assert s.message == "stopped by callback"
+
+
+def test_bad_input_raises_instead_of_aborting(tmp_path):
+    with pytest.raises(OSError):
+        rise.read_bal(tmp_path / "missing.bal")
+    bad = tmp_path / "bad.bal"
+    bad.write_text("1 1 1\n0 0 1.0\n")
+    with pytest.raises(ValueError, match="bad.bal:"):
+        rise.read_bal(bad)
+    with pytest.raises(ValueError):
+        rise.BalProblem(np.zeros((1, 9)), np.zeros((1, 3)), [0], [5], np.zeros((1, 2)))
+    with pytest.raises(ValueError):
+        rise.BalProblem(np.zeros((1, 8)), np.zeros((1, 3)), [0], [0], np.zeros((1, 2)))
+    problem = rise.Problem()
+    with pytest.raises(ValueError):
+        problem.add_bal_observation(0, 1, 1.0, 2.0)
+    p = problem.add_variable("euclidean", "point", [0.0, 0.0, 1.0])
+    with pytest.raises(ValueError):
+        problem.add_variable("se3", "pose", [0.0, 1.0])
+    with pytest.raises(ValueError):
+        problem.set_values(p, [1.0, 2.0])
+    with pytest.raises(ValueError, match="unknown"):
+        rise.solve(problem, method="newton")
+    with pytest.raises(ValueError):
+        rise.solve(problem, method="dogleg", linear_solver="dense")
+
+
+def test_pose_graph_from_numpy_batch_and_incremental_agree_and_give_covariances(tmp_path):
+    path = dataset("posegraph/sphere2500.txt")
+    graph = rise.read_pose_graph(path)
+    assert (graph.num_poses, graph.num_edges) == (2500, 4949)
+    # The first 200 poses, rebuilt from arrays.
+    i, j, z, s = graph.edges
+    keep = [k for k in range(graph.num_edges) if i[k] < 200 and j[k] < 200]
+    sub = rise.PoseGraph(graph.poses[:200], [i[k] for k in keep], [j[k] for k in keep], z[keep],
+                         [s[k] for k in keep])
+    problem, poses = rise.pose_graph_problem(sub)
+    batch = rise.solve(problem, method="dogleg", threads=2)
+    assert batch.termination == "converged", batch.brief_report()
+    # The same graph one pose per update.
+    solver = rise.IncrementalSolver(method="rise")
+    for k in range(200):
+        init = sub.poses[k]
+        solver.add_variable("se3", "pose", init)
+        if k == 0:
+            solver.set_constant(0)
+        for e in keep:
+            if j[e] == k and i[e] < k:
+                solver.add_se3_between(int(i[e]), k, z[e], s[e])
+            elif i[e] == k and j[e] < k:
+                solver.add_se3_between(k, int(j[e]), z[e], s[e])
+        u = solver.update()
+        assert not u.failed, u.message
+    # New poses start from the file's chained odometry, not from the estimate
+    # (rise posegraph predicts them): a few relinearizations finish the job.
+    for _ in range(5):
+        assert not solver.relinearize().failed
+    assert 0.5 * solver.objective == pytest.approx(batch.final_cost, rel=1e-4)
+    cov = solver.covariance()
+    assert sorted(cov) == list(range(1, 200))
+    assert cov[199].shape == (6, 6)
+    np.testing.assert_allclose(cov[199], cov[199].T, atol=1e-15 * np.abs(cov[199]).max())
+    assert np.linalg.eigvalsh(cov[199]).min() > 0
+    batch_cov = rise.covariance(problem, [199])
+    np.testing.assert_allclose(cov[199], batch_cov[199], rtol=0.05)
+
+
+def test_covariance_needs_a_fixed_gauge_or_the_minimum_norm_one():
+    noisy, _ = rise.synthetic_bal(cameras=5, points=60, seed=5)
+    problem, cameras, points = rise.bal_problem(noisy)
+    rise.solve(problem)
+    with pytest.raises(RuntimeError, match="two cameras"):
+        rise.covariance(problem)
+    free = rise.covariance(problem, [points[0]], gauge="min-norm")
+    assert free[points[0]].shape == (3, 3)
+    problem.set_constant(cameras[0])
+    problem.set_constant(cameras[1])
+    held = rise.covariance(problem)
+    assert len(held) == 3 + len(points)
+    assert held[cameras[2]].shape == (9, 9)
+    with pytest.raises(ValueError):
+        rise.covariance(problem, [cameras[0]])  # held constant
+
+
+def test_colmap_text_round_trips(tmp_path):
+    model = rise.ColmapModel()
+    cam = rise.ColmapCamera()
+    cam.camera_id, cam.model, cam.width, cam.height, cam.params = 1, "PINHOLE", 640, 480, [500.0, 500.0, 320.0, 240.0]
+    image = rise.ColmapImage()
+    image.image_id, image.camera_id, image.name = 1, 1, "a.png"
+    image.tvec = np.array([0.1, 0.2, 0.3])
+    p2 = rise.ColmapPoint2D()
+    p2.xy, p2.point3d_id = np.array([10.5, 20.5]), 7
+    image.points2d = [p2]
+    point = rise.ColmapPoint3D()
+    point.point3d_id, point.xyz, point.rgb, point.error = 7, np.array([1.0, 2.0, 3.0]), [10, 20, 30], 0.5
+    t = rise.ColmapTrackElement()
+    t.image_id, t.point2d_idx = 1, 0
+    point.track = [t]
+    model.cameras, model.images, model.points = [cam], [image], [point]
+    rise.write_colmap_text(model, tmp_path)
+    again = rise.read_colmap_text(tmp_path)
+    assert again.cameras[0].params == cam.params
+    assert again.images[0].name == "a.png"
+    np.testing.assert_array_equal(again.images[0].tvec, image.tvec)
+    assert again.points[0].rgb == [10, 20, 30]
+    assert again.points[0].track[0].image_id == 1
+    image.camera_id = 9  # no such camera
+    model.images = [image]
+    with pytest.raises(ValueError):
+        rise.write_colmap_text(model, tmp_path)
+
+
+def test_ladybug49_refines_to_the_cost_of_rise_bal(tmp_path):
+    path = dataset("bal/ladybug/problem-49-7776-pre.txt.bz2")
+    bal = rise.read_bal(path)
+    problem, _, _ = rise.bal_problem(bal, loss="pseudo-huber", scale=1.0)
+    summary = rise.solve(problem, method="dogleg", threads=2)
+    assert summary.usable, summary.brief_report()
+    cli = os.environ.get("RISE_CLI")
+    if not cli:
+        pytest.skip("RISE_CLI (the rise binary) is not set; ctest sets it")
+    report = tmp_path / "report.json"
+    subprocess.run([cli, "bal", str(path), "--threads", "2", "--quiet", "--report", str(report)], check=True,
+                   stdout=subprocess.DEVNULL)
+    expected = json.loads(report.read_text())
+    # Deterministic per thread count: the same iterations, the same cost.
+    assert summary.iterations == expected["iterations"]
+    assert summary.final_cost == expected["final_cost"]
+    assert summary.termination == expected["termination"]
