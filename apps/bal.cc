@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "commands.h"
+#include "external_tool.h"
 #include "rise/core/timer.h"
 #include "rise/io/bal.h"
 #include "rise/io/synthetic_bal.h"
@@ -26,6 +27,8 @@ struct BalArgs {
   std::vector<int> constant_cameras;
   std::string output, ply, report;
   std::string covariance, covariance_gauge = "constant";
+  std::string plot;
+  PlotTool plot_tool;  // found before any work when --plot is given.
   bool quiet = false;
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
@@ -78,6 +81,23 @@ int Publish(const BalArgs& args, const BalSolveOptions& options, const BalProble
     if (!covariance.is_null()) j["covariance"] = covariance;
     s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
+  if (s.ok() && !args.plot.empty()) {
+    std::string csv;
+    if (online_steps != nullptr) {
+      std::vector<OnlineRow> rows;
+      for (const nlohmann::json& step : *online_steps) {
+        rows.push_back({step.at("step").get<int>(), step.at("camera").get<int>(), step.at("cost").get<double>(),
+                        step.at("rho").get<double>(), step.at("radius").get<double>(),
+                        step.at("time_s").get<double>(), step.at("accepted").get<bool>(),
+                        step.at("relinearized").get<bool>()});
+      }
+      csv = UpdatesCsv("camera", rows);
+    } else {
+      csv = IterationsCsv(summary);
+    }
+    s = StagePlot(args.plot_tool, {csv}, args.plot, &outputs);
+    if (s.ok()) s = outputs.AddText(PlotCsvPath(args.plot), csv);
+  }
   return CommitOutputs(kCmd, s, &outputs);
 }
 
@@ -128,7 +148,7 @@ FeedCallback OnlineProgress(const BalArgs& args, nlohmann::json* steps) {
   };
 }
 
-int RunBal(const BalArgs& args) {
+int RunBal(BalArgs args) {
   const char* kCmd = "bal";
   Result<LossType> loss = ParseLossType(args.loss);
   if (!loss.ok()) {
@@ -142,6 +162,9 @@ int RunBal(const BalArgs& args) {
     PrintError(kCmd, "--loss-scale " + std::to_string(args.loss_scale) + ": must be finite and > 0");
     return 2;
   }
+  if (!args.plot.empty()) {
+    if (const int code = PreparePlot(kCmd, args.plot, "plot_run.py", &args.plot_tool); code != 0) return code;
+  }
   if (Result<CovarianceGauge> g = ParseCovarianceGauge(args.covariance_gauge); !g.ok()) {
     PrintError(kCmd, g.status().message());
     return 2;
@@ -149,7 +172,9 @@ int RunBal(const BalArgs& args) {
   if (!OutputsWritable(kCmd, {{"--output", args.output},
                               {"--ply", args.ply},
                               {"--report", args.report},
-                              {"--covariance", args.covariance}})) {
+                              {"--covariance", args.covariance},
+                              {"--plot", args.plot},
+                              {"--plot", args.plot.empty() ? std::string() : PlotCsvPath(args.plot)}})) {
     return 1;
   }
   Result<Method> method = ParseMethod(args.solver);
@@ -269,6 +294,9 @@ void RegisterBal(CLI::App* app, int* exit_code) {
                   "constant: held by --constant-cameras (two fix BA's 7-DoF similarity) | min-norm: pseudo-inverse "
                   "(dense, small problems)")
       ->capture_default_str();
+  cmd->add_option("--plot", args->plot,
+                  "draw cost and |gradient| per iteration (online: cost and time per camera) as .svg or .png, "
+                  "with the data as CSV beside it (needs python3 with matplotlib)");
   cmd->add_flag("--quiet", args->quiet, "no progress (header and per-iteration table); the result line stays");
   cmd->callback([args, exit_code, max_it] {
     args->max_iterations_given = max_it->count() > 0;

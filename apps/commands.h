@@ -51,6 +51,20 @@ void PrintError(const std::string& command, const std::string& message);
 // prints the staging or commit error, and returns the exit code (0, or 1).
 int CommitOutputs(const std::string& command, Status staged, FileTransaction* outputs);
 
+// The data a --plot draws, as CSV (%.17g): one row per iteration of a batch
+// solve (the report's `records` fields), or per online update: `step`, the
+// camera or pose it added (`item_name`; -1 for a final batch iteration),
+// `cost`, `accepted`, `rho`, `radius`, `relinearized`, `time_s`.
+std::string IterationsCsv(const Summary& summary);
+struct OnlineRow {
+  int step = 0, item = 0;
+  double cost = 0.0, rho = 0.0, radius = 0.0, time_s = 0.0;
+  bool accepted = false, relinearized = false;
+};
+std::string UpdatesCsv(const std::string& item_name, const std::vector<OnlineRow>& rows);
+// --plot FILE writes FILE.csv beside it: the data it shows.
+std::string PlotCsvPath(const std::string& plot);
+
 // --covariance FILE (rise bal, rise posegraph): "constant" | "min-norm".
 Result<CovarianceGauge> ParseCovarianceGauge(const std::string& name);
 // Marginal covariances of every free variable of `problem` at its estimate

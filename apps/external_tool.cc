@@ -1,10 +1,15 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "external_tool.h"
 
+#include "commands.h"
+
 #include <cerrno>
 #include <cstdlib>
 #include <fcntl.h>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -105,6 +110,57 @@ Result<std::string> FindPlotScript(const std::string& name) {
     looked += (looked.empty() ? "" : ", ") + p.string();
   }
   return Status::InvalidArgument("cannot find " + name + " (looked in " + looked + "; set RISE_SCRIPTS_DIR)");
+}
+
+int PreparePlot(const std::string& command, const std::string& file, const std::string& script, PlotTool* tool) {
+  const std::string ext = fs::path(file).extension().string();
+  if (ext != ".svg" && ext != ".png") {
+    PrintError(command, "--plot " + file + ": expected a .svg or .png file name");
+    return 2;
+  }
+  Result<std::string> path = FindPlotScript(script);
+  Result<std::string> python = path.ok() ? FindPythonWith("matplotlib") : Result<std::string>(path.status());
+  if (!python.ok()) {
+    PrintError(command, "--plot: " + python.status().message());
+    return 1;
+  }
+  tool->script = *path;
+  tool->python = *python;
+  return 0;
+}
+
+Status StagePlot(const PlotTool& tool, const std::vector<std::string>& csv_texts, const std::string& file,
+                 FileTransaction* outputs) {
+  const std::string tag = "rise_plot_" + std::to_string(static_cast<long long>(::getpid()));
+  const fs::path dir = fs::temp_directory_path();
+  const fs::path image_path = dir / (tag + fs::path(file).extension().string());
+  std::vector<std::string> argv = {tool.python, tool.script};
+  std::vector<fs::path> scratch;
+  std::error_code ec;
+  for (size_t k = 0; k < csv_texts.size(); ++k) {
+    scratch.push_back(dir / (tag + "_" + std::to_string(k) + ".csv"));
+    std::ofstream out(scratch.back(), std::ios::binary | std::ios::trunc);
+    out << csv_texts[k];
+    if (!out) {
+      for (const fs::path& p : scratch) fs::remove(p, ec);
+      return Status::IoError(scratch.back().string() + ": cannot write the plot's scratch CSV");
+    }
+    argv.push_back(scratch.back().string());
+  }
+  argv.push_back(image_path.string());
+  std::string output;
+  const int code = RunTool(argv, &output);
+  for (const fs::path& p : scratch) fs::remove(p, ec);
+  if (code != 0) {
+    fs::remove(image_path, ec);
+    return Status::IoError("--plot " + file + ": " + tool.script + " failed (exit " + std::to_string(code) +
+                           "): " + output);
+  }
+  std::ifstream in(image_path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  fs::remove(image_path, ec);
+  if (bytes.empty()) return Status::IoError("--plot " + file + ": " + tool.script + " wrote nothing");
+  return outputs->AddText(file, bytes, /*binary=*/true);
 }
 
 }  // namespace rise::app

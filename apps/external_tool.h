@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "rise/core/status.h"
+#include "rise/io/atomic_file.h"
 
 namespace rise::app {
 
@@ -25,6 +26,20 @@ Result<std::string> FindPythonWith(const std::string& module);
 // <binary dir>/../share/rise/<name> (installed), or the source tree's
 // scripts/<name>; NotFound-style InvalidArgument naming the places looked in.
 Result<std::string> FindPlotScript(const std::string& name);
+
+// --plot FILE of the commands: matplotlib via one of rise's scripts.
+struct PlotTool {
+  std::string python, script;
+};
+// Checks FILE's extension (.svg or .png: else a usage error, 2) and finds the
+// script and a python with matplotlib (else 1), printing the error; 0 when
+// *tool is ready. Run before any work, so a missing tool costs nothing.
+int PreparePlot(const std::string& command, const std::string& file, const std::string& script, PlotTool* tool);
+// Renders the CSV texts (the script's inputs, in order) with the tool into a
+// scratch file, then stages its bytes at `file` (published with the
+// command's other outputs, or not at all).
+Status StagePlot(const PlotTool& tool, const std::vector<std::string>& csv_texts, const std::string& file,
+                 FileTransaction* outputs);
 
 }  // namespace rise::app
 

@@ -15,6 +15,7 @@
 #include "rise/online/solve.h"
 
 #include "commands.h"
+#include "external_tool.h"
 
 namespace rise::app {
 namespace {
@@ -39,6 +40,7 @@ struct PoseGraphArgs {
   int threads = 1;
   std::string report, output;
   std::string covariance, covariance_gauge = "constant";
+  std::string plot;
   bool quiet = false;
 };
 
@@ -148,11 +150,19 @@ int RunPoseGraph(const PoseGraphArgs& args) {
   const InformationConvention convention = args.information == "sqrt"   ? InformationConvention::kSquareRoot
                                            : args.information == "info" ? InformationConvention::kInformation
                                                                         : InformationConvention::kAuto;
+  PlotTool plot;
+  if (!args.plot.empty()) {
+    if (const int code = PreparePlot(kCmd, args.plot, "plot_run.py", &plot); code != 0) return code;
+  }
   if (Result<CovarianceGauge> g = ParseCovarianceGauge(args.covariance_gauge); !g.ok()) {
     PrintError(kCmd, g.status().message());
     return 2;
   }
-  if (!OutputsWritable(kCmd, {{"--output", args.output}, {"--report", args.report}, {"--covariance", args.covariance}})) {
+  if (!OutputsWritable(kCmd, {{"--output", args.output},
+                              {"--report", args.report},
+                              {"--covariance", args.covariance},
+                              {"--plot", args.plot},
+                              {"--plot", args.plot.empty() ? std::string() : PlotCsvPath(args.plot)}})) {
     return 1;
   }
 
@@ -271,6 +281,21 @@ int RunPoseGraph(const PoseGraphArgs& args) {
     if (!covariance.is_null()) j["covariance"] = covariance;
     s = outputs.AddText(args.report, j.dump(2) + "\n");
   }
+  if (s.ok() && !args.plot.empty()) {
+    std::string csv;
+    if (incremental) {
+      std::vector<OnlineRow> rows;
+      for (const UpdateSummary& u : run->updates) {
+        rows.push_back({u.update, u.update - 1, 0.5 * u.objective, u.rho, u.radius, u.time_s, u.accepted,
+                        u.relinearized});
+      }
+      csv = UpdatesCsv("pose", rows);
+    } else {
+      csv = IterationsCsv(run->summary);
+    }
+    s = StagePlot(plot, {csv}, args.plot, &outputs);
+    if (s.ok()) s = outputs.AddText(PlotCsvPath(args.plot), csv);
+  }
   return CommitOutputs(kCmd, s, &outputs);
 }
 
@@ -328,6 +353,9 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
       ->check(CLI::Range(1, 1024))
       ->capture_default_str();
   cmd->add_option("--report", args->report, "write a JSON report");
+  cmd->add_option("--plot", args->plot,
+                  "draw cost and |gradient| per iteration (rise/isam: cost and time per pose) as .svg or .png, "
+                  "with the data as CSV beside it (needs python3 with matplotlib)");
   cmd->add_option("--covariance", args->covariance,
                   "write the marginal covariance (6x6, tangent (w, t)) of every free pose at the estimate as JSON");
   cmd->add_option("--covariance-gauge", args->covariance_gauge,

@@ -108,4 +108,37 @@ int CommitOutputs(const std::string& command, Status staged, FileTransaction* ou
   return 0;
 }
 
+namespace {
+std::string G(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+}  // namespace
+
+std::string IterationsCsv(const Summary& summary) {
+  std::string csv =
+      "iteration,cost,cost_change,gradient_max_norm,step_norm,radius,rho,accepted,step_kind,iteration_time_s,"
+      "cumulative_time_s\n";
+  for (const IterationRecord& r : summary.records) {
+    csv += std::to_string(r.iteration) + "," + G(r.cost) + "," + G(r.cost_change) + "," + G(r.gradient_max_norm) +
+           "," + G(r.step_norm) + "," + G(r.radius) + "," + G(r.rho) + "," + (r.accepted ? "1" : "0") + "," +
+           StepKindName(r.step_kind) + "," + G(r.iteration_time_s) + "," + G(r.cumulative_time_s) + "\n";
+  }
+  return csv;
+}
+
+std::string UpdatesCsv(const std::string& item_name, const std::vector<OnlineRow>& rows) {
+  std::string csv = "step," + item_name + ",cost,accepted,rho,radius,relinearized,time_s\n";
+  for (const OnlineRow& r : rows) {
+    csv += std::to_string(r.step) + "," + std::to_string(r.item) + "," + G(r.cost) + "," + (r.accepted ? "1" : "0") +
+           "," + G(r.rho) + "," + G(r.radius) + "," + (r.relinearized ? "1" : "0") + "," + G(r.time_s) + "\n";
+  }
+  return csv;
+}
+
+std::string PlotCsvPath(const std::string& plot) {
+  return std::filesystem::path(plot).replace_extension(".csv").string();
+}
+
 }  // namespace rise::app

@@ -17,6 +17,8 @@
 #include <opencv2/videoio.hpp>
 
 #include "commands.h"
+#include "external_tool.h"
+#include "rise/core/so3.h"
 #include "rise/core/timer.h"
 #include "rise/io/atomic_file.h"
 #include "rise/io/bal.h"
@@ -46,9 +48,53 @@ struct SfmArgs {
   bool no_guided_matching = false;
   std::string output;
   std::string report;
+  std::string plot;
   bool quiet = false;
   int threads = 1;  // set to DefaultThreads() at registration
 };
+
+// --plot's data. Per view: what the report's per_view says (registered,
+// points, observations, rms_px, the update's time) and, once registered, the
+// camera's centre and its down and viewing axes in the world, so a top view
+// can find "up" whatever the scene's frame. Views are matched by name.
+std::string ViewsCsv(const std::vector<SfmViewReport>& reports, const SfmReconstruction& rec) {
+  std::string csv = "view,registered,registered_views,points,observations,rms_px,update_time_s,cx,cy,cz,dx,dy,dz,fx,fy,fz\n";
+  char buf[512];
+  for (const SfmViewReport& r : reports) {
+    const SfmReconstruction::Image* im = nullptr;
+    for (const SfmReconstruction::Image& candidate : rec.images) {
+      if (candidate.name == r.name && candidate.registered) im = &candidate;
+    }
+    Eigen::Vector3d c = Eigen::Vector3d::Constant(NAN), d = c, f = c;
+    if (im != nullptr) {
+      const Eigen::Matrix3d R = AngleAxisToRotationMatrix(im->cam_from_world.head<3>());
+      c = -R.transpose() * im->cam_from_world.tail<3>();
+      d = R.transpose().col(1);
+      f = R.transpose().col(2);
+    }
+    std::snprintf(buf, sizeof(buf), "%d,%d,%d,%d,%d,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g\n",
+                  r.view, im != nullptr ? 1 : 0, r.registered_views, r.points, r.observations, r.rms_px,
+                  r.time_update_s, c.x(), c.y(), c.z(), d.x(), d.y(), d.z(), f.x(), f.y(), f.z());
+    csv += buf;
+  }
+  return csv;
+}
+
+std::string PointsCsv(const SfmReconstruction& rec) {
+  std::string csv = "x,y,z,r,g,b\n";
+  char buf[160];
+  for (const SfmReconstruction::Point& p : rec.points) {
+    std::snprintf(buf, sizeof(buf), "%.9g,%.9g,%.9g,%d,%d,%d\n", p.X.x(), p.X.y(), p.X.z(), p.rgb[0], p.rgb[1],
+                  p.rgb[2]);
+    csv += buf;
+  }
+  return csv;
+}
+
+// --plot FILE also writes FILE.points.csv: the points of the top view.
+std::string PointsCsvPath(const std::string& plot) {
+  return fs::path(plot).replace_extension(".points.csv").string();
+}
 
 // The tracks over the last registered view: each point it sees, drawn
 // through that point's keypoints in the other views (positions as in their
@@ -144,7 +190,16 @@ int RunSfm(const SfmArgs& args) {
       return 1;
     }
   }
-  if (!OutputsWritable(kCmd, {{"--report", args.report}})) return 1;
+  PlotTool plot;
+  if (!args.plot.empty()) {
+    if (const int code = PreparePlot(kCmd, args.plot, "plot_sfm.py", &plot); code != 0) return code;
+  }
+  if (!OutputsWritable(kCmd, {{"--report", args.report},
+                              {"--plot", args.plot},
+                              {"--plot", args.plot.empty() ? std::string() : PlotCsvPath(args.plot)},
+                              {"--plot", args.plot.empty() ? std::string() : PointsCsvPath(args.plot)}})) {
+    return 1;
+  }
 
   // ---- input (errors exit 1, nothing written) ----
   // The calibration first: ReadCalibration forks its parser, best done before
@@ -384,6 +439,13 @@ int RunSfm(const SfmArgs& args) {
   const std::string text = j.dump(2) + "\n";
   if (s.ok() && !args.output.empty()) s = outputs.AddText(fs::path(args.output) / "report.json", text);
   if (s.ok() && !args.report.empty()) s = outputs.AddText(args.report, text);
+  if (s.ok() && !args.plot.empty()) {
+    const std::string views = ViewsCsv(reports, rec);
+    const std::string points = PointsCsv(rec);
+    s = StagePlot(plot, {views, points}, args.plot, &outputs);
+    if (s.ok()) s = outputs.AddText(PlotCsvPath(args.plot), views);
+    if (s.ok()) s = outputs.AddText(PointsCsvPath(args.plot), points);
+  }
   return CommitOutputs(kCmd, s, &outputs);
 }
 
@@ -427,6 +489,9 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   cmd->add_option("--output", args->output,
                   "folder for points.ply, cameras.txt, images.txt, points3D.txt (COLMAP), model.bal, tracks.png, report.json");
   cmd->add_option("--report", args->report, "write the JSON report here too");
+  cmd->add_option("--plot", args->plot,
+                  "draw points, RMS and update time per view and a top view of the cameras and points (.svg or "
+                  ".png; the data as FILE.csv and FILE.points.csv beside it; needs python3 with matplotlib)");
   cmd->add_flag("--quiet", args->quiet, "no progress (header and per-view lines); the result line stays");
   cmd->callback([args, exit_code] { *exit_code = RunSfm(*args); });
 }

@@ -331,37 +331,6 @@ nlohmann::json ReportJson(const SpheresArgs& args,
   return j;
 }
 
-// Renders the CSV with scripts/plot_spheres.py into a scratch file, then
-// stages its bytes at `plot` (so the plot is published with the rest).
-Status StagePlot(const std::string& python,
-                 const std::string& script,
-                 const std::string& csv_text,
-                 const std::string& plot,
-                 FileTransaction* outputs) {
-  const std::string tag = "rise_spheres_" + std::to_string(static_cast<long long>(::getpid()));
-  const fs::path dir = fs::temp_directory_path();
-  const fs::path csv_path = dir / (tag + ".csv");
-  const fs::path image_path = dir / (tag + fs::path(plot).extension().string());
-  {
-    std::ofstream out(csv_path, std::ios::binary | std::ios::trunc);
-    out << csv_text;
-    if (!out) return Status::IoError(csv_path.string() + ": cannot write the plot's scratch CSV");
-  }
-  std::string output;
-  const int code = RunTool({python, script, csv_path.string(), image_path.string()}, &output);
-  std::error_code ec;
-  fs::remove(csv_path, ec);
-  if (code != 0) {
-    fs::remove(image_path, ec);
-    return Status::IoError("--plot " + plot + ": " + script + " failed (exit " + std::to_string(code) + "): " + output);
-  }
-  std::ifstream in(image_path, std::ios::binary);
-  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  fs::remove(image_path, ec);
-  if (bytes.empty()) return Status::IoError("--plot " + plot + ": " + script + " wrote nothing");
-  return outputs->AddText(plot, bytes, /*binary=*/true);
-}
-
 int RunSpheres(const SpheresArgs& args) {
   // ---- usage checks (exit 2) ----
   std::set<std::string> seen;
@@ -419,29 +388,10 @@ int RunSpheres(const SpheresArgs& args) {
   solve.incremental.initial_radius = 1.0;
   solve.final_relinearize = args.final_relinearize;
   solve.solve.num_threads = args.threads;
-  if (!args.plot.empty()) {
-    const std::string ext = fs::path(args.plot).extension().string();
-    if (ext != ".svg" && ext != ".png") {
-      PrintError(kCmd, "--plot " + args.plot + ": expected a .svg or .png file name");
-      return 2;
-    }
-  }
-
   // ---- environment checks (exit 1), before hours of work ----
-  std::string plot_script, plot_python;
+  PlotTool plot;
   if (!args.plot.empty()) {
-    Result<std::string> script = FindPlotScript("plot_spheres.py");
-    if (!script.ok()) {
-      PrintError(kCmd, "--plot: " + script.status().message());
-      return 1;
-    }
-    Result<std::string> python = FindPythonWith("matplotlib");
-    if (!python.ok()) {
-      PrintError(kCmd, "--plot: " + python.status().message());
-      return 1;
-    }
-    plot_script = *script;
-    plot_python = *python;
+    if (const int code = PreparePlot(kCmd, args.plot, "plot_spheres.py", &plot); code != 0) return code;
   }
   if (!OutputsWritable(kCmd, {{"--report", args.report}, {"--csv", args.csv}, {"--plot", args.plot}})) return 1;
   FileTransaction outputs;
@@ -534,7 +484,7 @@ int RunSpheres(const SpheresArgs& args) {
   }
   if (s.ok() && !args.csv.empty()) s = outputs.AddText(args.csv, csv_text);
   if (s.ok() && !args.markdown.empty()) s = outputs.AddText(args.markdown, tables);
-  if (s.ok() && !args.plot.empty()) s = StagePlot(plot_python, plot_script, csv_text, args.plot, &outputs);
+  if (s.ok() && !args.plot.empty()) s = StagePlot(plot, {csv_text}, args.plot, &outputs);
   return CommitOutputs(kCmd, s, &outputs);
 }
 

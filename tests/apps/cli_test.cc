@@ -473,6 +473,63 @@ TEST_F(CliTest, BalWritesNoOutputWhenALaterOutputFails) {
   EXPECT_FALSE(fs::exists(out_ply));
 }
 
+// ------------------------------------------------------------------ plots
+
+// Rows of a CSV file (no quoting: rise's CSVs have none), header first.
+std::vector<std::vector<std::string>> Csv(const std::string& text) {
+  std::vector<std::vector<std::string>> rows;
+  for (const std::string& line : Lines(text)) {
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) cells.push_back(cell);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+TEST_F(CliTest, BalAndPoseGraphPlotsWriteTheImageAndTheDataItShows) {
+  const fs::path input = Generate();
+  for (const char* solver : {"dogleg", "rise"}) {
+    SCOPED_TRACE(solver);
+    const fs::path plot = dir_ / (std::string(solver) + ".svg");
+    const fs::path report = dir_ / (std::string(solver) + ".json");
+    const CliResult r = Run({"bal", input.string(), "--solver", solver, "--quiet", "--threads", "1", "--plot",
+                             plot.string(), "--report", report.string()});
+    ASSERT_EQ(r.exit_code, 0) << Describe(r);
+    EXPECT_TRUE(Contains(ReadFile(plot), "<svg")) << plot;
+    const nlohmann::json j = nlohmann::json::parse(ReadFile(report));
+    const std::vector<std::vector<std::string>> rows = Csv(ReadFile(dir_ / (std::string(solver) + ".csv")));
+    const bool online = std::string(solver) == "rise";
+    // Batch: one row per iteration record; online: one per camera update and final iteration.
+    const nlohmann::json& expected = online ? j.at("online_steps") : j.at("records");
+    ASSERT_EQ(rows.size(), 1u + expected.size());
+    EXPECT_EQ(rows[0][1], online ? "camera" : "cost");
+    for (size_t k = 1; k < rows.size(); ++k) {
+      EXPECT_DOUBLE_EQ(std::stod(rows[k][online ? 2 : 1]), expected[k - 1].at("cost").get<double>()) << k;
+    }
+  }
+  const fs::path instances = dir_ / "instances";
+  ASSERT_EQ(Run({"spheres", "--instances", "1", "--steps", "8", "--slices", "6", "--methods", "dogleg",
+                 "--write-instances", instances.string()})
+                .exit_code,
+            0);
+  const fs::path plot = dir_ / "graph.png";
+  const CliResult g = Run({"posegraph", (instances / "sphere_seed1.txt").string(), "--solver", "rise", "--quiet",
+                           "--threads", "1", "--plot", plot.string()});
+  ASSERT_EQ(g.exit_code, 0) << Describe(g);
+  EXPECT_TRUE(StartsWith(ReadFile(plot), "\x89PNG")) << plot;
+  const std::vector<std::vector<std::string>> rows = Csv(ReadFile(dir_ / "graph.csv"));
+  ASSERT_EQ(rows.size(), 1u + 48u);  // one row per pose update.
+  EXPECT_EQ(rows[0][1], "pose");
+  EXPECT_EQ(rows.back()[1], "47");
+  // A plot that is not .svg or .png is a usage error, before any work.
+  const CliResult bad = Run({"posegraph", (instances / "sphere_seed1.txt").string(), "--plot",
+                             (dir_ / "graph.pdf").string()});
+  EXPECT_EQ(bad.exit_code, 2) << Describe(bad);
+  EXPECT_FALSE(fs::exists(dir_ / "graph.pdf"));
+}
+
 // ------------------------------------------------------------- covariance
 
 // Each block as the file has it (row-major nested arrays).
@@ -924,9 +981,10 @@ TEST_F(CliTest, SfmReconstructsAFolderAndWritesEveryOutput) {
   const fs::path seq = WriteSequence(dir_);
   // A file that is not an image is reported and skipped, not fatal.
   WriteFile(seq / "view_003b.png", "not a png");
-  const fs::path out = dir_ / "model", report = dir_ / "sfm.json";
+  const fs::path out = dir_ / "model", report = dir_ / "sfm.json", plot = dir_ / "sfm.png";
   const CliResult r = Run({"sfm", seq.string(), "--calib", (seq / "calibration.yaml").string(), "--max-features",
-                           "1500", "--window", "3", "--output", out.string(), "--report", report.string()});
+                           "1500", "--window", "3", "--output", out.string(), "--report", report.string(), "--plot",
+                           plot.string()});
   ASSERT_EQ(r.exit_code, 0) << Describe(r);
   // One progress line per view on stderr, the skipped one with its reason.
   int view_lines = 0;
@@ -950,6 +1008,22 @@ TEST_F(CliTest, SfmReconstructsAFolderAndWritesEveryOutput) {
   }
   EXPECT_EQ(j.at("per_view").size(), 7u);
   EXPECT_EQ(ReadFile(out / "report.json"), ReadFile(report));
+  // The plot, and beside it the data it shows: a row per view as the report
+  // has it (camera centres for the registered ones) and the points.
+  EXPECT_TRUE(StartsWith(ReadFile(plot), "\x89PNG")) << plot;
+  const std::vector<std::vector<std::string>> views = Csv(ReadFile(dir_ / "sfm.csv"));
+  ASSERT_EQ(views.size(), 1u + 7u);
+  EXPECT_EQ(views[0][0], "view");
+  int registered = 0;
+  for (size_t k = 1; k < views.size(); ++k) {
+    const nlohmann::json& v = j.at("per_view")[k - 1];
+    EXPECT_EQ(std::stoi(views[k][3]), v.at("points").get<int>()) << k;
+    EXPECT_DOUBLE_EQ(std::stod(views[k][5]), v.at("rms_px").get<double>()) << k;
+    registered += views[k][1] == "1";
+    EXPECT_EQ(std::isfinite(std::stod(views[k][7])), views[k][1] == "1") << k;
+  }
+  EXPECT_EQ(registered, 6);
+  EXPECT_EQ(Csv(ReadFile(dir_ / "sfm.points.csv")).size(), 1u + j.at("points").get<size_t>());
   // The COLMAP model reads back; its image names are the file names.
   Result<ColmapModel> colmap = ReadColmapText(out);
   ASSERT_TRUE(colmap.ok()) << colmap.status().message();
