@@ -7,10 +7,12 @@ function(rise_add_library name)
   cmake_parse_arguments(ARG "" "" "SRCS;DEPS;PRIVATE_DEPS" ${ARGN})
   add_library(rise_${name} ${ARG_SRCS})
   add_library(rise::${name} ALIAS rise_${name})
+  # src/ is each module's own: a private header is never reached from another
+  # module (tests that inspect internals ask for it with INTERNAL).
   target_include_directories(rise_${name} PUBLIC
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
-    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_include_directories(rise_${name} PRIVATE ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(rise_${name} PUBLIC ${ARG_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
   target_compile_options(rise_${name} PRIVATE ${RISE_WARNINGS})
   set_target_properties(rise_${name} PROPERTIES EXPORT_NAME ${name})
@@ -20,11 +22,15 @@ function(rise_add_library name)
     RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endfunction()
 
-# rise_add_test(NAME module/name SRCS ... DEPS ...): registers ctest "module/name".
+# rise_add_test(NAME module/name SRCS ... DEPS ... [INTERNAL]): registers ctest
+# "module/name". INTERNAL: the test reads its module's private headers (src/).
 function(rise_add_test)
-  cmake_parse_arguments(ARG "" "NAME" "SRCS;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "INTERNAL" "NAME" "SRCS;DEPS" ${ARGN})
   string(REPLACE "/" "_" target "test_${ARG_NAME}")
   add_executable(${target} ${ARG_SRCS})
+  if(ARG_INTERNAL)
+    target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR}/src)
+  endif()
   target_link_libraries(${target} PRIVATE ${ARG_DEPS} rise_testing GTest::gtest GTest::gtest_main)
   target_compile_options(${target} PRIVATE ${RISE_WARNINGS})
   add_test(NAME ${ARG_NAME} COMMAND ${target})

@@ -526,7 +526,6 @@ PYBIND11_MODULE(_rise, m) {
         } else if (linear_solver != "schur") {
           throw py::value_error("linear_solver '" + linear_solver + "': expected schur or sparse-qr");
         }
-        o.linear_solver.num_threads = threads;
         if (callback) {
           o.callback = [&callback](const IterationRecord& r) {
             py::gil_scoped_acquire gil;

@@ -6,9 +6,8 @@
 #include <numeric>
 #include <string>
 
-#include <cholmod.h>
-
 #include "rise/core/check.h"
+#include "rise/linear/sparse_cholesky.h"
 
 namespace rise {
 
@@ -99,28 +98,6 @@ Eigen::MatrixXd DiagonalBlock(const Eigen::SparseMatrix<double>& Z, const std::v
   return block;
 }
 
-struct Cholmod {
-  cholmod_common common;
-  cholmod_factor* L = nullptr;
-  Cholmod() {
-    cholmod_start(&common);
-    common.nmethods = 1;
-    common.method[0].ordering = CHOLMOD_AMD;
-    common.postorder = 1;
-    // Supernodal is always L L^T, so an indefinite matrix fails at its pivot
-    // (a simplicial L D L^T would carry a negative D through).
-    common.supernodal = CHOLMOD_SUPERNODAL;
-    common.quick_return_if_not_posdef = 1;
-    common.print = 0;
-  }
-  ~Cholmod() {
-    if (L != nullptr) cholmod_free_factor(&L, &common);
-    cholmod_finish(&common);
-  }
-  Cholmod(const Cholmod&) = delete;
-  Cholmod& operator=(const Cholmod&) = delete;
-};
-
 }  // namespace
 
 Result<MarginalBlocks> ComputeMarginalBlocks(const Eigen::SparseMatrix<double>& a_upper,
@@ -140,65 +117,22 @@ Result<MarginalBlocks> ComputeMarginalBlocks(const Eigen::SparseMatrix<double>& 
   }
   Eigen::SparseMatrix<double> A = a_upper.triangularView<Eigen::Upper>();
   A.makeCompressed();
-  Eigen::VectorXd diagonal = A.diagonal();
-
-  Cholmod chol;
-  cholmod_sparse As;
-  std::memset(&As, 0, sizeof(As));
-  As.nrow = As.ncol = static_cast<size_t>(n);
-  As.nzmax = static_cast<size_t>(A.nonZeros());
-  As.p = A.outerIndexPtr();
-  As.i = A.innerIndexPtr();
-  As.x = A.valuePtr();
-  As.stype = 1;
-  As.itype = CHOLMOD_INT;
-  As.xtype = CHOLMOD_REAL;
-  As.dtype = CHOLMOD_DOUBLE;
-  As.sorted = 1;
-  As.packed = 1;
-  chol.L = cholmod_analyze(&As, &chol.common);
-  if (chol.L == nullptr) {
-    return Status::Numerical("CHOLMOD cannot analyze the information matrix (" + std::to_string(n) +
-                             " columns, status " + std::to_string(chol.common.status) + ")");
-  }
-  cholmod_factorize(&As, chol.L, &chol.common);
-  const int* perm = static_cast<const int*>(chol.L->Perm);
-  if (chol.common.status == CHOLMOD_NOT_POSDEF || chol.L->minor < chol.L->n) {
-    const int column = perm[chol.L->minor];
+  const Eigen::VectorXd diagonal = A.diagonal();
+  Eigen::SparseMatrix<double> L;
+  std::vector<int> perm;
+  int column = -1;
+  if (Status s = FactorLowerCholeskyOrdered(A, &L, &perm, &column); !s.ok()) {
     if (failed_column != nullptr) *failed_column = column;
-    return Status::Numerical("the information matrix is not positive definite (breakdown at column " +
-                             std::to_string(column) + ")");
+    return Status::Numerical("the information matrix is not positive definite" +
+                             (column >= 0 ? " (breakdown at column " + std::to_string(column) + ")" : std::string()));
   }
-  if (chol.common.status < CHOLMOD_OK) {
-    return Status::Numerical("CHOLMOD factorization failed with status " + std::to_string(chol.common.status));
-  }
-  if (!cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/1, /*to_super=*/0, /*to_packed=*/1, /*to_monotonic=*/1, chol.L,
-                             &chol.common)) {
-    return Status::Numerical("CHOLMOD cannot convert the factor (status " + std::to_string(chol.common.status) + ")");
-  }
-  const int* lp = static_cast<const int*>(chol.L->p);
-  const int* li = static_cast<const int*>(chol.L->i);
-  const double* lx = static_cast<const double*>(chol.L->x);
-  Eigen::SparseMatrix<double> L(n, n);
-  {
-    std::vector<Eigen::Triplet<double>> entries;
-    entries.reserve(static_cast<size_t>(lp[n]));
-    for (int c = 0; c < n; ++c) {
-      for (int q = lp[c]; q < lp[c + 1]; ++q) entries.emplace_back(li[q], c, lx[q]);
-    }
-    // Keeps CHOLMOD's explicit zeros: the recurrence needs the symbolic pattern.
-    L.setFromTriplets(entries.begin(), entries.end());
-    L.makeCompressed();
-  }
-  if (L.nonZeros() != lp[n]) return Status::Numerical("CHOLMOD's factor has duplicate entries");
   for (int k = 0; k < n; ++k) {
     const double pivot = L.valuePtr()[L.outerIndexPtr()[k]];
-    const int column = perm[k];
-    if (!(pivot > 0.0 && pivot * pivot >= options.min_pivot_ratio * diagonal[column])) {
-      if (failed_column != nullptr) *failed_column = column;
+    const int c = perm[k];
+    if (!(pivot > 0.0 && pivot * pivot >= options.min_pivot_ratio * diagonal[c])) {
+      if (failed_column != nullptr) *failed_column = c;
       return Status::Numerical("the information matrix is rank deficient (pivot^2 / diagonal = " +
-                               std::to_string(pivot * pivot / diagonal[column]) + " at column " +
-                               std::to_string(column) + ")");
+                               std::to_string(pivot * pivot / diagonal[c]) + " at column " + std::to_string(c) + ")");
     }
   }
   out.factor_nonzeros = L.nonZeros();

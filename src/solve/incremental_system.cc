@@ -10,7 +10,7 @@
 #include "rise/core/parallel.h"
 #include "rise/core/timer.h"
 
-#include "../linear/incremental_support.h"
+#include "rise/linear/sparse_cholesky.h"
 
 namespace rise::internal {
 namespace {

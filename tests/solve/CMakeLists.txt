@@ -9,7 +9,7 @@ rise_add_test(NAME solve/bal_regression_test SRCS bal_regression_test.cc
 # Minutes under the sanitizers (whole real problems, and Ceres); scripts/test.sh
 # runs "heavy" tests in the Release pass only.
 set_tests_properties(solve/bal_regression_test PROPERTIES LABELS "heavy")
-rise_add_test(NAME solve/incremental_test SRCS incremental_test.cc DEPS rise::rise)
-rise_add_test(NAME solve/incremental_invariants_test SRCS incremental_invariants_test.cc DEPS rise::rise)
+rise_add_test(NAME solve/incremental_test SRCS incremental_test.cc DEPS rise::rise INTERNAL)
+rise_add_test(NAME solve/incremental_invariants_test SRCS incremental_invariants_test.cc DEPS rise::rise INTERNAL)
 rise_add_test(NAME solve/numerical_fault_test SRCS numerical_fault_test.cc DEPS rise::rise)
 rise_add_test(NAME solve/covariance_test SRCS covariance_test.cc DEPS rise::rise)

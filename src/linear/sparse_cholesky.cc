@@ -1,5 +1,5 @@
 // SPDX-License-Identifier: BSD-3-Clause
-#include "incremental_support.h"
+#include "rise/linear/sparse_cholesky.h"
 
 #include <cstring>
 #include <numeric>
@@ -10,7 +10,7 @@
 
 #include "rise/core/check.h"
 
-namespace rise::internal {
+namespace rise {
 
 std::vector<int> OrderColumns(int num_cols, const std::vector<std::vector<int>>& rows, const std::vector<int>& group) {
   std::vector<int> order(num_cols);
@@ -49,10 +49,16 @@ std::vector<int> OrderColumns(int num_cols, const std::vector<std::vector<int>>&
   return order;
 }
 
-Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::SparseMatrix<double>* L, int* failed_column) {
+namespace {
+
+// CHOLMOD on the upper triangle, in A's order (reorder false: the
+// incremental solver's) or AMD's; L copied out with its full pattern.
+Status Factor(const Eigen::SparseMatrix<double>& upper, bool reorder, Eigen::SparseMatrix<double>* L,
+              std::vector<int>* order, int* failed_column) {
   RISE_CHECK(upper.isCompressed() && upper.rows() == upper.cols());
   *failed_column = -1;
   const int n = static_cast<int>(upper.cols());
+  if (order != nullptr) order->clear();
   if (n == 0) {  // nothing to estimate (every variable constant): CHOLMOD rejects n = 0.
     *L = Eigen::SparseMatrix<double>(0, 0);
     return Status::Ok();
@@ -60,9 +66,9 @@ Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::Spar
   cholmod_common common;
   cholmod_start(&common);
   common.nmethods = 1;
-  common.method[0].ordering = CHOLMOD_NATURAL;
-  common.postorder = 0;  // keep the caller's order exactly: R's columns are the engine's.
-  common.supernodal = CHOLMOD_AUTO;
+  common.method[0].ordering = reorder ? CHOLMOD_AMD : CHOLMOD_NATURAL;
+  common.postorder = reorder ? 1 : 0;  // without reordering keep the caller's order exactly: R's columns are the engine's.
+  common.supernodal = reorder ? CHOLMOD_SUPERNODAL : CHOLMOD_AUTO;
   common.final_ll = 1;
   common.quick_return_if_not_posdef = 1;
   common.print = 0;
@@ -89,9 +95,11 @@ Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::Spar
                              std::to_string(status) + ": too large for 32-bit indices, or out of memory)");
   }
   cholmod_factorize(&A, F, &common);
+  const int* perm = static_cast<const int*>(F->Perm);
   Status status = Status::Ok();
   if (common.status == CHOLMOD_NOT_POSDEF || F->minor < F->n) {
-    *failed_column = static_cast<int>(F->minor);
+    const int minor = static_cast<int>(F->minor);
+    *failed_column = perm != nullptr && minor < n ? perm[minor] : minor;
     status = Status::Numerical("CHOLMOD: J^T J is not positive definite (breakdown at column " +
                                std::to_string(*failed_column) + ")");
   } else if (common.status < CHOLMOD_OK) {
@@ -105,8 +113,11 @@ Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::Spar
       return Status::Numerical("CHOLMOD cannot convert the factor of J^T J (status " + std::to_string(cstatus) +
                                ": too large for 32-bit indices, or out of memory)");
     }
-    const int* perm = static_cast<const int*>(F->Perm);
-    for (int k = 0; perm != nullptr && k < n; ++k) RISE_CHECK(perm[k] == k) << "CHOLMOD permuted a natural ordering";
+    if (reorder) {
+      order->assign(perm, perm + n);
+    } else {
+      for (int k = 0; perm != nullptr && k < n; ++k) RISE_CHECK(perm[k] == k) << "CHOLMOD permuted a natural ordering";
+    }
     const int* sp = static_cast<const int*>(S->p);
     const int* si = static_cast<const int*>(S->i);
     const double* sx = static_cast<const double*>(S->x);
@@ -122,4 +133,15 @@ Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::Spar
   return status;
 }
 
-}  // namespace rise::internal
+}  // namespace
+
+Status FactorLowerCholesky(const Eigen::SparseMatrix<double>& upper, Eigen::SparseMatrix<double>* L, int* failed_column) {
+  return Factor(upper, /*reorder=*/false, L, nullptr, failed_column);
+}
+
+Status FactorLowerCholeskyOrdered(const Eigen::SparseMatrix<double>& upper, Eigen::SparseMatrix<double>* L,
+                                  std::vector<int>* order, int* failed_column) {
+  return Factor(upper, /*reorder=*/true, L, order, failed_column);
+}
+
+}  // namespace rise
