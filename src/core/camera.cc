@@ -56,4 +56,73 @@ Eigen::Vector3d BalCameraCenter(const double* camera) {
   return -R.transpose() * Eigen::Map<const Eigen::Vector3d>(camera + 3);
 }
 
+namespace {
+
+bool AllFinite(const double* x, int n) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(x[i])) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool ProjectPinholeRadTan(const double* cam_from_world,
+                          const double* intrinsics,
+                          const double* point,
+                          double* pixel,
+                          double* dpixel_dpose,
+                          double* dpixel_dintrinsics,
+                          double* dpixel_dpoint) {
+  if (!AllFinite(cam_from_world, 6) || !AllFinite(intrinsics, kPinholeIntrinsicsDim) || !AllFinite(point, 3)) {
+    return false;
+  }
+  const Eigen::Matrix3d R = AngleAxisToRotationMatrix(Eigen::Map<const Eigen::Vector3d>(cam_from_world));
+  const Eigen::Vector3d P = R * Eigen::Map<const Eigen::Vector3d>(point) + Eigen::Map<const Eigen::Vector3d>(cam_from_world + 3);
+  if (!(P.z() > 0.0)) return false;
+  const double fx = intrinsics[0], fy = intrinsics[1], cx = intrinsics[2], cy = intrinsics[3];
+  const double k1 = intrinsics[4], k2 = intrinsics[5], p1 = intrinsics[6], p2 = intrinsics[7], k3 = intrinsics[8];
+
+  const double inv_z = 1.0 / P.z();
+  const double x = P.x() * inv_z, y = P.y() * inv_z;
+  const double xx = x * x, yy = y * y, xy = x * y;
+  const double r2 = xx + yy;
+  const double a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+  const double xd = a * x + 2.0 * p1 * xy + p2 * (r2 + 2.0 * xx);
+  const double yd = a * y + p1 * (r2 + 2.0 * yy) + 2.0 * p2 * xy;
+  const double u = fx * xd + cx, v = fy * yd + cy;
+  if (!std::isfinite(u) || !std::isfinite(v)) return false;
+  pixel[0] = u;
+  pixel[1] = v;
+  if (dpixel_dpose == nullptr && dpixel_dintrinsics == nullptr && dpixel_dpoint == nullptr) return true;
+
+  if (dpixel_dintrinsics != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, 2, 9, Eigen::RowMajor>> J(dpixel_dintrinsics);
+    const double r4 = r2 * r2;
+    J << xd, 0.0, 1.0, 0.0, fx * x * r2, fx * x * r4, fx * 2.0 * xy, fx * (r2 + 2.0 * xx), fx * x * r4 * r2,  //
+        0.0, yd, 0.0, 1.0, fy * y * r2, fy * y * r4, fy * (r2 + 2.0 * yy), fy * 2.0 * xy, fy * y * r4 * r2;
+  }
+  if (dpixel_dpose == nullptr && dpixel_dpoint == nullptr) return true;
+
+  // d(x', y')/d(x, y), with da/dr2 = k1 + 2 k2 r2 + 3 k3 r2^2 and dr2/dx = 2 x.
+  const double da = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
+  Eigen::Matrix2d dd_dn;
+  dd_dn << a + 2.0 * xx * da + 2.0 * p1 * y + 6.0 * p2 * x, 2.0 * xy * da + 2.0 * p1 * x + 2.0 * p2 * y,
+      2.0 * xy * da + 2.0 * p1 * x + 2.0 * p2 * y, a + 2.0 * yy * da + 6.0 * p1 * y + 2.0 * p2 * x;
+  Eigen::Matrix<double, 2, 3> dn_dP;
+  dn_dP << inv_z, 0.0, -x * inv_z, 0.0, inv_z, -y * inv_z;
+  const Eigen::Matrix<double, 2, 3> du_dP = Eigen::DiagonalMatrix<double, 2>(fx, fy) * dd_dn * dn_dP;
+
+  if (dpixel_dpose != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, 2, 6, Eigen::RowMajor>> J(dpixel_dpose);
+    J.block<2, 3>(0, 0) = -du_dP * Hat(P);  // dP/d(dw) = -[P]x: the left perturbation rotates P itself.
+    J.block<2, 3>(0, 3) = du_dP;
+  }
+  if (dpixel_dpoint != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> J(dpixel_dpoint);
+    J = du_dP * R;
+  }
+  return true;
+}
+
 }  // namespace rise
