@@ -22,7 +22,7 @@ rise_add_library(solve
   PRIVATE_DEPS Ceres::ceres)
 
 rise_add_library(io
-  SRCS io/atomic_file.cc io/file_bytes.cc io/bal.cc io/ply.cc io/synthetic_bal.cc io/pose_graph.cc
+  SRCS io/atomic_file.cc io/file_bytes.cc io/text_tokens.cc io/bal.cc io/ply.cc io/synthetic_bal.cc io/pose_graph.cc
        io/pose_graph_information.cc io/pose_graph_writer.cc io/sphere_generator.cc io/colmap_text.cc
   DEPS rise::model
   PRIVATE_DEPS BZip2::BZip2)

@@ -22,13 +22,18 @@
 #include "rise/model/bal_reprojection_factor.h"
 
 #include "file_bytes.h"
+#include "text_tokens.h"
 
 namespace rise {
 namespace {
 
 namespace fs = std::filesystem;
 
+using internal::ParseFiniteDouble;
+using internal::ParseInt64;
+using internal::Quote;
 using internal::ReadWholeFile;
+using internal::Tokenizer;
 
 bool IsBzip2(const std::string& data) { return data.size() >= 3 && data.compare(0, 3, "BZh") == 0; }
 
@@ -99,93 +104,6 @@ Result<std::string> DecompressBzip2(const fs::path& path, const std::string& in)
   }
   out.resize(out_pos);
   return out;
-}
-
-// ------------------------------------------------------------------ tokens
-
-bool IsSpace(char c) { return c == ' ' || c == '\n' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
-
-// Splits a buffer into whitespace-separated tokens, tracking 1-based lines.
-class Tokenizer {
- public:
-  explicit Tokenizer(std::string_view text) : text_(text) {}
-
-  // The next token, or false at the end of the text.
-  bool Next(std::string_view* token) {
-    SkipSpace();
-    if (pos_ == text_.size()) return false;
-    const size_t begin = pos_;
-    while (pos_ < text_.size() && !IsSpace(text_[pos_])) ++pos_;
-    *token = text_.substr(begin, pos_ - begin);
-    token_line_ = line_;
-    return true;
-  }
-
-  // Whether only whitespace is left.
-  bool AtEnd() {
-    SkipSpace();
-    return pos_ == text_.size();
-  }
-
-  // Line of the last token returned (1 before the first).
-  int token_line() const { return token_line_; }
-  size_t remaining_bytes() const { return text_.size() - pos_; }
-
- private:
-  void SkipSpace() {
-    while (pos_ < text_.size() && IsSpace(text_[pos_])) {
-      if (text_[pos_] == '\n') ++line_;
-      ++pos_;
-    }
-  }
-
-  std::string_view text_;
-  size_t pos_ = 0;
-  int line_ = 1;
-  int token_line_ = 1;
-};
-
-// A token as shown in a message: quoted, at most 40 characters, control and
-// non-ASCII bytes as '?' (binary garbage must not wreck a terminal).
-std::string Quote(std::string_view token) {
-  constexpr size_t kMax = 40;
-  std::string s = "'";
-  for (size_t i = 0; i < token.size() && i < kMax; ++i) {
-    const unsigned char c = static_cast<unsigned char>(token[i]);
-    s += (c >= 0x20 && c < 0x7f) ? static_cast<char>(c) : '?';
-  }
-  if (token.size() > kMax) s += "...";
-  return s + "'";
-}
-
-// The whole token as a decimal integer (optional sign); "1.5", "1e2", "" fail.
-bool ParseInt64(std::string_view token, std::int64_t* value) {
-  const char* first = token.data();
-  const char* last = token.data() + token.size();
-  // from_chars rejects a leading '+', which other writers may emit.
-  if (first != last && *first == '+' && last - first > 1 && first[1] != '-') ++first;
-  const auto [ptr, ec] = std::from_chars(first, last, *value);
-  return ec == std::errc() && ptr == last;
-}
-
-// The whole token as a finite double. from_chars is locale-independent and
-// several times faster than strtod; it accepts "nan" and "inf", which the
-// isfinite check then rejects.
-bool ParseFiniteDouble(std::string_view token, double* value) {
-  const char* first = token.data();
-  const char* last = token.data() + token.size();
-  if (first != last && *first == '+' && last - first > 1 && first[1] != '-') ++first;
-  const auto [ptr, ec] = std::from_chars(first, last, *value, std::chars_format::general);
-  if (ptr != last) return false;
-  if (ec == std::errc::result_out_of_range) {
-    // Overflow is an error, but an underflow (1e-400) is a legitimate tiny
-    // value: let strtod decide, it returns +-HUGE_VAL only on overflow.
-    const std::string copy(first, last);
-    *value = std::strtod(copy.c_str(), nullptr);
-  } else if (ec != std::errc()) {
-    return false;
-  }
-  return std::isfinite(*value);
 }
 
 // --------------------------------------------------------------- the parser

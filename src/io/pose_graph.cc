@@ -22,6 +22,7 @@
 #include "rise/model/se3_factors.h"
 
 #include "file_bytes.h"
+#include "text_tokens.h"
 #include "pose_graph_information.h"
 
 namespace rise {
@@ -29,47 +30,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
+using internal::IsSpace;
+using internal::ParseFiniteDouble;
+using internal::ParseInt64;
+using internal::Quote;
 using internal::ReadWholeFile;
-
-bool IsSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
-
-// A token as shown in a message: quoted, at most 40 characters, control and
-// non-ASCII bytes as '?' (binary garbage must not wreck a terminal).
-std::string Quote(std::string_view token) {
-  constexpr size_t kMax = 40;
-  std::string s = "'";
-  for (size_t i = 0; i < token.size() && i < kMax; ++i) {
-    const unsigned char c = static_cast<unsigned char>(token[i]);
-    s += (c >= 0x20 && c < 0x7f) ? static_cast<char>(c) : '?';
-  }
-  if (token.size() > kMax) s += "...";
-  return s + "'";
-}
-
-bool ParseInt64(std::string_view token, std::int64_t* value) {
-  const char* first = token.data();
-  const char* last = token.data() + token.size();
-  if (first != last && *first == '+' && last - first > 1 && first[1] != '-') ++first;
-  const auto [ptr, ec] = std::from_chars(first, last, *value);
-  return ec == std::errc() && ptr == last;
-}
-
-// The whole token as a finite double (from_chars: locale-independent; "nan"
-// and "inf" parse and are then rejected; an underflow is a legitimate 0).
-bool ParseFiniteDouble(std::string_view token, double* value) {
-  const char* first = token.data();
-  const char* last = token.data() + token.size();
-  if (first != last && *first == '+' && last - first > 1 && first[1] != '-') ++first;
-  const auto [ptr, ec] = std::from_chars(first, last, *value, std::chars_format::general);
-  if (ptr != last || first == last) return false;
-  if (ec == std::errc::result_out_of_range) {
-    const std::string copy(first, last);
-    *value = std::strtod(copy.c_str(), nullptr);
-  } else if (ec != std::errc()) {
-    return false;
-  }
-  return std::isfinite(*value);
-}
 
 Vector6d ToVector(const std::array<double, 6>& a) { return Eigen::Map<const Vector6d>(a.data()); }
 
