@@ -1,10 +1,10 @@
 # SPDX-License-Identifier: BSD-3-Clause
 # Writes JPEGs with EXIF (libexif, OpenCV) to check ExifFocalLengthPx.
-rise_add_test(NAME sfm/calibration_test SRCS calibration_test.cc DEPS rise::rise opencv_core opencv_imgcodecs PkgConfig::LIBEXIF)
+rise_add_test(NAME sfm/calibration_test SRCS calibration_test.cc DEPS rise::sfm opencv_core opencv_imgcodecs PkgConfig::LIBEXIF)
 # Links OpenCV and nlohmann_json to check the images with SIFT and to parse the ground truth.
 rise_add_test(NAME sfm/synthetic_sequence_test SRCS synthetic_sequence_test.cc
-  DEPS rise::rise rise_testing_sfm opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d nlohmann_json::nlohmann_json)
-rise_add_test(NAME sfm/tracks_test SRCS tracks_test.cc DEPS rise::rise)
-rise_add_test(NAME sfm/incremental_sfm_test SRCS incremental_sfm_test.cc DEPS rise::rise rise_testing_sfm INTERNAL)
-rise_add_test(NAME sfm/features_test SRCS features_test.cc DEPS rise::rise rise_testing_sfm)
-rise_add_test(NAME sfm/registration_test SRCS registration_test.cc DEPS rise::rise INTERNAL)
+  DEPS rise::core rise::model rise::sfm rise_testing_sfm opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d nlohmann_json::nlohmann_json)
+rise_add_test(NAME sfm/tracks_test SRCS tracks_test.cc DEPS rise::sfm)
+rise_add_test(NAME sfm/incremental_sfm_test SRCS incremental_sfm_test.cc DEPS rise::core rise::model rise::sfm rise_testing_sfm INTERNAL)
+rise_add_test(NAME sfm/features_test SRCS features_test.cc DEPS rise::core rise::sfm rise_testing_sfm)
+rise_add_test(NAME sfm/registration_test SRCS registration_test.cc DEPS rise::sfm INTERNAL)
