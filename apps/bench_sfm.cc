@@ -25,6 +25,7 @@
 #include "rise/io/colmap_text.h"
 #include "rise/model/pinhole_reprojection_factor.h"
 #include "rise/sfm/calibration.h"
+#include "rise/sfm/features.h"
 
 namespace rise::app {
 namespace {

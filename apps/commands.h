@@ -34,9 +34,6 @@ nlohmann::json SummaryToJson(const Summary& summary);
 // The per-iteration table, like Ceres's minimizer progress.
 std::string IterationTableHeader();
 std::string IterationTableRow(const IterationRecord& record);
-// Whether a file name has an image extension rise sfm reads (jpg, png, bmp,
-// tif, pgm, ppm, webp; any case).
-bool IsImageFile(const std::filesystem::path& path);
 // Mean, median and RMS of reprojection errors (pixels); zeros for none.
 struct ErrorStats {
   double mean = 0.0, median = 0.0, rms = 0.0;

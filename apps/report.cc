@@ -66,15 +66,6 @@ void PrintError(const std::string& command, const std::string& message) {
   std::cerr << "rise " << command << ": error: " << message << std::endl;
 }
 
-bool IsImageFile(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  for (const char* e : {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pnm", ".webp"}) {
-    if (ext == e) return true;
-  }
-  return false;
-}
-
 ErrorStats DescribeErrors(std::vector<double> errors) {
   ErrorStats s;
   if (errors.empty()) return s;

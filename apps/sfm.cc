@@ -216,14 +216,12 @@ int RunSfm(const SfmArgs& args) {
   std::vector<fs::path> files;
   cv::VideoCapture video;
   if (folder) {
-    for (const fs::directory_entry& e : fs::directory_iterator(args.input, ec)) {
-      if (e.is_regular_file(ec) && IsImageFile(e.path())) files.push_back(e.path());
-    }
-    std::sort(files.begin(), files.end());
-    if (files.empty()) {
-      PrintError(kCmd, args.input + ": no images (jpg, png, bmp, tif, pgm, ppm, webp) in this folder");
+    Result<std::vector<fs::path>> listed = ListImages(args.input);
+    if (!listed.ok()) {
+      PrintError(kCmd, listed.status().message());
       return 1;
     }
+    files = std::move(*listed);
   } else if (fs::is_regular_file(args.input, ec)) {
     bool opened = false;
     try {

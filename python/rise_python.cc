@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "rise/core/timer.h"
 #include "rise/io/bal.h"
 #include "rise/io/colmap_text.h"
 #include "rise/io/pose_graph.h"
@@ -25,6 +26,9 @@
 #include "rise/solve/covariance.h"
 #include "rise/solve/incremental.h"
 #include "rise/solve/method.h"
+#include "rise/sfm/calibration.h"
+#include "rise/sfm/features.h"
+#include "rise/sfm/incremental_sfm.h"
 
 namespace py = pybind11;
 
@@ -562,6 +566,115 @@ PYBIND11_MODULE(_rise, m) {
       py::arg("problem"), py::arg("variables") = py::none(), py::arg("gauge") = "constant", py::arg("threads") = 1,
       "{variable: tangent-space covariance block} at the estimate, in the gauge of the constant variables "
       "('constant') or the pseudo-inverse ('min-norm')");
+
+  m.def(
+      "sfm",
+      [](const py::object& images, const std::optional<std::filesystem::path>& calibration,
+         const std::string& features, int max_features, int max_dim, int window, const std::string& refine_intrinsics,
+         bool final_batch, int threads, const std::function<void(py::dict)>& progress) {
+        // The views: a folder's images in name order, or the paths given.
+        std::vector<std::filesystem::path> files;
+        if (py::isinstance<py::str>(images) || py::hasattr(images, "__fspath__")) {
+          const std::filesystem::path folder = py::cast<std::filesystem::path>(images);
+          files = Take(ListImages(folder));
+        } else {
+          files = py::cast<std::vector<std::filesystem::path>>(images);
+        }
+        SfmOptions o;
+        o.features.type = Take(ParseFeatureType(features));
+        o.features.max_features = max_features;
+        o.features.max_dim = max_dim;
+        o.window = window;
+        o.final_batch = final_batch;
+        o.incremental.num_threads = threads;
+        std::optional<CameraCalibration> calib;
+        if (calibration) calib = Take(ReadCalibration(*calibration));
+        // As rise sfm: a calibration is trusted, a guess is refined (f, k1).
+        o.refine_intrinsics = refine_intrinsics == "auto"
+                                  ? (calib ? IntrinsicsRefinement::kNone : IntrinsicsRefinement::kFocalRadial)
+                                  : Take(ParseIntrinsicsRefinement(refine_intrinsics));
+        Check(o.Validate());
+        IncrementalSfm sfm(o);
+        if (calib) sfm.SetCalibration(*calib);
+        py::list views;
+        for (const std::filesystem::path& f : files) {
+          SfmViewReport r;
+          {
+            py::gil_scoped_release release;
+            Result<cv::Mat> image = ReadImage(f);
+            if (!image.ok()) {
+              r = sfm.SkipView(f.filename().string(), image.status().message());
+            } else {
+              const double exif = ExifFocalLengthPx(f, image->cols, image->rows);
+              const Timer t;
+              Result<ViewFeatures> detected = DetectFeatures(*image, o.features);
+              r = sfm.AddView(f.filename().string(), std::move(detected), t.ElapsedSeconds(), exif);
+            }
+          }
+          py::dict v;
+          v["view"] = r.view;
+          v["name"] = r.name;
+          v["skipped"] = r.skipped;
+          v["registered"] = r.registered;
+          v["message"] = r.message;
+          v["features"] = r.features;
+          v["matches"] = r.matches;
+          v["registered_views"] = r.registered_views;
+          v["points"] = r.points;
+          v["observations"] = r.observations;
+          v["rms_px"] = r.rms_px;
+          v["update_time_s"] = r.time_update_s;
+          views.append(v);
+          if (progress) progress(v);
+        }
+        Summary summary;
+        {
+          py::gil_scoped_release release;
+          summary = sfm.Finish();
+        }
+        const SfmReconstruction rec = sfm.Reconstruction();
+        py::list cameras, out_images;
+        for (const SfmReconstruction::Camera& c : rec.cameras) {
+          py::dict d;
+          d["intrinsics"] = Eigen::VectorXd(c.intrinsics);
+          d["width"] = c.width;
+          d["height"] = c.height;
+          cameras.append(d);
+        }
+        for (const SfmReconstruction::Image& im : rec.images) {
+          py::dict d;
+          d["name"] = im.name;
+          d["registered"] = im.registered;
+          d["camera"] = im.camera;
+          d["cam_from_world"] = Eigen::VectorXd(im.cam_from_world);
+          out_images.append(d);
+        }
+        RowMatrix xyz(rec.points.size(), 3);
+        Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor> rgb(rec.points.size(), 3);
+        std::vector<int> track;
+        for (size_t k = 0; k < rec.points.size(); ++k) {
+          xyz.row(k) = rec.points[k].X.transpose();
+          for (int c = 0; c < 3; ++c) rgb(k, c) = rec.points[k].rgb[c];
+          track.push_back(static_cast<int>(rec.points[k].observations.size()));
+        }
+        py::dict out;
+        out["views"] = views;
+        out["registered"] = sfm.num_registered();
+        out["cameras"] = cameras;
+        out["images"] = out_images;
+        out["points"] = xyz;
+        out["colors"] = rgb;
+        out["track_lengths"] = track;
+        out["summary"] = summary;
+        return out;
+      },
+      py::arg("images"), py::arg("calibration") = py::none(), py::arg("features") = "sift",
+      py::arg("max_features") = 8000, py::arg("max_dim") = 0, py::arg("window") = 8,
+      py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
+      py::arg("progress") = nullptr,
+      "Incremental SfM as rise sfm runs it on a folder (or a list of image paths): RISE refines after every view. "
+      "Returns views (the per-view reports), registered, cameras, images (cam_from_world (w, t)), points (N, 3), "
+      "colors, track_lengths and the summary; progress(view_report) after each view");
 
   py::class_<UpdateSummary>(m, "UpdateSummary", "One incremental update")
       .def_readonly("update", &UpdateSummary::update)

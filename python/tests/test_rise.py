@@ -195,3 +195,25 @@ def test_ladybug49_refines_to_the_cost_of_rise_bal(tmp_path):
     assert summary.iterations == expected["iterations"]
     assert summary.final_cost == expected["final_cost"]
     assert summary.termination == expected["termination"]
+
+
+def test_sfm_on_a_staged_sequence_matches_the_command(tmp_path):
+    folder = dataset("images/bundler_et")
+    seen = []
+    result = rise.sfm(folder, threads=1, progress=lambda v: seen.append(v["name"]))
+    assert len(seen) == len(result["views"]) == 9
+    assert result["registered"] == 9
+    assert result["points"].shape[1] == 3 and len(result["points"]) > 500
+    assert result["colors"].shape == result["points"].shape
+    assert min(result["track_lengths"]) >= 2
+    assert all(im["registered"] for im in result["images"])
+    assert result["summary"].usable
+    cli = os.environ.get("RISE_CLI")
+    if not cli:
+        pytest.skip("RISE_CLI (the rise binary) is not set; ctest sets it")
+    report = tmp_path / "sfm.json"
+    subprocess.run([cli, "sfm", str(folder), "--threads", "1", "--quiet", "--report", str(report)], check=True,
+                   stdout=subprocess.DEVNULL)
+    expected = json.loads(report.read_text())
+    assert expected["registered"] == result["registered"]
+    assert expected["points"] == len(result["points"])

@@ -2,6 +2,7 @@
 #include "rise/sfm/features.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -130,6 +131,29 @@ Status FeatureOptions::Validate() const {
                                    std::to_string(kMinImageSide));
   }
   return Status::Ok();
+}
+
+bool IsImageFile(const std::filesystem::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  for (const char* e : {".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pnm", ".webp"}) {
+    if (ext == e) return true;
+  }
+  return false;
+}
+
+Result<std::vector<std::filesystem::path>> ListImages(const std::filesystem::path& folder) {
+  std::error_code ec;
+  std::vector<std::filesystem::path> files;
+  for (const std::filesystem::directory_entry& e : std::filesystem::directory_iterator(folder, ec)) {
+    if (e.is_regular_file(ec) && IsImageFile(e.path())) files.push_back(e.path());
+  }
+  if (ec) return Status::IoError(folder.string() + ": cannot list the folder: " + ec.message());
+  std::sort(files.begin(), files.end());
+  if (files.empty()) {
+    return Status::InvalidArgument(folder.string() + ": no images (jpg, png, bmp, tif, pgm, ppm, webp) in this folder");
+  }
+  return files;
 }
 
 Result<cv::Mat> ReadImage(const std::filesystem::path& path) {

@@ -51,6 +51,13 @@ struct ViewFeatures {
 
 Result<cv::Mat> ReadImage(const std::filesystem::path& path);
 
+// Whether a file name has an image extension ReadImage is meant for (jpg,
+// jpeg, png, bmp, tif, tiff, pgm, ppm, pnm, webp; any case).
+bool IsImageFile(const std::filesystem::path& path);
+// The image files of a folder in name order (what `rise sfm FOLDER` reads);
+// IoError when the folder cannot be listed, InvalidArgument when it holds none.
+Result<std::vector<std::filesystem::path>> ListImages(const std::filesystem::path& folder);
+
 // Detects and describes features. A blank image yields no features (not an
 // error); an image smaller than 16 x 16 pixels is InvalidArgument.
 Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& options);
