@@ -189,6 +189,68 @@ BalProblem MakeBal(const RowMatrix& cameras, const RowMatrix& points, const std:
   return b;
 }
 
+// The adders Problem and IncrementalSolver share (both take variables and
+// factors the same way); ids are checked against the problem they grow.
+const Problem& ProblemOf(const Problem& p) { return p; }
+const Problem& ProblemOf(const IncrementalSolver& s) { return s.problem(); }
+
+template <typename Target>
+void DefineAdders(py::class_<Target>* c) {
+  c->def(
+       "add_variable",
+       [](Target& t, const std::string& manifold, const std::string& role,
+          const py::array_t<double, py::array::c_style | py::array::forcecast>& values) {
+         const Manifold mf = ParseManifold(manifold);
+         const Eigen::VectorXd v = Vector(values, -1, "values");
+         if ((mf == Manifold::kBalCamera && v.size() != 9) || (mf == Manifold::kSe3 && v.size() != 6) ||
+             v.size() == 0) {
+           throw py::value_error("values: " + std::to_string(v.size()) + " values do not fit manifold " + manifold);
+         }
+         return t.AddVariable(mf, ParseRole(role), v.data(), static_cast<int>(v.size()));
+       },
+       py::arg("manifold"), py::arg("role"), py::arg("values"),
+       "Adds a variable ('euclidean' | 'bal_camera' | 'se3'; 'camera' | 'point' | 'pose' | 'other'); returns its id")
+      .def(
+          "add_bal_observation",
+          [](Target& t, int camera, int point, double x, double y, const std::string& loss, double scale,
+             double sigma_px) {
+            return t.AddFactor(BalObservation(ProblemOf(t), camera, point, x, y, sigma_px),
+                               Kernel(loss, scale, "block"));
+          },
+          py::arg("camera"), py::arg("point"), py::arg("x"), py::arg("y"), py::arg("loss") = "none",
+          py::arg("scale") = 1.0, py::arg("sigma_px") = 1.0, "A BAL reprojection factor; returns its id")
+      .def(
+          "add_se3_between",
+          [](Target& t, int i, int j, const py::array_t<double>& z, const py::object& s, const std::string& loss,
+             double scale, const std::string& mode) {
+            return t.AddFactor(Se3Between(ProblemOf(t), i, j, z, s), Kernel(loss, scale, mode));
+          },
+          py::arg("i"), py::arg("j"), py::arg("measurement"), py::arg("sqrt_information") = py::none(),
+          py::arg("loss") = "none", py::arg("scale") = 1.0, py::arg("mode") = "component",
+          "r = S Log(Z^-1 T_i^-1 T_j), (w, t) order; returns its id")
+      .def(
+          "add_se3_prior",
+          [](Target& t, int i, const py::array_t<double>& z, const py::object& s) {
+            return t.AddFactor(Se3Prior(ProblemOf(t), i, z, s));
+          },
+          py::arg("i"), py::arg("measurement"), py::arg("sqrt_information") = py::none())
+      .def(
+          "set_constant",
+          [](Target& t, int v, bool constant) {
+            CheckVariable(ProblemOf(t), v, 0, "variable");
+            t.SetConstant(v, constant);
+          },
+          py::arg("variable"), py::arg("constant") = true)
+      .def(
+          "values",
+          [](const Target& t, int v) {
+            const Problem& p = ProblemOf(t);
+            CheckVariable(p, v, 0, "variable");
+            return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(p.values(v), p.dim(v)));
+          },
+          py::arg("variable"), "A copy of the variable's current values");
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_rise, m) {
@@ -399,45 +461,9 @@ PYBIND11_MODULE(_rise, m) {
       },
       py::arg("model"), py::arg("directory"), "Writes the three files atomically into an existing directory");
 
-  py::class_<Problem>(m, "Problem", "Variables and factors (each with its robust kernel)")
-      .def(py::init<>())
-      .def(
-          "add_variable",
-          [](Problem& p, const std::string& manifold, const std::string& role,
-             const py::array_t<double, py::array::c_style | py::array::forcecast>& values) {
-            const Manifold mf = ParseManifold(manifold);
-            const Eigen::VectorXd v = Vector(values, -1, "values");
-            if ((mf == Manifold::kBalCamera && v.size() != 9) || (mf == Manifold::kSe3 && v.size() != 6) ||
-                v.size() == 0) {
-              throw py::value_error("values: " + std::to_string(v.size()) + " values do not fit manifold " + manifold);
-            }
-            return p.AddVariable(mf, ParseRole(role), v.data(), static_cast<int>(v.size()));
-          },
-          py::arg("manifold"), py::arg("role"), py::arg("values"),
-          "Adds a variable ('euclidean' | 'bal_camera' | 'se3'; 'camera' | 'point' | 'pose' | 'other'); returns its id")
-      .def(
-          "add_bal_observation",
-          [](Problem& p, int camera, int point, double x, double y, const std::string& loss, double scale,
-             double sigma_px) {
-            return p.AddFactor(BalObservation(p, camera, point, x, y, sigma_px), Kernel(loss, scale, "block"));
-          },
-          py::arg("camera"), py::arg("point"), py::arg("x"), py::arg("y"), py::arg("loss") = "none",
-          py::arg("scale") = 1.0, py::arg("sigma_px") = 1.0, "A BAL reprojection factor; returns its id")
-      .def(
-          "add_se3_between",
-          [](Problem& p, int i, int j, const py::array_t<double>& z, const py::object& s, const std::string& loss,
-             double scale, const std::string& mode) {
-            return p.AddFactor(Se3Between(p, i, j, z, s), Kernel(loss, scale, mode));
-          },
-          py::arg("i"), py::arg("j"), py::arg("measurement"), py::arg("sqrt_information") = py::none(),
-          py::arg("loss") = "none", py::arg("scale") = 1.0, py::arg("mode") = "component",
-          "r = S Log(Z^-1 T_i^-1 T_j), (w, t) order; returns its id")
-      .def(
-          "add_se3_prior",
-          [](Problem& p, int i, const py::array_t<double>& z, const py::object& s) {
-            return p.AddFactor(Se3Prior(p, i, z, s));
-          },
-          py::arg("i"), py::arg("measurement"), py::arg("sqrt_information") = py::none())
+  py::class_<Problem> problem_class(m, "Problem", "Variables and factors (each with its robust kernel)");
+  DefineAdders(&problem_class);
+  problem_class.def(py::init<>())
       .def(
           "remove_factor",
           [](Problem& p, int f) {
@@ -445,26 +471,12 @@ PYBIND11_MODULE(_rise, m) {
             p.RemoveFactor(f);
           },
           py::arg("factor"))
-      .def(
-          "set_constant",
-          [](Problem& p, int v, bool c) {
-            CheckVariable(p, v, 0, "variable");
-            p.SetConstant(v, c);
-          },
-          py::arg("variable"), py::arg("constant") = true)
       .def("is_constant", &Problem::IsConstant)
       .def_property_readonly("num_variables", &Problem::num_variables)
       .def_property_readonly("num_factors", &Problem::num_factors)
       .def("dim", &Problem::dim)
       .def("role", [](const Problem& p, int v) { return RoleName(p.role(v)); })
       .def("variable_name", &Problem::VariableName)
-      .def(
-          "values",
-          [](const Problem& p, int v) {
-            CheckVariable(p, v, 0, "variable");
-            return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(p.values(v), p.dim(v)));
-          },
-          py::arg("variable"), "A copy of the variable's current values")
       .def(
           "set_values",
           [](Problem& p, int v, const py::array_t<double, py::array::c_style | py::array::forcecast>& a) {
@@ -695,9 +707,10 @@ PYBIND11_MODULE(_rise, m) {
       .def_readonly("factors_evaluated", &UpdateSummary::factors_evaluated)
       .def_readonly("time_s", &UpdateSummary::time_s);
 
-  py::class_<IncrementalSolver>(m, "IncrementalSolver",
-                                "RISE (or iSAM) online: add variables and factors, then update() per time step")
-      .def(py::init([](const std::string& method, const std::string& preset, int relinearize_every, int threads) {
+  py::class_<IncrementalSolver> solver_class(m, "IncrementalSolver",
+                                             "RISE (or iSAM) online: add variables and factors, then update() per time step");
+  DefineAdders(&solver_class);
+  solver_class.def(py::init([](const std::string& method, const std::string& preset, int relinearize_every, int threads) {
              IncrementalOptions o;  // the online BA configuration
              if (preset == "pose_graph") {
                o = IncrementalOptions::PoseGraph();
@@ -715,43 +728,6 @@ PYBIND11_MODULE(_rise, m) {
            }),
            py::arg("method") = "rise", py::arg("preset") = "pose_graph", py::arg("relinearize_every") = 0,
            py::arg("threads") = 1)
-      .def(
-          "add_variable",
-          [](IncrementalSolver& s, const std::string& manifold, const std::string& role,
-             const py::array_t<double, py::array::c_style | py::array::forcecast>& values) {
-            const Manifold mf = ParseManifold(manifold);
-            const Eigen::VectorXd v = Vector(values, -1, "values");
-            if ((mf == Manifold::kBalCamera && v.size() != 9) || (mf == Manifold::kSe3 && v.size() != 6) ||
-                v.size() == 0) {
-              throw py::value_error("values: " + std::to_string(v.size()) + " values do not fit manifold " + manifold);
-            }
-            return s.AddVariable(mf, ParseRole(role), v.data(), static_cast<int>(v.size()));
-          },
-          py::arg("manifold"), py::arg("role"), py::arg("values"))
-      .def(
-          "add_bal_observation",
-          [](IncrementalSolver& s, int camera, int point, double x, double y, const std::string& loss, double scale,
-             double sigma_px) {
-            return s.AddFactor(BalObservation(s.problem(), camera, point, x, y, sigma_px),
-                               Kernel(loss, scale, "block"));
-          },
-          py::arg("camera"), py::arg("point"), py::arg("x"), py::arg("y"), py::arg("loss") = "none",
-          py::arg("scale") = 1.0, py::arg("sigma_px") = 1.0)
-      .def(
-          "add_se3_between",
-          [](IncrementalSolver& s, int i, int j, const py::array_t<double>& z, const py::object& sqrt_information,
-             const std::string& loss, double scale, const std::string& mode) {
-            return s.AddFactor(Se3Between(s.problem(), i, j, z, sqrt_information), Kernel(loss, scale, mode));
-          },
-          py::arg("i"), py::arg("j"), py::arg("measurement"), py::arg("sqrt_information") = py::none(),
-          py::arg("loss") = "none", py::arg("scale") = 1.0, py::arg("mode") = "component")
-      .def(
-          "set_constant",
-          [](IncrementalSolver& s, int v, bool c) {
-            CheckVariable(s.problem(), v, 0, "variable");
-            s.SetConstant(v, c);
-          },
-          py::arg("variable"), py::arg("constant") = true)
       .def("update", &IncrementalSolver::Update, py::call_guard<py::gil_scoped_release>(),
            "One time step with everything added since the last call")
       .def("relinearize", &IncrementalSolver::Relinearize, py::call_guard<py::gil_scoped_release>())
@@ -763,13 +739,6 @@ PYBIND11_MODULE(_rise, m) {
                                return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(
                                    s.estimate().data(), static_cast<Eigen::Index>(s.estimate().size())));
                              })
-      .def(
-          "values",
-          [](const IncrementalSolver& s, int v) {
-            CheckVariable(s.problem(), v, 0, "variable");
-            return Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(s.problem().values(v), s.problem().dim(v)));
-          },
-          py::arg("variable"))
       .def_property_readonly("objective", &IncrementalSolver::objective)
       .def_property_readonly("failed", &IncrementalSolver::failed)
       .def_property_readonly("summary", &IncrementalSolver::summary)
