@@ -26,6 +26,7 @@
 #include "rise/solve/covariance.h"
 #include "rise/solve/incremental.h"
 #include "rise/solve/method.h"
+#include "rise/online/solve.h"
 #include "rise/sfm/calibration.h"
 #include "rise/sfm/features.h"
 #include "rise/sfm/incremental_sfm.h"
@@ -560,6 +561,70 @@ PYBIND11_MODULE(_rise, m) {
       py::arg("paper_preset") = false, py::arg("linear_solver") = "schur", py::arg("callback") = nullptr,
       "Refines the problem in place with a batch method (dogleg, gn, lm, ceres-lm, ceres-dogleg); callback(record) "
       "after each iteration, returning False stops. On failure the estimate is unchanged");
+
+  m.def(
+      "solve_bal",
+      [](BalProblem* bal, const std::string& method, const std::string& loss, double scale, int threads,
+         int max_iterations, const std::vector<int>& constant_cameras,
+         const std::function<py::object(const IterationRecord&)>& callback) {
+        BalSolveOptions o;
+        o.solve.method = Take(ParseMethod(method));
+        o.solve.max_iterations = max_iterations;
+        o.solve.num_threads = threads;
+        o.kernel = Kernel(loss, scale, "block");
+        for (int c : constant_cameras) {
+          if (c < 0 || c >= bal->num_cameras()) {
+            throw py::value_error("constant camera " + std::to_string(c) + ": the problem has " +
+                                  std::to_string(bal->num_cameras()) + " cameras");
+          }
+        }
+        o.constant_cameras = constant_cameras;
+        if (callback) {
+          o.solve.callback = [&callback](const IterationRecord& r) {
+            py::gil_scoped_acquire gil;
+            const py::object go_on = callback(r);
+            return go_on.is_none() || go_on.cast<bool>();
+          };
+        }
+        py::gil_scoped_release release;
+        return Solve(o, bal);
+      },
+      py::arg("bal"), py::arg("method") = "dogleg", py::arg("loss") = "pseudo-huber", py::arg("scale") = 1.0,
+      py::arg("threads") = 1, py::arg("max_iterations") = -1, py::arg("constant_cameras") = std::vector<int>(),
+      py::arg("callback") = nullptr,
+      "rise bal in a call: refines the BalProblem in place with any method, rise and isam camera by camera "
+      "(their online defaults); use the estimate only if the summary is usable");
+  m.def(
+      "solve_pose_graph",
+      [](const PoseGraph& graph, const std::string& method, const std::string& loss, double scale, int threads,
+         bool paper_preset) {
+        PoseGraphSolveOptions o;
+        o.solve.paper_preset = paper_preset;  // as rise posegraph: BA-style defaults unless asked
+        o.solve.method = Take(ParseMethod(method));
+        o.solve.num_threads = threads;
+        o.kernel = Kernel(loss, scale, "component");
+        Result<PoseGraphRun> run = Status::InvalidArgument("not run");
+        {
+          py::gil_scoped_release release;
+          run = Solve(o, graph);
+        }
+        PoseGraphRun r = Take(std::move(run));
+        PoseGraph solved = graph;
+        solved.poses = r.estimate;
+        py::dict d;
+        d["summary"] = r.summary;
+        d["objective"] = r.objective;
+        d["initial_objective"] = r.initial_objective;
+        d["failed"] = r.failed;
+        d["termination"] = r.termination;
+        d["time_s"] = r.time_s;
+        d["graph"] = solved;
+        return d;
+      },
+      py::arg("graph"), py::arg("method") = "dogleg", py::arg("loss") = "none", py::arg("scale") = 1.0,
+      py::arg("threads") = 1, py::arg("paper_preset") = false,
+      "rise posegraph in a call: batch, or rise / isam one pose per update; returns summary, objective S, "
+      "termination and the solved graph");
 
   m.def(
       "covariance",

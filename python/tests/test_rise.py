@@ -92,15 +92,19 @@ def test_bad_input_raises_instead_of_aborting(tmp_path):
         rise.solve(problem, method="dogleg", linear_solver="dense")
 
 
+def first_poses(graph, n):
+    """The graph's first n poses and the edges among them, rebuilt from arrays (and which edges those are)."""
+    i, j, z, s = graph.edges
+    keep = [k for k in range(graph.num_edges) if i[k] < n and j[k] < n]
+    return rise.PoseGraph(graph.poses[:n], [i[k] for k in keep], [j[k] for k in keep], z[keep], [s[k] for k in keep]), keep
+
+
 def test_pose_graph_from_numpy_batch_and_incremental_agree_and_give_covariances(tmp_path):
     path = dataset("posegraph/sphere2500.txt")
     graph = rise.read_pose_graph(path)
     assert (graph.num_poses, graph.num_edges) == (2500, 4949)
-    # The first 200 poses, rebuilt from arrays.
+    sub, keep = first_poses(graph, 200)
     i, j, z, s = graph.edges
-    keep = [k for k in range(graph.num_edges) if i[k] < 200 and j[k] < 200]
-    sub = rise.PoseGraph(graph.poses[:200], [i[k] for k in keep], [j[k] for k in keep], z[keep],
-                         [s[k] for k in keep])
     problem, poses = rise.pose_graph_problem(sub)
     batch = rise.solve(problem, method="dogleg", threads=2)
     assert batch.termination == "converged", batch.brief_report()
@@ -217,3 +221,23 @@ def test_sfm_on_a_staged_sequence_matches_the_command(tmp_path):
     expected = json.loads(report.read_text())
     assert expected["registered"] == result["registered"]
     assert expected["points"] == len(result["points"])
+
+
+def test_the_command_level_solves_take_any_method_online_ones_too():
+    noisy, _ = rise.synthetic_bal(cameras=6, points=120, seed=6)
+    results = {}
+    for method in ["dogleg", "rise", "isam"]:
+        bal = rise.BalProblem(noisy.cameras, noisy.points, noisy.camera_index, noisy.point_index, noisy.observations)
+        s = rise.solve_bal(bal, method=method, constant_cameras=[0])
+        assert s.usable, s.brief_report()
+        results[method] = s.final_cost
+        assert not np.array_equal(bal.points, noisy.points)  # refined in place
+    assert results["rise"] == pytest.approx(results["dogleg"], rel=1e-2)
+    with pytest.raises(ValueError):
+        rise.solve_bal(noisy, constant_cameras=[99])
+    graph, _ = first_poses(rise.read_pose_graph(dataset("posegraph/sphere2500.txt")), 300)
+    batch = rise.solve_pose_graph(graph, method="dogleg", threads=2)
+    online = rise.solve_pose_graph(graph, method="rise", threads=2)
+    assert batch["termination"] == "converged"
+    assert online["objective"] == pytest.approx(batch["objective"], rel=1e-4)
+    assert online["graph"].poses.shape == (graph.num_poses, 6)
