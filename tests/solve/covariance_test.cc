@@ -124,8 +124,12 @@ TEST(CovarianceTest, MinimumNormGaugeIsThePseudoInverse) {
   ParameterLayout layout;
   const Eigen::MatrixXd H = DenseInformation(problem, &layout);
   // The null space of BA's information: seven directions (a similarity).
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::VectorXd& sigma = svd.singularValues();
+  // An eigendecomposition (H is symmetric), not Eigen's SVD: this binary links Ceres's
+  // covariance code, whose SVD instantiations are built without the
+  // sanitizers, and a second instantiation here would be merged with them.
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(H);
+  const Eigen::VectorXd sigma = eig.eigenvalues().reverse();
+  const Eigen::MatrixXd vectors = eig.eigenvectors().rowwise().reverse();
   int rank = 0;
   for (int i = 0; i < sigma.size(); ++i) rank += sigma[i] > 1e-10 * sigma[0];
   EXPECT_EQ(rank, layout.num_params - 7);
@@ -135,7 +139,7 @@ TEST(CovarianceTest, MinimumNormGaugeIsThePseudoInverse) {
   // distortion), whichever algorithm computes it.
   const double tolerance = layout.num_params * 1e-16 * sigma[0] / sigma[rank - 1];
   EXPECT_LT(tolerance, 1e-5);
-  const Eigen::MatrixXd U = svd.matrixU().leftCols(rank);
+  const Eigen::MatrixXd U = vectors.leftCols(rank);
   const Eigen::MatrixXd pinv = U * sigma.head(rank).cwiseInverse().asDiagonal() * U.transpose();
   for (size_t i = 0; i < variables.size(); ++i) {
     const int v = variables[i];
