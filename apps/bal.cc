@@ -174,7 +174,7 @@ int RunBal(BalArgs args) {
                               {"--report", args.report},
                               {"--covariance", args.covariance},
                               {"--plot", args.plot},
-                              {"--plot", args.plot.empty() ? std::string() : PlotCsvPath(args.plot)}})) {
+                              {"--plot", PlotCsvPath(args.plot)}})) {
     return 1;
   }
   Result<Method> method = ParseMethod(args.solver);

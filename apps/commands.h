@@ -59,7 +59,7 @@ struct OnlineRow {
   bool accepted = false, relinearized = false;
 };
 std::string UpdatesCsv(const std::string& item_name, const std::vector<OnlineRow>& rows);
-// --plot FILE writes FILE.csv beside it: the data it shows.
+// --plot FILE writes FILE.csv beside it: the data it shows (empty FILE: empty path).
 std::string PlotCsvPath(const std::string& plot);
 
 // --covariance FILE (rise bal, rise posegraph): "constant" | "min-norm".

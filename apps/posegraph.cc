@@ -162,7 +162,7 @@ int RunPoseGraph(const PoseGraphArgs& args) {
                               {"--report", args.report},
                               {"--covariance", args.covariance},
                               {"--plot", args.plot},
-                              {"--plot", args.plot.empty() ? std::string() : PlotCsvPath(args.plot)}})) {
+                              {"--plot", PlotCsvPath(args.plot)}})) {
     return 1;
   }
 

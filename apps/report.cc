@@ -129,6 +129,7 @@ std::string UpdatesCsv(const std::string& item_name, const std::vector<OnlineRow
 }
 
 std::string PlotCsvPath(const std::string& plot) {
+  if (plot.empty()) return std::string();
   return std::filesystem::path(plot).replace_extension(".csv").string();
 }
 

@@ -93,6 +93,7 @@ std::string PointsCsv(const SfmReconstruction& rec) {
 
 // --plot FILE also writes FILE.points.csv: the points of the top view.
 std::string PointsCsvPath(const std::string& plot) {
+  if (plot.empty()) return std::string();
   return fs::path(plot).replace_extension(".points.csv").string();
 }
 
@@ -196,8 +197,8 @@ int RunSfm(const SfmArgs& args) {
   }
   if (!OutputsWritable(kCmd, {{"--report", args.report},
                               {"--plot", args.plot},
-                              {"--plot", args.plot.empty() ? std::string() : PlotCsvPath(args.plot)},
-                              {"--plot", args.plot.empty() ? std::string() : PointsCsvPath(args.plot)}})) {
+                              {"--plot", PlotCsvPath(args.plot)},
+                              {"--plot", PointsCsvPath(args.plot)}})) {
     return 1;
   }
 

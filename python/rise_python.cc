@@ -141,6 +141,19 @@ std::unique_ptr<Factor> Se3Prior(const Problem& p, int i, const py::array_t<doub
   return std::make_unique<Se3PriorFactor>(i, measured, SqrtInformation(sqrt_information));
 }
 
+// A Python callback(record) for a solver run with the GIL released: it takes
+// the GIL for the call; returning False stops the solve (None goes on). It
+// holds `callback` by reference (the caller's outlives the solve), so the
+// solver's copies of it never touch a Python reference count without the GIL.
+IterationCallback IterationCallbackOf(const std::function<py::object(const IterationRecord&)>& callback) {
+  if (!callback) return nullptr;
+  return [&callback](const IterationRecord& r) {
+    py::gil_scoped_acquire gil;
+    const py::object go_on = callback(r);
+    return go_on.is_none() || go_on.cast<bool>();
+  };
+}
+
 py::dict CovarianceDict(const Covariance& c) {
   py::dict d;
   for (size_t i = 0; i < c.variables.size(); ++i) d[py::int_(c.variables[i])] = c.blocks[i];
@@ -543,13 +556,7 @@ PYBIND11_MODULE(_rise, m) {
         } else if (linear_solver != "schur") {
           throw py::value_error("linear_solver '" + linear_solver + "': expected schur or sparse-qr");
         }
-        if (callback) {
-          o.callback = [&callback](const IterationRecord& r) {
-            py::gil_scoped_acquire gil;
-            const py::object go_on = callback(r);
-            return go_on.is_none() || go_on.cast<bool>();
-          };
-        }
+        o.callback = IterationCallbackOf(callback);
         Summary s;
         {
           py::gil_scoped_release release;
@@ -579,13 +586,7 @@ PYBIND11_MODULE(_rise, m) {
           }
         }
         o.constant_cameras = constant_cameras;
-        if (callback) {
-          o.solve.callback = [&callback](const IterationRecord& r) {
-            py::gil_scoped_acquire gil;
-            const py::object go_on = callback(r);
-            return go_on.is_none() || go_on.cast<bool>();
-          };
-        }
+        o.solve.callback = IterationCallbackOf(callback);
         py::gil_scoped_release release;
         return Solve(o, bal);
       },
@@ -630,15 +631,13 @@ PYBIND11_MODULE(_rise, m) {
       "covariance",
       [](const Problem& problem, const std::optional<std::vector<int>>& variables, const std::string& gauge,
          int threads) {
-        Covariance c;
         const CovarianceOptions o = CovarianceOptionsOf(gauge, threads);
+        Result<Covariance> r = Status::InvalidArgument("not computed");
         {
           py::gil_scoped_release release;
-          Result<Covariance> r = ComputeCovariance(problem, variables.value_or(std::vector<int>()), o);
-          py::gil_scoped_acquire gil;
-          c = Take(std::move(r));
+          r = ComputeCovariance(problem, variables.value_or(std::vector<int>()), o);
         }
-        return CovarianceDict(c);
+        return CovarianceDict(Take(std::move(r)));
       },
       py::arg("problem"), py::arg("variables") = py::none(), py::arg("gauge") = "constant", py::arg("threads") = 1,
       "{variable: tangent-space covariance block} at the estimate, in the gauge of the constant variables "
