@@ -8,6 +8,38 @@
 #include "rise/core/check.h"
 
 namespace rise {
+namespace {
+
+// sum_k values[k] x[cols[k]] over k in [begin, size): the inner loop of every
+// solve and product on R. Four partial sums break the chain of dependent
+// additions (one add's latency per entry otherwise), which is what bounds a
+// gathered dot product; every pass uses this one, so Solve() and
+// SolveChanged() with tolerance 0 still agree bit for bit.
+inline double RowDot(const SparseRow& row, size_t begin, const double* x) {
+  const int* cols = row.cols.data();
+  const double* values = row.values.data();
+  const size_t n = row.cols.size();
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  size_t k = begin;
+  for (; k + 4 <= n; k += 4) {
+    s0 += values[k] * x[cols[k]];
+    s1 += values[k + 1] * x[cols[k + 1]];
+    s2 += values[k + 2] * x[cols[k + 2]];
+    s3 += values[k + 3] * x[cols[k + 3]];
+  }
+  for (; k < n; ++k) s0 += values[k] * x[cols[k]];
+  return (s0 + s1) + (s2 + s3);
+}
+
+// Asks for a row's entries ahead of use. Rows live in separate allocations,
+// so each pass over rows would otherwise stall at every row's first lines
+// until the hardware prefetcher catches up.
+inline void PrefetchRow(const SparseRow& row) {
+  for (size_t k = 0; k < row.cols.size(); k += 16) __builtin_prefetch(row.cols.data() + k);
+  for (size_t k = 0; k < row.values.size(); k += 8) __builtin_prefetch(row.values.data() + k);
+}
+
+}  // namespace
 
 void SquareRootFactor::Grow(int count) {
   RISE_CHECK(count >= 0);
@@ -138,6 +170,7 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
       out_row.values.push_back(cs * x + sn * y);
       const double rest = -sn * x + cs * y;
       if (rest != 0.0) {
+        if (next.cols.empty()) PrefetchRow(rows_[col]);  // the next rotation's row.
         next.cols.push_back(col);
         next.values.push_back(rest);
       }
@@ -166,9 +199,7 @@ Eigen::VectorXd SquareRootFactor::Solve() const {
       h[i] = std::numeric_limits<double>::quiet_NaN();
       continue;
     }
-    double s = d_[i];
-    for (size_t k = 1; k < row.cols.size(); ++k) s -= row.values[k] * h[row.cols[k]];
-    h[i] = s / row.values[0];
+    h[i] = (d_[i] - RowDot(row, 1, h.data())) / row.values[0];
   }
   return h;
 }
@@ -186,36 +217,38 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
     return n;
   }
   queued_.resize(n, 0);
-  heap_.clear();
-  auto push = [&](int row) {
-    if (queued_[row]) return;
-    queued_[row] = 1;
-    heap_.push_back(row);
-    std::push_heap(heap_.begin(), heap_.end());
-  };
-  for (int r : changed_rows_) push(r);
+  int top = -1;  // the highest queued row.
+  for (int r : changed_rows_) {
+    queued_[r] = 1;
+    top = std::max(top, r);
+  }
   int solved = 0;
-  // Rows come off the heap last first, so that each row is solved after
-  // every h_j it reads; a row only queues rows above it, so none returns.
-  while (!heap_.empty()) {
-    std::pop_heap(heap_.begin(), heap_.end());
-    const int i = heap_.back();
-    heap_.pop_back();
+  // Rows are solved last first, so that each row is solved after every h_j
+  // it reads; a row only queues rows above it, so a downward scan of the
+  // marks meets every queued row once and in order (a pass over n bytes,
+  // far cheaper than a heap of the thousands of rows queued).
+  int next = top;
+  while (next >= 0) {
+    const int i = next;
     queued_[i] = 0;
+    next = i - 1;
+    while (next >= 0 && !queued_[next]) --next;
+    if (next >= 0) PrefetchRow(rows_[next]);
     ++solved;
     const SparseRow& row = rows_[i];
     double hi = std::numeric_limits<double>::quiet_NaN();
     if (!row.cols.empty()) {
-      double s = d_[i];
-      for (size_t k = 1; k < row.cols.size(); ++k) s -= row.values[k] * (*h)[row.cols[k]];
-      hi = s / row.values[0];
+      hi = (d_[i] - RowDot(row, 1, h->data())) / row.values[0];
     }
     const double old = (*h)[i];
     (*h)[i] = hi;
     if (changed_columns != nullptr && !(hi == old)) changed_columns->push_back(i);
     if (!(std::abs(hi - (*propagated)[i]) <= tolerance[i])) {
       (*propagated)[i] = hi;
-      for (int r : column_rows_[i]) push(r);
+      for (int r : column_rows_[i]) {
+        queued_[r] = 1;
+        next = std::max(next, r);
+      }
     }
   }
   return solved;
@@ -232,10 +265,7 @@ int SquareRootFactor::MultiplyChanged(const Eigen::VectorXd& v, const Eigen::Vec
   visited_.resize(n, 0);
   int visited = 0;
   for (int i : changed_rows_) {
-    const SparseRow& row = rows_[i];
-    double s = 0.0;
-    for (size_t k = 0; k < row.cols.size(); ++k) s += row.values[k] * v[row.cols[k]];
-    (*Rv)[i] = s;
+    (*Rv)[i] = RowDot(rows_[i], 0, v.data());
     visited_[i] = 1;
     ++visited;
   }
@@ -261,10 +291,7 @@ Eigen::VectorXd SquareRootFactor::Multiply(const Eigen::VectorXd& v) const {
   RISE_CHECK(v.size() == size());
   Eigen::VectorXd out(size());
   for (int i = 0; i < size(); ++i) {
-    const SparseRow& row = rows_[i];
-    double s = 0.0;
-    for (size_t k = 0; k < row.cols.size(); ++k) s += row.values[k] * v[row.cols[k]];
-    out[i] = s;
+    out[i] = RowDot(rows_[i], 0, v.data());
   }
   return out;
 }

@@ -133,9 +133,8 @@ class SquareRootFactor final : public SquareRootInformation {
   std::vector<int> changed_rows_;
   std::vector<char> row_changed_;
   bool all_changed_ = true;
-  // SolveChanged's scratch: a mark per row and a max-heap of rows to solve.
+  // SolveChanged's scratch: a mark per row still to solve.
   mutable std::vector<char> queued_;
-  mutable std::vector<int> heap_;
   mutable std::vector<char> visited_;  // MultiplyChanged's: the two may run side by side.
   SparseRow scratch_row_, scratch_w_, scratch_next_;  // reused by AddRow: no allocation per rotation.
 };
