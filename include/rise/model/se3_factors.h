@@ -3,6 +3,7 @@
 #define RISE_MODEL_SE3_FACTORS_H_
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "rise/core/se3.h"
 #include "rise/model/factor.h"
@@ -29,7 +30,8 @@ class Se3BetweenFactor final : public Factor {
 
  private:
   Vector6d measured_;
-  Vector6d measured_inverse_;
+  Eigen::Quaterniond inverse_rotation_;  // T_meas^-1 as (q, t), composed without conversions.
+  Eigen::Vector3d inverse_translation_;
   Matrix6d sqrt_information_;
 };
 
@@ -45,7 +47,8 @@ class Se3PriorFactor final : public Factor {
 
  private:
   Vector6d measured_;
-  Vector6d measured_inverse_;
+  Eigen::Quaterniond inverse_rotation_;  // T_meas^-1 as (q, t), composed without conversions.
+  Eigen::Vector3d inverse_translation_;
   Matrix6d sqrt_information_;
 };
 
