@@ -1,23 +1,54 @@
 // SPDX-License-Identifier: BSD-3-Clause
 #include "rise/core/camera.h"
 
+#include <array>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
 
 #include "rise/core/so3.h"
 
 namespace rise {
+namespace {
+
+// R(w) through a small per-thread table keyed by w's bits. A BAL problem has
+// thousands of observations per camera, evaluated in point order, so the
+// same few hundred rotations are converted again and again; R is a pure
+// function of w, so a hit returns exactly what the conversion would and
+// results do not depend on what was evaluated before.
+Eigen::Matrix3d RotationOfCamera(const double* w) {
+  struct Entry {
+    // An all-ones NaN key maps to NaN, what the conversion gives for it.
+    std::uint64_t key[3] = {~0ull, ~0ull, ~0ull};
+    Eigen::Matrix3d R = Eigen::Matrix3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  };
+  constexpr std::size_t kSlots = 256;
+  thread_local std::array<Entry, kSlots> table;
+  std::uint64_t key[3];
+  std::memcpy(key, w, sizeof(key));
+  const std::uint64_t mix = (key[0] * 0x9E3779B97F4A7C15ull) ^ (key[1] * 0xC2B2AE3D27D4EB4Full) ^
+                            (key[2] * 0x165667B19E3779F9ull);
+  Entry& e = table[(mix >> 32) & (kSlots - 1)];
+  if (e.key[0] != key[0] || e.key[1] != key[1] || e.key[2] != key[2]) {
+    e.R = AngleAxisToRotationMatrix(Eigen::Map<const Eigen::Vector3d>(w));
+    std::memcpy(e.key, key, sizeof(key));
+  }
+  return e.R;
+}
+
+}  // namespace
 
 bool ProjectBal(const double* camera,
                 const double* point,
                 double* pixel,
                 double* dpixel_dcamera,
                 double* dpixel_dpoint) {
-  const Eigen::Map<const Eigen::Vector3d> w(camera);
   const Eigen::Map<const Eigen::Vector3d> t(camera + 3);
   const double f = camera[6], k1 = camera[7], k2 = camera[8];
   const Eigen::Map<const Eigen::Vector3d> X(point);
 
-  const Eigen::Matrix3d R = AngleAxisToRotationMatrix(w);
+  const Eigen::Matrix3d R = RotationOfCamera(camera);
   const Eigen::Vector3d RX = R * X;
   const Eigen::Vector3d P = RX + t;
   if (!(std::abs(P.z()) > 1e-300)) return false;
