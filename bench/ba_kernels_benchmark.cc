@@ -1,11 +1,14 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Hot BA kernels: projection with Jacobians, Jacobian evaluation, and one
-// Schur-complement solve (dense and CHOLMOD reduced systems), on a synthetic
-// scene so the benchmark needs no external data.
+// Hot kernels: projection with Jacobians, the objective of a BA scene and of
+// a pose graph (what every proposal evaluates), Jacobian evaluation, and one
+// Schur-complement solve (dense and CHOLMOD reduced systems), on synthetic
+// problems so the benchmark needs no external data.
 #include <benchmark/benchmark.h>
 
 #include "rise/core/camera.h"
 #include "rise/io/bal.h"
+#include "rise/io/pose_graph.h"
+#include "rise/io/sphere_generator.h"
 #include "rise/io/synthetic_bal.h"
 #include "rise/linear/block_jacobian.h"
 #include "rise/linear/linear_solver.h"
@@ -36,6 +39,24 @@ struct Scene {
     layout = MakeParameterLayout(problem, true);
   }
 };
+
+// Observations in point order, as in the BAL files: consecutive factors see
+// different cameras.
+void BM_ObjectiveBal(benchmark::State& state) {
+  Scene scene(static_cast<int>(state.range(0)), 4000);
+  for (auto _ : state) benchmark::DoNotOptimize(scene.problem.Objective(1));
+  state.SetItemsProcessed(state.iterations() * scene.problem.num_factors());
+}
+BENCHMARK(BM_ObjectiveBal)->Arg(20);
+
+// The paper's sphere (2500 poses, 4949 SE(3) between factors).
+void BM_ObjectivePoseGraph(benchmark::State& state) {
+  Problem problem;
+  AddPoseGraphToProblem(GenerateSphereInstance(SphereOptions()).graph, RobustKernel(), &problem);
+  for (auto _ : state) benchmark::DoNotOptimize(problem.Objective(1));
+  state.SetItemsProcessed(state.iterations() * problem.num_factors());
+}
+BENCHMARK(BM_ObjectivePoseGraph);
 
 void BM_EvaluateJacobian(benchmark::State& state) {
   Scene scene(static_cast<int>(state.range(0)), 2000);
