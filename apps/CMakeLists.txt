@@ -13,4 +13,6 @@ install(PROGRAMS ${PROJECT_SOURCE_DIR}/scripts/plot_spheres.py ${PROJECT_SOURCE_
         DESTINATION ${CMAKE_INSTALL_DATADIR}/rise)
 # rise sfm (images or a video in, cameras and points out).
 target_sources(rise_cli PRIVATE sfm.cc bench_sfm.cc)
-target_link_libraries(rise_cli PRIVATE opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
+# Only rise.cc uses OpenCV itself (its version for --version, and silencing
+# its logging); rise sfm reaches it through rise::sfm.
+target_link_libraries(rise_cli PRIVATE opencv_core)

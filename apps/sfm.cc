@@ -6,15 +6,9 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <future>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
 
 #include "commands.h"
 #include "external_tool.h"
@@ -25,6 +19,7 @@
 #include "rise/io/colmap_text.h"
 #include "rise/sfm/calibration.h"
 #include "rise/sfm/export.h"
+#include "rise/sfm/frame_source.h"
 #include "rise/sfm/incremental_sfm.h"
 
 namespace rise::app {
@@ -97,38 +92,6 @@ std::string PointsCsvPath(const std::string& plot) {
   return fs::path(plot).replace_extension(".points.csv").string();
 }
 
-// The tracks over the last registered view: each point it sees, drawn
-// through that point's keypoints in the other views (positions as in their
-// own images, overlaid), ending in a dot at its keypoint here.
-Result<std::string> TracksImage(const SfmReconstruction& rec, const cv::Mat& last_image, int last) {
-  cv::Mat canvas;
-  if (last_image.channels() == 1) {
-    cv::cvtColor(last_image, canvas, cv::COLOR_GRAY2BGR);
-  } else if (last_image.channels() == 4) {
-    cv::cvtColor(last_image, canvas, cv::COLOR_BGRA2BGR);
-  } else {
-    canvas = last_image.clone();
-  }
-  if (canvas.depth() != CV_8U) canvas.convertTo(canvas, CV_8U, 1.0 / 256.0);
-  for (const SfmReconstruction::Point& p : rec.points) {
-    const SfmReconstruction::Observation* here = nullptr;
-    std::vector<cv::Point> path;
-    for (const SfmReconstruction::Observation& ob : p.observations) {
-      const Eigen::Vector2d& k = rec.images[ob.image].keypoints[ob.keypoint];
-      path.emplace_back(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y())));
-      if (ob.image == last) here = &ob;
-    }
-    if (here == nullptr) continue;
-    cv::polylines(canvas, path, false, cv::Scalar(0, 200, 255), 1, cv::LINE_AA);
-    const Eigen::Vector2d& k = rec.images[last].keypoints[here->keypoint];
-    cv::circle(canvas, cv::Point(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y()))), 2,
-               cv::Scalar(0, 255, 0), cv::FILLED, cv::LINE_AA);
-  }
-  std::vector<uchar> png;
-  if (!cv::imencode(".png", canvas, png)) return Status::IoError("cannot encode the tracks image as PNG");
-  return std::string(png.begin(), png.end());
-}
-
 int RunSfm(const SfmArgs& args) {
   const char* kCmd = "sfm";
   Timer total;
@@ -155,7 +118,7 @@ int RunSfm(const SfmArgs& args) {
   options.guided_matching = !args.no_guided_matching;
   // RISE's evaluation and re-triangulation, and OpenCV's detection and matching.
   options.incremental.num_threads = args.threads;
-  cv::setNumThreads(args.threads);
+  SetFeatureThreads(args.threads);
   if (args.refine_intrinsics == "auto") {
     // A calibration is trusted; a guess is not (COLMAP's SIMPLE_RADIAL).
     options.refine_intrinsics = args.calib.empty() ? IntrinsicsRefinement::kFocalRadial : IntrinsicsRefinement::kNone;
@@ -214,31 +177,14 @@ int RunSfm(const SfmArgs& args) {
     }
     calibration = *calib;
   }
-  std::vector<fs::path> files;
-  cv::VideoCapture video;
-  if (folder) {
-    Result<std::vector<fs::path>> listed = ListImages(args.input);
-    if (!listed.ok()) {
-      PrintError(kCmd, listed.status().message());
-      return 1;
-    }
-    files = std::move(*listed);
-  } else if (fs::is_regular_file(args.input, ec)) {
-    bool opened = false;
-    try {
-      // FFmpeg only: trying every backend on a file that is not a video
-      // also starts GStreamer's device probing (libusb), which leaks and
-      // prints assertions, for nothing a file needs.
-      opened = video.open(args.input, cv::CAP_FFMPEG);
-    } catch (const cv::Exception&) {
-      opened = false;
-    }
-    if (!opened) {
-      PrintError(kCmd, args.input + ": not a folder of images nor a video FFmpeg can read");
-      return 1;
-    }
-  } else {
-    PrintError(kCmd, args.input + ": no such file or folder");
+  // The next view is read and its features detected on the source's
+  // thread while the current one is matched, registered and refined.
+  FrameSourceOptions source_options;
+  source_options.every = args.every;
+  source_options.detect = options.features;
+  Result<FrameSource> source = FrameSource::Open(args.input, source_options);
+  if (!source.ok()) {
+    PrintError(kCmd, source.status().message());
     return 1;
   }
   IncrementalSfm sfm(options);
@@ -249,10 +195,10 @@ int RunSfm(const SfmArgs& args) {
   double t_features = 0.0, t_matching = 0.0, t_registration = 0.0, t_update = 0.0;
   if (!args.quiet) {
     std::fprintf(stderr, "rise sfm: %s (%s), %s features (at most %d), window %d, loss %s %.3g px, intrinsics %s\n",
-                 args.input.c_str(), folder ? "images" : "video", args.features.c_str(), args.max_features,
+                 args.input.c_str(), source->is_video() ? "video" : "images", args.features.c_str(), args.max_features,
                  args.window, args.loss.c_str(), args.loss_scale, IntrinsicsRefinementName(options.refine_intrinsics));
   }
-  cv::Mat last_image;
+  Image last_image;
   int last_view = -1;
   auto report_view = [&](const SfmViewReport& r) {
     t_features += r.time_features_s;
@@ -269,79 +215,24 @@ int RunSfm(const SfmArgs& args) {
     }
     reports.push_back(r);
   };
-  // The next view is read and its features detected on a second thread
-  // while the current one is matched, registered and refined: detection is
-  // the largest stage on big images, and the two do not share state.
-  struct Loaded {
-    bool end = false;  // no more views.
-    std::string name;
-    Result<cv::Mat> image = Status::IoError("not read");
-    Result<ViewFeatures> features = Status::IoError("not detected");
-    double features_time_s = 0.0;
-    double exif_focal_px = 0.0;  // 0: none.
-  };
-  size_t next_file = 0;
-  int next_frame = 0;
-  const FeatureOptions feature_options = sfm.options().features;
-  auto load = [&]() {
-    Loaded l;
-    if (folder) {
-      if (next_file >= files.size()) {
-        l.end = true;
-        return l;
-      }
-      l.name = files[next_file].filename().string();
-      l.image = ReadImage(files[next_file]);
-      if (l.image.ok()) l.exif_focal_px = ExifFocalLengthPx(files[next_file], l.image->cols, l.image->rows);
-      next_file += args.every;
-    } else {
-      cv::Mat frame;
-      for (;;) {
-        bool ok = false;
-        try {
-          ok = video.read(frame);
-        } catch (const cv::Exception&) {
-          ok = false;
-        }
-        if (!ok) {
-          l.end = true;
-          return l;
-        }
-        if (next_frame++ % args.every == 0) break;
-      }
-      char name[32];
-      std::snprintf(name, sizeof(name), "frame_%06d.png", next_frame - 1);
-      l.name = name;
-      l.image = frame;
-    }
-    if (l.image.ok()) {
-      Timer t;
-      l.features = DetectFeatures(*l.image, feature_options);
-      l.features_time_s = t.ElapsedSeconds();
-    }
-    return l;
-  };
   std::vector<std::string> warnings;
   bool calibration_checked = false;  // against the first image read
-  std::future<Loaded> pending = std::async(std::launch::async, load);
-  for (;;) {
-    Loaded l = pending.get();
-    if (l.end) break;
-    pending = std::async(std::launch::async, load);
+  while (std::optional<Frame> next = source->Next()) {
+    Frame& l = *next;
     if (!l.image.ok()) {
       report_view(sfm.SkipView(l.name, l.image.status().message()));
       continue;
     }
     if (calibration && !calibration_checked) {
       calibration_checked = true;
-      warnings = CalibrationWarnings(*calibration, l.image->cols, l.image->rows);
+      warnings = CalibrationWarnings(*calibration, l.image->width, l.image->height);
       for (const std::string& w : warnings) std::fprintf(stderr, "rise sfm: warning: %s: %s\n", args.calib.c_str(), w.c_str());
     }
     const SfmViewReport r = sfm.AddView(l.name, std::move(l.features), l.features_time_s, l.exif_focal_px);
-    if (r.registered) last_image = *l.image, last_view = r.view;
+    if (r.registered) last_image = std::move(*l.image), last_view = r.view;
     report_view(r);
   }
-  if (!folder && reports.empty()) {
+  if (source->is_video() && reports.empty()) {
     PrintError(kCmd, args.input + ": the video has no readable frames");
     return 1;
   }
@@ -393,7 +284,7 @@ int RunSfm(const SfmArgs& args) {
     if (s.ok()) s = StageColmapText(ToColmapModel(rec), dir, &outputs);
     if (s.ok()) s = WriteBal(ToBalProblem(rec), dir / "model.bal", &outputs);
     if (s.ok() && last_view >= 0) {
-      Result<std::string> png = TracksImage(rec, last_image, last_view);
+      Result<std::string> png = TracksPng(rec, last_image, last_view);
       s = png.ok() ? outputs.AddText(dir / "tracks.png", *png, /*binary=*/true) : png.status();
     }
   }

@@ -12,6 +12,7 @@
 #include <pybind11/stl/filesystem.h>
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,6 +30,7 @@
 #include "rise/online/solve.h"
 #include "rise/sfm/calibration.h"
 #include "rise/sfm/features.h"
+#include "rise/sfm/frame_source.h"
 #include "rise/sfm/incremental_sfm.h"
 
 namespace py = pybind11;
@@ -648,14 +650,6 @@ PYBIND11_MODULE(_rise, m) {
       [](const py::object& images, const std::optional<std::filesystem::path>& calibration,
          const std::string& features, int max_features, int max_dim, int window, const std::string& refine_intrinsics,
          bool final_batch, int threads, const std::function<void(py::dict)>& progress) {
-        // The views: a folder's images in name order, or the paths given.
-        std::vector<std::filesystem::path> files;
-        if (py::isinstance<py::str>(images) || py::hasattr(images, "__fspath__")) {
-          const std::filesystem::path folder = py::cast<std::filesystem::path>(images);
-          files = Take(ListImages(folder));
-        } else {
-          files = py::cast<std::vector<std::filesystem::path>>(images);
-        }
         SfmOptions o;
         o.features.type = Take(ParseFeatureType(features));
         o.features.max_features = max_features;
@@ -672,19 +666,26 @@ PYBIND11_MODULE(_rise, m) {
         Check(o.Validate());
         IncrementalSfm sfm(o);
         if (calib) sfm.SetCalibration(*calib);
+        // The views: a folder's images in name order, or the paths given,
+        // each read and detected on the source's thread while the previous
+        // one is registered, as rise sfm does.
+        FrameSourceOptions source_options;
+        source_options.detect = o.features;
+        FrameSource source = (py::isinstance<py::str>(images) || py::hasattr(images, "__fspath__"))
+                                 ? Take(FrameSource::Folder(py::cast<std::filesystem::path>(images), source_options))
+                                 : Take(FrameSource::Files(py::cast<std::vector<std::filesystem::path>>(images),
+                                                           source_options));
         py::list views;
-        for (const std::filesystem::path& f : files) {
+        for (;;) {
           SfmViewReport r;
           {
             py::gil_scoped_release release;
-            Result<cv::Mat> image = ReadImage(f);
-            if (!image.ok()) {
-              r = sfm.SkipView(f.filename().string(), image.status().message());
+            std::optional<Frame> frame = source.Next();
+            if (!frame) break;
+            if (!frame->image.ok()) {
+              r = sfm.SkipView(frame->name, frame->image.status().message());
             } else {
-              const double exif = ExifFocalLengthPx(f, image->cols, image->rows);
-              const Timer t;
-              Result<ViewFeatures> detected = DetectFeatures(*image, o.features);
-              r = sfm.AddView(f.filename().string(), std::move(detected), t.ElapsedSeconds(), exif);
+              r = sfm.AddView(frame->name, std::move(frame->features), frame->features_time_s, frame->exif_focal_px);
             }
           }
           py::dict v;

@@ -2,13 +2,19 @@
 #include "rise/sfm/export.h"
 
 #include <cstdint>
+#include <cmath>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "rise/core/so3.h"
 #include "rise/sfm/features.h"
+#include "sfm/opencv_views.h"
 
 namespace rise {
 namespace {
@@ -112,6 +118,41 @@ Status StageColouredPly(const SfmReconstruction& rec, const std::filesystem::pat
         return Status::Ok();
       },
       /*binary=*/true);
+}
+
+Result<std::string> TracksPng(const SfmReconstruction& rec, const Image& pixels, int last) {
+  if (pixels.empty()) return Status::InvalidArgument("tracks image: empty image");
+  if (Status s = pixels.Validate(); !s.ok()) return Status::InvalidArgument("tracks image: " + s.message());
+  if (last < 0 || last >= static_cast<int>(rec.images.size())) {
+    return Status::InvalidArgument("tracks image: image " + std::to_string(last) + " of " +
+                                   std::to_string(rec.images.size()));
+  }
+  const cv::Mat given = internal::CvView(pixels);
+  cv::Mat canvas;
+  if (given.channels() == 1) {
+    cv::cvtColor(given, canvas, cv::COLOR_GRAY2BGR);
+  } else if (given.channels() == 4) {
+    cv::cvtColor(given, canvas, cv::COLOR_BGRA2BGR);
+  } else {
+    canvas = given.clone();  // drawn on: never through the caller's pixels.
+  }
+  for (const SfmReconstruction::Point& p : rec.points) {
+    const SfmReconstruction::Observation* here = nullptr;
+    std::vector<cv::Point> path;
+    for (const SfmReconstruction::Observation& ob : p.observations) {
+      const Eigen::Vector2d& k = rec.images[ob.image].keypoints[ob.keypoint];
+      path.emplace_back(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y())));
+      if (ob.image == last) here = &ob;
+    }
+    if (here == nullptr) continue;
+    cv::polylines(canvas, path, false, cv::Scalar(0, 200, 255), 1, cv::LINE_AA);
+    const Eigen::Vector2d& k = rec.images[last].keypoints[here->keypoint];
+    cv::circle(canvas, cv::Point(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y()))), 2,
+               cv::Scalar(0, 255, 0), cv::FILLED, cv::LINE_AA);
+  }
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", canvas, png)) return Status::IoError("cannot encode the tracks image as PNG");
+  return std::string(png.begin(), png.end());
 }
 
 }  // namespace rise

@@ -16,6 +16,9 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "rise/core/check.h"
+#include "sfm/opencv_views.h"
+
 namespace rise {
 namespace {
 
@@ -82,18 +85,9 @@ std::vector<cv::Point2d> ToCv(const std::vector<Eigen::Vector2d>& v) {
   return out;
 }
 
-// 8-bit grey and BGR copies of any image cv::imread can return (grey,
-// BGR, BGRA; 8 or 16 bits).
-void Normalize(const cv::Mat& image, cv::Mat* grey, cv::Mat* bgr) {
-  cv::Mat eight;
-  if (image.depth() == CV_8U) {
-    eight = image;
-  } else {
-    double lo = 0.0, hi = 0.0;
-    cv::minMaxLoc(image.reshape(1), &lo, &hi);
-    const double scale = hi > lo ? 255.0 / (hi - lo) : 0.0;
-    image.convertTo(eight, CV_8U, scale, -lo * scale);
-  }
+// 8-bit grey and BGR versions of a valid non-empty Image (grey, BGR, BGRA);
+// the grey of a grey image and the BGR of a BGR one are views, not copies.
+void Normalize(const cv::Mat& eight, cv::Mat* grey, cv::Mat* bgr) {
   if (eight.channels() == 1) {
     *grey = eight;
     cv::cvtColor(eight, *bgr, cv::COLOR_GRAY2BGR);
@@ -107,6 +101,46 @@ void Normalize(const cv::Mat& image, cv::Mat* grey, cv::Mat* bgr) {
 }
 
 }  // namespace
+
+DescriptorMatrix::DescriptorMatrix(int rows, int cols, Type type)
+    : rows_(rows < 0 ? 0 : rows), cols_(cols < 0 ? 0 : cols), type_(type) {
+  const size_t n = static_cast<size_t>(rows_) * cols_;
+  if (type_ == Type::kFloat32) {
+    floats_.assign(n, 0.0f);
+  } else {
+    bytes_.assign(n, 0);
+  }
+}
+
+const void* DescriptorMatrix::data() const {
+  return type_ == Type::kFloat32 ? static_cast<const void*>(floats_.data()) : static_cast<const void*>(bytes_.data());
+}
+
+void* DescriptorMatrix::mutable_data() {
+  return type_ == Type::kFloat32 ? static_cast<void*>(floats_.data()) : static_cast<void*>(bytes_.data());
+}
+
+const float* DescriptorMatrix::float_row(int r) const {
+  RISE_DCHECK(type_ == Type::kFloat32 && r >= 0 && r < rows_) << "row " << r << " of " << rows_;
+  return floats_.data() + static_cast<size_t>(r) * cols_;
+}
+
+float* DescriptorMatrix::mutable_float_row(int r) {
+  RISE_DCHECK(type_ == Type::kFloat32 && r >= 0 && r < rows_) << "row " << r << " of " << rows_;
+  return floats_.data() + static_cast<size_t>(r) * cols_;
+}
+
+const uint8_t* DescriptorMatrix::uint8_row(int r) const {
+  RISE_DCHECK(type_ == Type::kUint8 && r >= 0 && r < rows_) << "row " << r << " of " << rows_;
+  return bytes_.data() + static_cast<size_t>(r) * cols_;
+}
+
+uint8_t* DescriptorMatrix::mutable_uint8_row(int r) {
+  RISE_DCHECK(type_ == Type::kUint8 && r >= 0 && r < rows_) << "row " << r << " of " << rows_;
+  return bytes_.data() + static_cast<size_t>(r) * cols_;
+}
+
+void SetFeatureThreads(int num_threads) { cv::setNumThreads(num_threads); }
 
 const char* FeatureTypeName(FeatureType type) {
   switch (type) {
@@ -156,7 +190,7 @@ Result<std::vector<std::filesystem::path>> ListImages(const std::filesystem::pat
   return files;
 }
 
-Result<cv::Mat> ReadImage(const std::filesystem::path& path) {
+Result<Image> ReadImage(const std::filesystem::path& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) {
     return Status::IoError(path.string() + ": not a readable file");
@@ -179,12 +213,16 @@ Result<cv::Mat> ReadImage(const std::filesystem::path& path) {
     return Status::IoError(path.string() + ": cannot decode the image: " + e.what());
   }
   if (image.empty()) return Status::IoError(path.string() + ": not an image OpenCV can decode (or truncated)");
-  return image;
+  Result<Image> out = internal::ImageFromCv(image);
+  if (!out.ok()) return Status::IoError(path.string() + ": " + out.status().message());
+  return out;
 }
 
-Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& options) {
+Result<ViewFeatures> DetectFeatures(const Image& given, const FeatureOptions& options) {
   if (Status s = options.Validate(); !s.ok()) return s;
-  if (image.empty()) return Status::InvalidArgument("empty image");
+  if (given.empty()) return Status::InvalidArgument("empty image");
+  if (Status s = given.Validate(); !s.ok()) return s;
+  const cv::Mat image = internal::CvView(given);
   if (image.cols < kMinImageSide || image.rows < kMinImageSide) {
     return Status::InvalidArgument("image of " + std::to_string(image.cols) + " x " + std::to_string(image.rows) +
                                    " pixels: too small for features (at least " + std::to_string(kMinImageSide) +
@@ -228,7 +266,9 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
     }
     keypoints.resize(std::min<size_t>(keypoints.size(), options.max_features));
   }
-  detector->compute(grey, keypoints, out.descriptors);
+  cv::Mat descriptors;
+  detector->compute(grey, keypoints, descriptors);
+  out.descriptors = internal::DescriptorsFromCv(descriptors);
   out.keypoints.reserve(keypoints.size());
   out.colors.reserve(keypoints.size());
   for (const cv::KeyPoint& k : keypoints) {
@@ -241,10 +281,20 @@ Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& 
   return out;
 }
 
-FeatureIndex::FeatureIndex(const ViewFeatures& features) {
+struct FeatureIndex::Matcher {
+  cv::Ptr<cv::DescriptorMatcher> matcher;
+  // The brute-force matcher searches the matrices it was given, not a copy,
+  // so binary descriptors are kept here (FLANN builds its own copy).
+  cv::Mat train;
+};
+
+FeatureIndex::FeatureIndex(const ViewFeatures& features)
+    : type_(features.descriptors.type()), cols_(features.descriptors.cols()) {
   if (features.descriptors.empty()) return;
-  if (features.descriptors.depth() == CV_8U) {
-    matcher_ = cv::makePtr<cv::BFMatcher>(cv::NORM_HAMMING);
+  matcher_ = std::make_unique<Matcher>();
+  if (features.descriptors.type() == DescriptorMatrix::Type::kUint8) {
+    matcher_->matcher = cv::makePtr<cv::BFMatcher>(cv::NORM_HAMMING);
+    matcher_->train = internal::CvView(features.descriptors).clone();
   } else {
     // Randomized kd-trees: brute force took 2/3 of a KITTI run at 3500 SIFT
     // features per view. cv::flann seeds its RNG, so runs repeat exactly.
@@ -252,31 +302,47 @@ FeatureIndex::FeatureIndex(const ViewFeatures& features) {
     // staged sequence for no registration and no accuracy (KITTI's centres
     // were 0.049% / 0.095% of the path at 64, 0.047% / 0.089% at 32); 16
     // lost a Lund view (docs/benchmarks.md).
-    matcher_ = cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4),
-                                                  cv::makePtr<cv::flann::SearchParams>(32));
+    matcher_->matcher = cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4),
+                                                           cv::makePtr<cv::flann::SearchParams>(32));
+    matcher_->train = internal::CvView(features.descriptors);
   }
-  matcher_->add(std::vector<cv::Mat>{features.descriptors});
-  matcher_->train();
+  matcher_->matcher->add(std::vector<cv::Mat>{matcher_->train});
+  matcher_->matcher->train();
+  // FLANN searches its merged copy from now on; drop the header over
+  // `features`, which may go away.
+  if (features.descriptors.type() == DescriptorMatrix::Type::kFloat32) matcher_->train = cv::Mat();
 }
 
-void FeatureIndex::Knn(const cv::Mat& queries, int k, std::vector<std::vector<cv::DMatch>>* out) const {
+FeatureIndex::~FeatureIndex() = default;
+
+bool FeatureIndex::empty() const { return matcher_ == nullptr; }
+
+void FeatureIndex::Knn(const DescriptorMatrix& queries,
+                       int k,
+                       std::vector<std::vector<DescriptorMatch>>* out) const {
   out->clear();
-  if (matcher_.empty() || queries.empty()) return;
-  matcher_->knnMatch(queries, *out, k);
+  if (matcher_ == nullptr || queries.empty() || k < 1 || queries.type() != type_ || queries.cols() != cols_) return;
+  std::vector<std::vector<cv::DMatch>> knn;
+  matcher_->matcher->knnMatch(internal::CvView(queries), knn, k);
+  out->resize(knn.size());
+  for (size_t q = 0; q < knn.size(); ++q) {
+    (*out)[q].reserve(knn[q].size());
+    for (const cv::DMatch& m : knn[q]) (*out)[q].push_back({m.queryIdx, m.trainIdx, m.distance});
+  }
 }
 
 FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a, const ViewFeatures& b,
                              const FeatureIndex& index_b, const MatchOptions& options) {
   FeatureMatches out;
   if (a.descriptors.empty() || b.descriptors.empty() || a.descriptors.type() != b.descriptors.type()) return out;
-  std::vector<std::vector<cv::DMatch>> ab, ba;
+  std::vector<std::vector<DescriptorMatch>> ab, ba;
   index_b.Knn(a.descriptors, 2, &ab);
   if (options.mutual) index_a.Knn(b.descriptors, 1, &ba);
-  for (const std::vector<cv::DMatch>& m : ab) {
+  for (const std::vector<DescriptorMatch>& m : ab) {
     if (m.empty()) continue;
     if (m.size() > 1 && !(m[0].distance < options.ratio * m[1].distance)) continue;
-    const int i = m[0].queryIdx, j = m[0].trainIdx;
-    if (options.mutual && (ba[j].empty() || ba[j][0].trainIdx != i)) continue;
+    const int i = m[0].query, j = m[0].train;
+    if (options.mutual && (j < 0 || j >= static_cast<int>(ba.size()) || ba[j].empty() || ba[j][0].train != i)) continue;
     out.emplace_back(i, j);
   }
   return out;

@@ -129,7 +129,7 @@ SfmViewReport IncrementalSfm::SkipView(const std::string& name, const std::strin
   return r;
 }
 
-SfmViewReport IncrementalSfm::AddView(const std::string& name, const cv::Mat& image) {
+SfmViewReport IncrementalSfm::AddView(const std::string& name, const Image& image) {
   if (!state_->status.ok()) return AddView(name, state_->status, 0.0);
   Timer t_features;
   Result<ViewFeatures> features = DetectFeatures(image, state_->o.features);

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 
 #include "rise/core/check.h"
@@ -157,8 +158,8 @@ int Scene::ContinueTracks(int view) {
     const Point& p = points[i];
     if (p.observations.size() < 2 || Sees(static_cast<int>(i), view)) continue;
     const FeatureRef& last = p.observations.back();
-    const cv::Mat& Dl = views[last.image].features.descriptors;
-    if (Dl.type() != v.features.descriptors.type() || Dl.cols != v.features.descriptors.cols) continue;
+    const DescriptorMatrix& Dl = views[last.image].features.descriptors;
+    if (Dl.type() != v.features.descriptors.type() || Dl.cols() != v.features.descriptors.cols()) continue;
     const Eigen::Vector3d X = PointOf(static_cast<int>(i));
     double px[2];
     if (!ProjectPinholeRadTan(pose, K.data(), X.data(), px, nullptr, nullptr, nullptr)) continue;
@@ -170,21 +171,25 @@ int Scene::ContinueTracks(int view) {
     projected.emplace_back(px[0], px[1]);
   }
   if (candidates.empty()) return 0;
-  cv::Mat queries(static_cast<int>(candidates.size()), v.features.descriptors.cols, v.features.descriptors.type());
+  DescriptorMatrix queries(static_cast<int>(candidates.size()), v.features.descriptors.cols(),
+                           v.features.descriptors.type());
   for (size_t c = 0; c < candidates.size(); ++c) {
     const FeatureRef& last = points[candidates[c]].observations.back();
-    views[last.image].features.descriptors.row(last.feature).copyTo(queries.row(static_cast<int>(c)));
+    const DescriptorMatrix& from = views[last.image].features.descriptors;
+    std::memcpy(static_cast<uint8_t*>(queries.mutable_data()) + c * queries.row_bytes(),
+                static_cast<const uint8_t*>(from.data()) + static_cast<size_t>(last.feature) * from.row_bytes(),
+                queries.row_bytes());
   }
   // The view's nearest neighbour of the query must be distinct (Lowe's
   // ratio against the second) and lie where the pose puts the point. A
   // bound on the distance within the radius alone admitted enough wrong
   // matches to cost KITTI a fifth of its accuracy (docs/benchmarks.md).
-  std::vector<std::vector<cv::DMatch>> knn;
+  std::vector<std::vector<DescriptorMatch>> knn;
   v.index->Knn(queries, 2, &knn);
   std::vector<std::pair<float, int>> best_for(v.features.keypoints.size(), {std::numeric_limits<float>::max(), -1});
   for (size_t c = 0; c < knn.size() && c < candidates.size(); ++c) {
     if (knn[c].size() < 2 || !(knn[c][0].distance < 0.8f * knn[c][1].distance)) continue;
-    const int k = knn[c][0].trainIdx;
+    const int k = knn[c][0].train;
     if (k < 0 || k >= static_cast<int>(v.features.keypoints.size()) || v.point_of[k] >= 0) continue;
     if ((v.features.keypoints[k] - projected[c]).norm() > radius) continue;
     if (knn[c][0].distance < best_for[k].first) best_for[k] = {knn[c][0].distance, candidates[c]};  // one point per keypoint.

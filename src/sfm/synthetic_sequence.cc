@@ -16,6 +16,7 @@
 #include "rise/core/parallel.h"
 #include "rise/core/so3.h"
 #include "rise/io/atomic_file.h"
+#include "sfm/opencv_views.h"
 
 namespace rise {
 namespace {
@@ -113,16 +114,13 @@ Eigen::Vector3f Shade(const Scene& scene, const Eigen::Vector3d& o, const Eigen:
   return Eigen::Vector3f::Constant(g);
 }
 
-ImageBgr8 Render(const Scene& scene,
-                 const SyntheticSequenceOptions& options,
-                 const PinholeIntrinsics& k,
-                 const Vector6d& cam_from_world) {
+Image Render(const Scene& scene,
+             const SyntheticSequenceOptions& options,
+             const PinholeIntrinsics& k,
+             const Vector6d& cam_from_world) {
   const Eigen::Matrix3d R_wc = AngleAxisToRotationMatrix(cam_from_world.head<3>()).transpose();
   const Eigen::Vector3d centre = -R_wc * cam_from_world.tail<3>();
-  ImageBgr8 image;
-  image.width = options.width;
-  image.height = options.height;
-  image.data.assign(static_cast<size_t>(options.width) * options.height * 3, 0);
+  Image image(options.width, options.height, 3);
   const int s = options.supersampling;
   const float inv_samples = 1.0f / static_cast<float>(s * s);
   ParallelFor(options.height, options.num_threads, [&](int begin, int end, int /*thread*/) {
@@ -229,9 +227,11 @@ Status WriteSyntheticSequence(const SyntheticSequence& sequence, const std::file
       << sequence.cam_from_world.size() << " poses";
   FileTransaction transaction;
   for (size_t i = 0; i < sequence.images.size(); ++i) {
-    const ImageBgr8& image = sequence.images[i];
-    RISE_CHECK(image.data.size() == static_cast<size_t>(image.width) * image.height * 3) << sequence.names[i];
-    const cv::Mat mat(image.height, image.width, CV_8UC3, const_cast<uint8_t*>(image.data.data()));
+    const Image& image = sequence.images[i];
+    if (Status s = image.Validate(); !s.ok() || image.empty()) {
+      return Status::InvalidArgument(sequence.names[i] + ": " + (s.ok() ? std::string("empty image") : s.message()));
+    }
+    const cv::Mat mat = internal::CvView(image);
     std::vector<uint8_t> png;
     if (!cv::imencode(".png", mat, png)) return Status::IoError(sequence.names[i] + ": PNG encoding failed");
     const std::string bytes(png.begin(), png.end());

@@ -6,5 +6,7 @@ rise_add_test(NAME sfm/synthetic_sequence_test SRCS synthetic_sequence_test.cc
   DEPS rise::core rise::model rise::sfm rise_testing_sfm opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d nlohmann_json::nlohmann_json)
 rise_add_test(NAME sfm/tracks_test SRCS tracks_test.cc DEPS rise::sfm)
 rise_add_test(NAME sfm/incremental_sfm_test SRCS incremental_sfm_test.cc DEPS rise::core rise::model rise::sfm rise_testing_sfm INTERNAL)
-rise_add_test(NAME sfm/features_test SRCS features_test.cc DEPS rise::core rise::sfm rise_testing_sfm)
+# Links OpenCV to compare with SIFT run directly and to write test images.
+rise_add_test(NAME sfm/features_test SRCS features_test.cc
+  DEPS rise::core rise::sfm rise_testing_sfm opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d)
 rise_add_test(NAME sfm/registration_test SRCS registration_test.cc DEPS rise::sfm INTERNAL)

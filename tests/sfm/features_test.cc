@@ -1,7 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // Features on rendered views: the cap, downscaled detection mapped back to
 // the given image, matching, and essential-matrix verification against the
-// ground-truth relative pose; image reading errors name the file.
+// ground-truth relative pose; image reading errors name the file; the
+// rise-owned Image and DescriptorMatrix at the API boundary (channel
+// layouts, invalid images, an index outliving its features).
 #include "rise/sfm/features.h"
 
 #include <unistd.h>
@@ -11,15 +13,19 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "rise/core/so3.h"
+#include "rise/sfm/image.h"
 #include "rise/sfm/synthetic_sequence.h"
 
 #include "testing/rendered_sequence.h"
@@ -48,7 +54,7 @@ TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
     ASSERT_TRUE(f.ok()) << f.status().message();
     EXPECT_GT(f->keypoints.size(), 100u) << FeatureTypeName(type);
     EXPECT_LE(f->keypoints.size(), 400u) << FeatureTypeName(type);
-    EXPECT_EQ(f->descriptors.rows, static_cast<int>(f->keypoints.size()));
+    EXPECT_EQ(f->descriptors.rows(), static_cast<int>(f->keypoints.size()));
     EXPECT_EQ(f->colors.size(), f->keypoints.size());
     EXPECT_EQ(*ParseFeatureType(FeatureTypeName(type)), type);
   }
@@ -59,7 +65,7 @@ TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
 // not the strongest responses, which on a large image are fine-scale ones.
 TEST_F(FeaturesTest, SiftCapKeepsTheLargestScales) {
   cv::Mat grey;
-  cv::cvtColor(View(0), grey, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(ViewMat(0), grey, cv::COLOR_BGR2GRAY);
   std::vector<cv::KeyPoint> all;
   cv::SIFT::create()->detect(grey, all);
   FeatureOptions o;
@@ -136,10 +142,10 @@ TEST(ReadImageTest, ErrorsNameTheFile) {
   fs::create_directories(dir);
   const fs::path junk = dir / "junk.jpg";
   std::ofstream(junk) << "not a jpeg";
-  const Result<cv::Mat> a = ReadImage(junk);
+  const Result<Image> a = ReadImage(junk);
   ASSERT_FALSE(a.ok());
   EXPECT_NE(a.status().message().find("junk.jpg"), std::string::npos) << a.status().message();
-  const Result<cv::Mat> b = ReadImage(dir / "missing.png");
+  const Result<Image> b = ReadImage(dir / "missing.png");
   ASSERT_FALSE(b.ok());
   EXPECT_NE(b.status().message().find("missing.png"), std::string::npos) << b.status().message();
   fs::remove_all(dir);
@@ -159,15 +165,17 @@ TEST(ReadImageTest, TruncatedJpegIsRefusedAndTrailingDataIsNot) {
     std::ofstream(dir / name, std::ios::binary).write(reinterpret_cast<const char*>(bytes.data()), bytes.size());
     return dir / name;
   };
-  const Result<cv::Mat> whole = ReadImage(write("whole.jpg", jpeg));
+  const Result<Image> whole = ReadImage(write("whole.jpg", jpeg));
   ASSERT_TRUE(whole.ok()) << whole.status().message();
-  EXPECT_EQ(whole->cols, 160);
+  EXPECT_EQ(whole->width, 160);
+  EXPECT_EQ(whole->height, 120);
+  EXPECT_EQ(whole->channels, 3);
   std::vector<unsigned char> trailing = jpeg;
   for (int k = 0; k < 100; ++k) trailing.push_back(static_cast<unsigned char>(k));
   EXPECT_TRUE(ReadImage(write("trailing.jpg", trailing)).ok());
   for (const size_t keep : {jpeg.size() / 2, jpeg.size() - 2, size_t{200}}) {
     const std::vector<unsigned char> cut(jpeg.begin(), jpeg.begin() + keep);
-    const Result<cv::Mat> r = ReadImage(write("cut.jpg", cut));
+    const Result<Image> r = ReadImage(write("cut.jpg", cut));
     ASSERT_FALSE(r.ok()) << keep << " bytes";
     EXPECT_NE(r.status().message().find("cut.jpg: truncated JPEG"), std::string::npos) << r.status().message();
   }
@@ -176,9 +184,135 @@ TEST(ReadImageTest, TruncatedJpegIsRefusedAndTrailingDataIsNot) {
   ASSERT_TRUE(cv::imencode(".png", image, png));
   EXPECT_TRUE(ReadImage(write("whole.png", png)).ok());
   const std::vector<unsigned char> cut_png(png.begin(), png.begin() + png.size() / 2);
-  const Result<cv::Mat> p = ReadImage(write("cut.png", cut_png));
+  const Result<Image> p = ReadImage(write("cut.png", cut_png));
   ASSERT_FALSE(p.ok());
   EXPECT_NE(p.status().message().find("cut.png: truncated PNG"), std::string::npos) << p.status().message();
+  fs::remove_all(dir);
+}
+
+// The same pixels as grey, BGR or BGRA give the same keypoints and
+// descriptors: DetectFeatures converts every layout to the grey OpenCV's
+// own conversion gives.
+TEST_F(FeaturesTest, ChannelLayoutsGiveTheSameFeatures) {
+  const cv::Mat bgr = ViewMat(0);
+  cv::Mat grey_mat, bgra_mat;
+  cv::cvtColor(bgr, grey_mat, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(bgr, bgra_mat, cv::COLOR_BGR2BGRA);
+  Image grey(grey_mat.cols, grey_mat.rows, 1), bgra(bgra_mat.cols, bgra_mat.rows, 4);
+  std::copy(grey_mat.datastart, grey_mat.dataend, grey.data.begin());
+  std::copy(bgra_mat.datastart, bgra_mat.dataend, bgra.data.begin());
+  FeatureOptions o;
+  o.max_features = 500;
+  const Result<ViewFeatures> a = DetectFeatures(View(0), o);
+  const Result<ViewFeatures> g = DetectFeatures(grey, o);
+  const Result<ViewFeatures> c = DetectFeatures(bgra, o);
+  ASSERT_TRUE(a.ok() && g.ok() && c.ok());
+  ASSERT_GT(a->keypoints.size(), 100u);
+  for (const ViewFeatures* f : {&*g, &*c}) {
+    ASSERT_EQ(f->keypoints.size(), a->keypoints.size());
+    EXPECT_EQ(f->keypoints, a->keypoints);
+    ASSERT_EQ(f->descriptors.type(), DescriptorMatrix::Type::kFloat32);
+    ASSERT_EQ(f->descriptors.rows(), a->descriptors.rows());
+    ASSERT_EQ(f->descriptors.cols(), 128);
+    EXPECT_TRUE(std::equal(f->descriptors.float_row(0), f->descriptors.float_row(0) + 128 * f->descriptors.rows(),
+                           a->descriptors.float_row(0)));
+  }
+  EXPECT_EQ(c->colors, a->colors);  // alpha dropped, BGR read as RGB.
+  // The colours of a grey image are grey.
+  for (const auto& rgb : g->colors) EXPECT_TRUE(rgb[0] == rgb[1] && rgb[1] == rgb[2]);
+}
+
+TEST_F(FeaturesTest, InvalidImagesAreErrorsNotAborts) {
+  FeatureOptions o;
+  Image short_data(64, 64, 3);
+  short_data.data.resize(100);
+  const Result<ViewFeatures> a = DetectFeatures(short_data, o);
+  ASSERT_FALSE(a.ok());
+  EXPECT_NE(a.status().message().find("bytes"), std::string::npos) << a.status().message();
+  Image two_channels(64, 64, 2);
+  const Result<ViewFeatures> b = DetectFeatures(two_channels, o);
+  ASSERT_FALSE(b.ok());
+  EXPECT_NE(b.status().message().find("channels"), std::string::npos) << b.status().message();
+  Image negative;
+  negative.width = -3;
+  EXPECT_FALSE(negative.Validate().ok());
+  EXPECT_TRUE(Image().Validate().ok());
+  EXPECT_FALSE(DetectFeatures(Image(), o).ok());
+  EXPECT_TRUE(Image(20, 10, 4, 7).Validate().ok());
+  EXPECT_EQ(Image(20, 10, 4, 7).data.size(), 800u);
+  const Image rgb(20, 10, 3);
+  EXPECT_EQ(rgb.pixel(2, 1) - rgb.pixel(0, 0), (1 * 20 + 2) * 3);  // rows of width * channels bytes, no padding
+}
+
+// A FeatureIndex keeps what it needs: both matchers (FLANN for SIFT,
+// brute-force Hamming for ORB) answer after the features are gone, each row
+// finds itself at distance 0, and queries of another type or width find nothing.
+TEST_F(FeaturesTest, IndexOutlivesItsFeaturesAndRefusesOtherDescriptors) {
+  for (FeatureType type : {FeatureType::kSift, FeatureType::kOrb}) {
+    FeatureOptions o;
+    o.type = type;
+    o.max_features = 300;
+    Result<ViewFeatures> f = DetectFeatures(View(0), o);
+    ASSERT_TRUE(f.ok()) << f.status().message();
+    const DescriptorMatrix queries = f->descriptors;  // a deep copy
+    EXPECT_EQ(queries.type(), type == FeatureType::kSift ? DescriptorMatrix::Type::kFloat32
+                                                         : DescriptorMatrix::Type::kUint8);
+    EXPECT_EQ(queries.cols(), type == FeatureType::kSift ? 128 : 32);
+    auto index = std::make_unique<FeatureIndex>(*f);
+    f = Status::InvalidArgument("gone");  // frees the features' descriptors
+    ASSERT_FALSE(index->empty());
+    std::vector<std::vector<DescriptorMatch>> knn;
+    index->Knn(queries, 2, &knn);
+    ASSERT_EQ(knn.size(), static_cast<size_t>(queries.rows()));
+    int self = 0;
+    for (size_t q = 0; q < knn.size(); ++q) {
+      ASSERT_FALSE(knn[q].empty());
+      EXPECT_EQ(knn[q][0].query, static_cast<int>(q));
+      EXPECT_EQ(knn[q][0].distance, 0.0f);
+      self += knn[q][0].train == static_cast<int>(q) ? 1 : 0;
+    }
+    // Duplicated descriptors (ORB's at coincident corners) may return the twin.
+    EXPECT_GT(self, 0.95 * queries.rows()) << FeatureTypeName(type);
+    const DescriptorMatrix other_type(4, queries.cols(), type == FeatureType::kSift ? DescriptorMatrix::Type::kUint8
+                                                                                     : DescriptorMatrix::Type::kFloat32);
+    index->Knn(other_type, 2, &knn);
+    EXPECT_TRUE(knn.empty());
+    index->Knn(DescriptorMatrix(4, queries.cols() + 1, queries.type()), 2, &knn);
+    EXPECT_TRUE(knn.empty());
+  }
+  const FeatureIndex empty((ViewFeatures()));
+  EXPECT_TRUE(empty.empty());
+  std::vector<std::vector<DescriptorMatch>> knn{{DescriptorMatch()}};
+  empty.Knn(DescriptorMatrix(2, 128, DescriptorMatrix::Type::kFloat32), 2, &knn);
+  EXPECT_TRUE(knn.empty());
+}
+
+// ReadImage keeps grey and BGRA as they are and stretches 16-bit samples to
+// 8 bits over their range.
+TEST(ReadImageTest, ChannelsAndDepths) {
+  const fs::path dir = fs::temp_directory_path() / ("rise_features_depth_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  cv::Mat grey(20, 30, CV_8UC1, cv::Scalar(77));
+  cv::Mat bgra(20, 30, CV_8UC4, cv::Scalar(1, 2, 3, 4));
+  cv::Mat deep(20, 30, CV_16UC1, cv::Scalar(1000));
+  deep(cv::Rect(0, 0, 10, 20)).setTo(3000);
+  ASSERT_TRUE(cv::imwrite((dir / "grey.png").string(), grey));
+  ASSERT_TRUE(cv::imwrite((dir / "bgra.png").string(), bgra));
+  ASSERT_TRUE(cv::imwrite((dir / "deep.png").string(), deep));
+  const Result<Image> g = ReadImage(dir / "grey.png");
+  ASSERT_TRUE(g.ok()) << g.status().message();
+  EXPECT_EQ(g->channels, 1);
+  EXPECT_EQ(g->pixel(5, 5)[0], 77);
+  const Result<Image> c = ReadImage(dir / "bgra.png");
+  ASSERT_TRUE(c.ok()) << c.status().message();
+  ASSERT_EQ(c->channels, 4);
+  EXPECT_EQ(std::vector<uint8_t>(c->pixel(29, 19), c->pixel(29, 19) + 4), (std::vector<uint8_t>{1, 2, 3, 4}));
+  const Result<Image> d = ReadImage(dir / "deep.png");
+  ASSERT_TRUE(d.ok()) << d.status().message();
+  ASSERT_EQ(d->channels, 1);
+  EXPECT_EQ(d->pixel(0, 0)[0], 255);
+  EXPECT_EQ(d->pixel(29, 0)[0], 0);
+  EXPECT_TRUE(d->Validate().ok());
   fs::remove_all(dir);
 }
 

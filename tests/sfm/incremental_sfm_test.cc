@@ -16,7 +16,6 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
-#include <opencv2/core.hpp>
 
 #include "rise/core/so3.h"
 #include "rise/model/problem.h"
@@ -111,7 +110,7 @@ TEST(IncrementalSfmOptionsTest, InvalidOptionsAreReportedInsteadOfAborting) {
   o.window = 0;
   IncrementalSfm sfm(o);
   EXPECT_NE(sfm.status().message().find("window"), std::string::npos) << sfm.status().message();
-  const SfmViewReport r = sfm.AddView("a.png", cv::Mat(64, 64, CV_8UC1, cv::Scalar(128)));
+  const SfmViewReport r = sfm.AddView("a.png", Image(64, 64, 1, 128));
   EXPECT_TRUE(r.skipped);
   EXPECT_NE(r.message.find("window"), std::string::npos) << r.message;
   const Summary s = sfm.Finish();
@@ -353,20 +352,22 @@ TEST_F(IncrementalSfmTest, BadViewsAreReportedAndSkipped) {
   IncrementalSfm sfm(TestOptions());
   sfm.SetCalibration(Calibration());
   EXPECT_FALSE(sfm.AddView(sequence_->names[0], View(0)).skipped);
-  const cv::Mat blank(sequence_->height, sequence_->width, CV_8UC3, cv::Scalar(128, 128, 128));
+  const Image blank(sequence_->width, sequence_->height, 3, 128);
   const SfmViewReport b = sfm.AddView("blank.png", blank);
   EXPECT_TRUE(b.skipped);
   EXPECT_NE(b.message.find("features"), std::string::npos) << b.message;
-  const SfmViewReport t = sfm.AddView("tiny.png", cv::Mat(8, 8, CV_8UC3, cv::Scalar(0, 0, 0)));
+  const SfmViewReport t = sfm.AddView("tiny.png", Image(8, 8, 3, 0));
   EXPECT_TRUE(t.skipped);
   EXPECT_NE(t.message.find("too small"), std::string::npos) << t.message;
-  const SfmViewReport e = sfm.AddView("empty.png", cv::Mat());
+  const SfmViewReport e = sfm.AddView("empty.png", Image());
   EXPECT_TRUE(e.skipped);
   const SfmViewReport u = sfm.SkipView("corrupt.jpg", "corrupt.jpg: not an image OpenCV can decode");
   EXPECT_TRUE(u.skipped);
   EXPECT_EQ(u.view, 4);
   // A view of another size than the calibration's (and another aspect) is skipped too.
-  const SfmViewReport w = sfm.AddView("wide.png", cv::Mat(100, 400, CV_8UC3, cv::Scalar(10, 20, 30)));
+  Image wide(400, 100, 3);
+  for (size_t i = 0; i < wide.data.size(); ++i) wide.data[i] = static_cast<uint8_t>(10 * (1 + i % 3));  // BGR 10, 20, 30
+  const SfmViewReport w = sfm.AddView("wide.png", wide);
   EXPECT_TRUE(w.skipped);
   // The sequence still reconstructs around them.
   for (int i = 1; i < 4; ++i) EXPECT_TRUE(sfm.AddView(sequence_->names[i], View(i)).registered) << i;

@@ -61,7 +61,7 @@ TEST_F(SyntheticSequenceTest, HasTheRequestedViewsAndIntrinsics) {
   PinholeIntrinsics k;
   k << 500, 500, 319.5, 239.5, 0, 0, 0, 0, 0;
   EXPECT_EQ(sequence_->intrinsics, k);
-  for (const ImageBgr8& image : sequence_->images) {
+  for (const Image& image : sequence_->images) {
     EXPECT_EQ(image.width, 640);
     EXPECT_EQ(image.height, 480);
     EXPECT_EQ(image.data.size(), 640u * 480u * 3u);
@@ -106,7 +106,7 @@ TEST_F(SyntheticSequenceTest, SameSeedSameBytesAtAnyThreadCount) {
 TEST_F(SyntheticSequenceTest, MarkersAppearWhereTheGroundTruthProjectsThem) {
   ASSERT_NE(sequence_, nullptr);
   for (size_t v = 0; v < sequence_->images.size(); ++v) {
-    const cv::Mat image = View(static_cast<int>(v));
+    const cv::Mat image = ViewMat(static_cast<int>(v));
     for (size_t m = 0; m < kMarkers.size(); ++m) {
       Eigen::Vector2d u;
       ASSERT_TRUE(ProjectPinholeRadTan(sequence_->cam_from_world[v].data(), sequence_->intrinsics.data(),
@@ -146,7 +146,7 @@ TEST_F(SyntheticSequenceTest, SiftMatchesAgreeWithTheGroundTruthEpipolarGeometry
   std::vector<cv::Mat> descriptors(sequence_->images.size());
   for (size_t v = 0; v < sequence_->images.size(); ++v) {
     cv::Mat grey;
-    cv::cvtColor(View(static_cast<int>(v)), grey, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(ViewMat(static_cast<int>(v)), grey, cv::COLOR_BGR2GRAY);
     sift->detectAndCompute(grey, cv::noArray(), keypoints[v], descriptors[v]);
     EXPECT_GE(keypoints[v].size(), 300u) << "view " << v;
   }
@@ -187,7 +187,7 @@ TEST_F(SyntheticSequenceTest, WritesPngsCalibrationAndGroundTruth) {
   for (size_t v = 0; v < sequence_->images.size(); ++v) {
     const cv::Mat png = cv::imread((dir / sequence_->names[v]).string(), cv::IMREAD_COLOR);
     ASSERT_FALSE(png.empty()) << sequence_->names[v];
-    EXPECT_EQ(cv::norm(png, View(static_cast<int>(v)), cv::NORM_INF), 0.0) << sequence_->names[v];
+    EXPECT_EQ(cv::norm(png, ViewMat(static_cast<int>(v)), cv::NORM_INF), 0.0) << sequence_->names[v];
   }
   const Result<CameraCalibration> calibration = ReadCalibration(dir / "calibration.yaml");
   ASSERT_TRUE(calibration.ok()) << calibration.status().message();

@@ -18,8 +18,10 @@ void RenderedSequenceTest::TearDownTestSuite() {
   sequence_ = nullptr;
 }
 
-cv::Mat RenderedSequenceTest::View(int i) {
-  ImageBgr8& image = sequence_->images[i];
+const Image& RenderedSequenceTest::View(int i) { return sequence_->images[i]; }
+
+cv::Mat RenderedSequenceTest::ViewMat(int i) {
+  Image& image = sequence_->images[i];
   return cv::Mat(image.height, image.width, CV_8UC3, image.data.data());
 }
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
+#include "rise/sfm/image.h"
 #include "rise/sfm/synthetic_sequence.h"
 
 namespace rise::testing {
@@ -22,8 +23,11 @@ class RenderedSequenceTest : public ::testing::Test {
   // On failure the suite's tests see a null sequence_ (and the failure).
   static void RenderSequence(const SyntheticSequenceOptions& options);
   static void TearDownTestSuite();
-  // View i as a cv::Mat over the sequence's own bytes, without a copy.
-  static cv::Mat View(int i);
+  // View i as the library takes it.
+  static const Image& View(int i);
+  // View i as a cv::Mat over the sequence's own bytes, without a copy, for
+  // checks against OpenCV itself.
+  static cv::Mat ViewMat(int i);
 
   static SyntheticSequence* sequence_;
 };

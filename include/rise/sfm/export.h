@@ -3,11 +3,13 @@
 #define RISE_SFM_EXPORT_H_
 
 #include <filesystem>
+#include <string>
 
 #include "rise/core/status.h"
 #include "rise/io/atomic_file.h"
 #include "rise/io/bal.h"
 #include "rise/io/colmap_text.h"
+#include "rise/sfm/image.h"
 #include "rise/sfm/incremental_sfm.h"
 
 namespace rise {
@@ -28,6 +30,14 @@ BalProblem ToBalProblem(const SfmReconstruction& reconstruction);
 // centres in red, staged in `transaction`.
 Status StageColouredPly(const SfmReconstruction& reconstruction, const std::filesystem::path& path,
                         FileTransaction* transaction);
+
+// PNG bytes of the tracks over registered image `image_index` of the
+// reconstruction, drawn on `pixels` (that image as read): each point it sees
+// as a line through its keypoints in the other images (their own pixel
+// positions, overlaid), ending in a dot at its keypoint here. What
+// `rise sfm --output` writes as tracks.png. InvalidArgument for an empty or
+// invalid image or an index out of range; IoError if encoding fails.
+Result<std::string> TracksPng(const SfmReconstruction& reconstruction, const Image& pixels, int image_index);
 
 }  // namespace rise
 

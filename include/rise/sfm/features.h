@@ -3,18 +3,19 @@
 #define RISE_SFM_FEATURES_H_
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include <Eigen/Core>
-#include <opencv2/core.hpp>
-#include <opencv2/features2d.hpp>
 
 #include "rise/core/status.h"
 #include "rise/sfm/calibration.h"
+#include "rise/sfm/image.h"
 
 namespace rise {
 
@@ -31,6 +32,48 @@ struct FeatureOptions {
   Status Validate() const;
 };
 
+// One descriptor per row, contiguous, row-major: SIFT's are float (128
+// columns), ORB's and AKAZE's binary (bytes of bits, compared by Hamming
+// distance). A class rather than a plain struct because the element type
+// decides which storage holds the values; the library views either as a
+// cv::Mat without a copy.
+class DescriptorMatrix {
+ public:
+  enum class Type { kFloat32, kUint8 };
+
+  DescriptorMatrix() = default;
+  // rows x cols zeros of `type`; negative sizes are taken as 0.
+  DescriptorMatrix(int rows, int cols, Type type);
+
+  int rows() const { return rows_; }
+  int cols() const { return cols_; }
+  Type type() const { return type_; }
+  bool empty() const { return rows_ == 0 || cols_ == 0; }
+  size_t element_size() const { return type_ == Type::kFloat32 ? sizeof(float) : sizeof(uint8_t); }
+  size_t row_bytes() const { return static_cast<size_t>(cols_) * element_size(); }
+  // The whole matrix (rows() * row_bytes() bytes), whichever the type.
+  const void* data() const;
+  void* mutable_data();
+  // Row r as floats (type kFloat32) or bytes (kUint8); checked with RISE_DCHECK.
+  const float* float_row(int r) const;
+  float* mutable_float_row(int r);
+  const uint8_t* uint8_row(int r) const;
+  uint8_t* mutable_uint8_row(int r);
+
+ private:
+  int rows_ = 0, cols_ = 0;
+  Type type_ = Type::kUint8;
+  std::vector<float> floats_;   // kFloat32.
+  std::vector<uint8_t> bytes_;  // kUint8.
+};
+
+// One neighbour found by FeatureIndex::Knn (OpenCV's DMatch without OpenCV).
+struct DescriptorMatch {
+  int query = -1;         // row of the queries.
+  int train = -1;         // row of the indexed descriptors.
+  float distance = 0.0f;  // L2 for float descriptors, Hamming for binary ones.
+};
+
 // One view's features. Keypoints are in the original image's OpenCV pixels
 // even when detection ran on a downscaled copy, so that calibrations, outputs
 // and thresholds all refer to the images as given.
@@ -39,17 +82,17 @@ struct ViewFeatures {
   double detection_scale = 1.0;  // detection image size / given size.
   std::vector<Eigen::Vector2d> keypoints;
   std::vector<std::array<std::uint8_t, 3>> colors;  // RGB at each keypoint.
-  cv::Mat descriptors;                  // one row per keypoint (CV_32F or CV_8U).
+  DescriptorMatrix descriptors;  // one row per keypoint.
   FeatureType type = FeatureType::kSift;
 };
 
 // Reads an image with OpenCV; errors name the file (unreadable, not an image,
-// empty) instead of returning an empty matrix. A JPEG that ends before its
+// empty) instead of returning an empty image. A JPEG that ends before its
 // end-of-image marker, or a PNG before its IEND chunk, is refused too: libjpeg
 // would decode it with a grey band, and both decoders print unattributed
-// messages on stderr.
-
-Result<cv::Mat> ReadImage(const std::filesystem::path& path);
+// messages on stderr. Grey, BGR and BGRA files keep their channels; deeper
+// samples (16-bit, float) are stretched from their min..max to 0..255.
+Result<Image> ReadImage(const std::filesystem::path& path);
 
 // Whether a file name has an image extension ReadImage is meant for (jpg,
 // jpeg, png, bmp, tif, tiff, pgm, ppm, pnm, webp; any case).
@@ -59,8 +102,13 @@ bool IsImageFile(const std::filesystem::path& path);
 Result<std::vector<std::filesystem::path>> ListImages(const std::filesystem::path& folder);
 
 // Detects and describes features. A blank image yields no features (not an
-// error); an image smaller than 16 x 16 pixels is InvalidArgument.
-Result<ViewFeatures> DetectFeatures(const cv::Mat& image, const FeatureOptions& options);
+// error); an image smaller than 16 x 16 pixels, or one that fails
+// Image::Validate, is InvalidArgument.
+Result<ViewFeatures> DetectFeatures(const Image& image, const FeatureOptions& options);
+
+// Threads OpenCV may use for detection and matching, process-wide
+// (cv::setNumThreads); results do not depend on it.
+void SetFeatureThreads(int num_threads);
 
 struct MatchOptions {
   double ratio = 0.8;   // Lowe's test: best < ratio * second best.
@@ -73,16 +121,26 @@ FeatureMatches MatchFeatures(const ViewFeatures& a, const ViewFeatures& b, const
 
 // One view's descriptors indexed once (FLANN kd-trees for float descriptors,
 // brute-force Hamming for binary ones), so that a view matched against many
-// others is not indexed again for each pair.
+// others is not indexed again for each pair. The index keeps what it needs:
+// `features` may go away after construction.
 class FeatureIndex {
  public:
   explicit FeatureIndex(const ViewFeatures& features);
-  // The k nearest neighbours here of each row of `queries` (trainIdx: ours).
-  void Knn(const cv::Mat& queries, int k, std::vector<std::vector<cv::DMatch>>* out) const;
-  bool empty() const { return matcher_.empty(); }
+  ~FeatureIndex();
+  FeatureIndex(const FeatureIndex&) = delete;
+  FeatureIndex& operator=(const FeatureIndex&) = delete;
+
+  // The k nearest neighbours here of each row of `queries`, best first, one
+  // list per query (train: our row). Nothing when either side is empty or
+  // the queries' type or width differ from the indexed descriptors'.
+  void Knn(const DescriptorMatrix& queries, int k, std::vector<std::vector<DescriptorMatch>>* out) const;
+  bool empty() const;
 
  private:
-  cv::Ptr<cv::DescriptorMatcher> matcher_;
+  struct Matcher;  // OpenCV's matcher, kept out of this header.
+  std::unique_ptr<Matcher> matcher_;
+  DescriptorMatrix::Type type_ = DescriptorMatrix::Type::kUint8;
+  int cols_ = 0;
 };
 
 // MatchFeatures with both views already indexed.

@@ -9,7 +9,6 @@
 #include <vector>
 
 #include <Eigen/Core>
-#include <opencv2/core.hpp>
 
 #include "rise/core/se3.h"
 #include "rise/core/status.h"
@@ -17,6 +16,7 @@
 #include "rise/online/feeds.h"
 #include "rise/sfm/calibration.h"
 #include "rise/sfm/features.h"
+#include "rise/sfm/image.h"
 #include "rise/sfm/tracks.h"
 #include "rise/solve/incremental.h"
 #include "rise/solve/summary.h"
@@ -153,8 +153,9 @@ class IncrementalSfm {
   // A known calibration for every view of the given size (set before the
   // first view); otherwise each image size gets GuessIntrinsics.
   void SetCalibration(const CameraCalibration& calibration);
-  // The next view. A view that cannot be used is reported, never fatal.
-  SfmViewReport AddView(const std::string& name, const cv::Mat& image);
+  // The next view (features detected here, on the caller's thread). A view
+  // that cannot be used (empty, too small, invalid Image) is reported, never fatal.
+  SfmViewReport AddView(const std::string& name, const Image& image);
   // The same with its features already detected (DetectFeatures with
   // options().features), e.g. on another thread while the previous view
   // was registered; a failed detection is reported and skipped. Without a

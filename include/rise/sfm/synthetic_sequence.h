@@ -12,16 +12,9 @@
 #include "rise/core/se3.h"
 #include "rise/core/status.h"
 #include "rise/model/pinhole_reprojection_factor.h"
+#include "rise/sfm/image.h"
 
 namespace rise {
-
-// An 8-bit BGR image (OpenCV's channel order), rows top to bottom, no padding:
-// cv::Mat(height, width, CV_8UC3, data.data()) views it without a copy.
-struct ImageBgr8 {
-  int width = 0;
-  int height = 0;
-  std::vector<uint8_t> data;  // width * height * 3 bytes.
-};
 
 // The scene, in metres, world z up: a unit box [-0.5, 0.5]^2 x [0, 1] on a
 // ground plane z = 0 (|x|, |y| <= 6) before a back wall y = 3 (|x| <= 6,
@@ -55,7 +48,7 @@ struct SyntheticSequence {
   int width = 0, height = 0;
   std::vector<std::string> names;         // "view_000.png", ...
   std::vector<Vector6d> cam_from_world;   // Manifold::kSe3 blocks (w, t): X_cam = R X + t, z forward, y down.
-  std::vector<ImageBgr8> images;
+  std::vector<Image> images;              // 3 channels, BGR; IncrementalSfm::AddView takes them as they are.
 };
 
 // Renders the sequence by ray casting every (sub)pixel against the planes and
