@@ -27,23 +27,24 @@ struct FrameSource::Impl {
   // the read in flight, which uses the members above.
   std::future<std::optional<Frame>> pending;
 
-  // The next frame, on the prefetch thread; std::nullopt at the end.
-  std::optional<Frame> Load();
+  // Reads the next frame into *frame on the prefetch thread; false at the end.
+  bool Load(Frame* frame);
+  // Load without exceptions: std::nullopt at the end.
   std::optional<Frame> LoadGuarded();
   void Prefetch() {
     pending = std::async(std::launch::async, [this] { return LoadGuarded(); });
   }
 };
 
-std::optional<Frame> FrameSource::Impl::Load() {
-  Frame frame;
+bool FrameSource::Impl::Load(Frame* out) {
+  Frame& frame = *out;
   if (!video_input) {
-    if (next_file >= files.size()) return std::nullopt;
+    if (next_file >= files.size()) return false;
     frame.path = files[next_file];
     frame.name = frame.path.filename().string();
+    next_file += options.every;
     frame.image = ReadImage(frame.path);
     if (frame.image.ok()) frame.exif_focal_px = ExifFocalLengthPx(frame.path, frame.image->width, frame.image->height);
-    next_file += options.every;
   } else {
     cv::Mat mat;
     for (;;) {
@@ -53,7 +54,7 @@ std::optional<Frame> FrameSource::Impl::Load() {
       } catch (const cv::Exception&) {
         ok = false;
       }
-      if (!ok) return std::nullopt;
+      if (!ok) return false;
       if (next_frame++ % options.every == 0) break;
     }
     char name[32];
@@ -69,23 +70,27 @@ std::optional<Frame> FrameSource::Impl::Load() {
   } else if (!frame.image.ok()) {
     frame.features = frame.image.status();
   }
-  return frame;
+  return true;
 }
 
 std::optional<Frame> FrameSource::Impl::LoadGuarded() {
   // An exception (OpenCV's, or an allocation failing on a huge image) must
-  // not cross the future into the caller: it becomes that frame's error.
-  const std::string where = !video_input && next_file < files.size() ? files[next_file].string() : "frame";
+  // not cross the future into the caller: it becomes that frame's error,
+  // on the image if it came before the image was read, else on the features.
+  Frame frame;
   try {
-    return Load();
+    if (!Load(&frame)) return std::nullopt;
   } catch (const std::exception& e) {
-    if (!video_input) next_file += options.every;
-    Frame frame;
-    frame.name = !video_input ? std::filesystem::path(where).filename().string() : where;
-    frame.image = Status::IoError(where + ": " + e.what());
-    frame.features = frame.image.status();
-    return frame;
+    const std::string where = frame.path.empty() ? frame.name : frame.path.string();
+    const Status error = Status::IoError((where.empty() ? std::string("frame") : where) + ": " + e.what());
+    if (frame.image.ok()) {
+      frame.features = error;
+    } else {
+      frame.image = error;
+      frame.features = error;
+    }
   }
+  return frame;
 }
 
 Status FrameSourceOptions::Validate() const {
