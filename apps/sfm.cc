@@ -35,6 +35,8 @@ struct SfmArgs {
   int every = 1;
   int max_dim = 0;
   int window = 8;
+  int loop_candidates = SfmOptions().loop_candidates;
+  double loop_min_shared = SfmOptions().loop_min_shared;
   std::string loss = "pseudo-huber";
   double loss_scale = 1.0;
   std::string refine_intrinsics = "auto";
@@ -106,6 +108,8 @@ int RunSfm(const SfmArgs& args) {
   options.features.max_features = args.max_features;
   options.features.max_dim = args.max_dim;
   options.window = args.window;
+  options.loop_candidates = args.loop_candidates;
+  options.loop_min_shared = args.loop_min_shared;
   Result<LossType> loss = ParseLossType(args.loss);
   if (!loss.ok()) {
     PrintError(kCmd, "--loss: " + loss.status().message());
@@ -298,7 +302,8 @@ int RunSfm(const SfmArgs& args) {
   j["reprojection_error_px"] = {{"mean", err.mean}, {"median", err.median}, {"rms", err.rms}};
   j["mean_track_length"] = rec.points.empty() ? 0.0 : static_cast<double>(track_sum) / rec.points.size();
   j["settings"] = {{"features", args.features}, {"max_features", args.max_features}, {"every", args.every},
-                   {"max_dim", args.max_dim}, {"window", args.window}, {"loss", args.loss},
+                   {"max_dim", args.max_dim}, {"window", args.window}, {"loop_candidates", args.loop_candidates},
+                   {"loop_min_shared", args.loop_min_shared}, {"loss", args.loss},
                    {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
                    {"final_batch", args.final_batch}, {"keep_outliers", args.keep_outliers},
                    {"guided_matching", !args.no_guided_matching},
@@ -312,7 +317,8 @@ int RunSfm(const SfmArgs& args) {
   nlohmann::json per_view = nlohmann::json::array();
   for (const SfmViewReport& r : reports) {
     per_view.push_back({{"view", r.view}, {"name", r.name}, {"skipped", r.skipped}, {"message", r.message},
-                        {"features", r.features}, {"matches", r.matches}, {"registered", r.registered},
+                        {"features", r.features}, {"matches", r.matches}, {"loop_views", r.loop_views},
+                        {"registered", r.registered},
                         {"late", r.late}, {"registered_views", r.registered_views}, {"points", r.points},
                         {"observations", r.observations}, {"observations_removed", r.observations_removed},
                         {"observations_guided", r.observations_guided},
@@ -357,6 +363,15 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
       ->capture_default_str();
   cmd->add_option("--window", args->window, "match each view against this many previous views")
       ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  cmd->add_option("--loop-candidates", args->loop_candidates,
+                  "also match each view against up to this many older registered views beyond the window that look "
+                  "alike (loop detection; 0: off)")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  cmd->add_option("--loop-min-shared", args->loop_min_shared,
+                  "share of a view's sampled descriptors an older view must match (Lowe's ratio) to be a loop candidate")
+      ->check(CLI::Range(1e-9, 1.0))
       ->capture_default_str();
   cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")
       ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))

@@ -648,13 +648,15 @@ PYBIND11_MODULE(_rise, m) {
   m.def(
       "sfm",
       [](const py::object& images, const std::optional<std::filesystem::path>& calibration,
-         const std::string& features, int max_features, int max_dim, int window, const std::string& refine_intrinsics,
-         bool final_batch, int threads, const std::function<void(py::dict)>& progress) {
+         const std::string& features, int max_features, int max_dim, int window, int loop_candidates,
+         const std::string& refine_intrinsics, bool final_batch, int threads,
+         const std::function<void(py::dict)>& progress) {
         SfmOptions o;
         o.features.type = Take(ParseFeatureType(features));
         o.features.max_features = max_features;
         o.features.max_dim = max_dim;
         o.window = window;
+        o.loop_candidates = loop_candidates;
         o.final_batch = final_batch;
         o.incremental.num_threads = threads;
         std::optional<CameraCalibration> calib;
@@ -696,6 +698,7 @@ PYBIND11_MODULE(_rise, m) {
           v["message"] = r.message;
           v["features"] = r.features;
           v["matches"] = r.matches;
+          v["loop_views"] = r.loop_views;
           v["registered_views"] = r.registered_views;
           v["points"] = r.points;
           v["observations"] = r.observations;
@@ -746,8 +749,8 @@ PYBIND11_MODULE(_rise, m) {
         return out;
       },
       py::arg("images"), py::arg("calibration") = py::none(), py::arg("features") = "sift",
-      py::arg("max_features") = 8000, py::arg("max_dim") = 0, py::arg("window") = 8,
-      py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
+      py::arg("max_features") = 8000, py::arg("max_dim") = 0, py::arg("window") = SfmOptions().window,
+      py::arg("loop_candidates") = SfmOptions().loop_candidates, py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
       py::arg("progress") = nullptr,
       "Incremental SfM as rise sfm runs it on a folder (or a list of image paths): RISE refines after every view. "
       "Returns views (the per-view reports), registered, cameras, images (cam_from_world (w, t)), points (N, 3), "

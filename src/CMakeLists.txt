@@ -35,15 +35,15 @@ rise_add_library(online
 
 # rise sfm: calibration files, synthetic image sequences, images and frame
 # sources, features and tracks (OpenCV), and the incremental reconstruction
-# fed to RISE (cameras, scene, two-view pairs, registration,
+# fed to RISE (cameras, scene, two-view pairs, loop detection, registration,
 # re-triangulation, batch polish). OpenCV is private: the public headers use
 # rise's own Image and DescriptorMatrix.
 rise_add_library(sfm
   SRCS sfm/image.cc sfm/opencv_views.cc sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc
        sfm/frame_source.cc sfm/cameras.cc sfm/scene.cc sfm/two_view.cc sfm/registration.cc sfm/retriangulation.cc
-       sfm/batch_polish.cc sfm/incremental_sfm.cc sfm/export.cc
+       sfm/batch_polish.cc sfm/incremental_sfm.cc sfm/export.cc sfm/loop_detection.cc
   DEPS rise::model rise::io rise::solve rise::online
-  PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_features2d opencv_calib3d
+  PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_flann opencv_features2d opencv_calib3d
                PkgConfig::LIBEXIF)
 
 add_library(rise INTERFACE)

@@ -47,6 +47,11 @@ Status SfmOptions::Validate() const {
   if (Status s = kernel.Validate(); !s.ok()) return s;
   if (Status s = incremental.Validate(); !s.ok()) return s;
   if (window < 1) return Status::InvalidArgument("window " + std::to_string(window) + ": must be >= 1");
+  if (loop_candidates < 0) return Status::InvalidArgument("loop_candidates: must be >= 0");
+  if (!(loop_min_shared > 0.0 && loop_min_shared <= 1.0)) {
+    return Status::InvalidArgument("loop_min_shared " + std::to_string(loop_min_shared) + ": must be in (0, 1]");
+  }
+  if (loop_sample < 1) return Status::InvalidArgument("loop_sample: must be >= 1");
   if (!(matching.ratio > 0.0 && matching.ratio <= 1.0)) {
     return Status::InvalidArgument("ratio " + std::to_string(matching.ratio) + ": must be in (0, 1]");
   }
@@ -169,7 +174,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
   r.time_features_s = features_time_s;
 
   Timer t_matching;
-  r.matches = internal::MatchAgainstWindow(view, st.o, &scene, &st.pairs);
+  r.matches = internal::MatchAgainstWindow(view, st.o, &scene, &st.pairs, &r.loop_views);
   scene.RebuildTracks();
   r.time_matching_s = t_matching.ElapsedSeconds();
 

@@ -7,24 +7,35 @@
 #include "rise/core/triangulation.h"
 
 #include "geometry.h"
+#include "loop_detection.h"
 
 namespace rise::internal {
 
-int MatchAgainstWindow(int view, const SfmOptions& options, Scene* scene, std::vector<ViewPair>* pairs) {
+int MatchAgainstWindow(
+    int view, const SfmOptions& options, Scene* scene, std::vector<ViewPair>* pairs, std::vector<int>* loop_views) {
   std::vector<View>& views = scene->views;
   int inliers = 0;
-  int matched = 0;
-  for (int prev = view - 1; prev >= 0 && matched < options.window; --prev) {
-    if (!views[prev].usable) continue;
-    ++matched;
+  auto match = [&](int prev) {
     const FeatureMatches m = MatchFeatures(
         views[prev].features, *views[prev].index, views[view].features, *views[view].index, options.matching);
     CameraCalibration ka = scene->CalibrationOf(prev), kb = scene->CalibrationOf(view);
     TwoViewGeometry g = VerifyMatches(views[prev].features, views[view].features, m, &ka, &kb, options.verify);
-    if (g.model == TwoViewGeometry::Model::kNone) continue;
+    if (g.model == TwoViewGeometry::Model::kNone) return false;
     inliers += static_cast<int>(g.inliers.size());
     scene->builder.AddMatches(prev, view, g.inliers);
     pairs->push_back({prev, view, std::move(g)});
+    return true;
+  };
+  int matched = 0;
+  int first_in_window = view;
+  for (int prev = view - 1; prev >= 0 && matched < options.window; --prev) {
+    if (!views[prev].usable) continue;
+    ++matched;
+    first_in_window = prev;
+    match(prev);
+  }
+  for (const LoopCandidate& c : FindLoopCandidates(view, first_in_window, options, *scene)) {
+    if (match(c.view)) loop_views->push_back(c.view);
   }
   return inliers;
 }

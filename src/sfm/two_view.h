@@ -21,11 +21,14 @@ struct ViewPair {
 // The other view of a pair that has `view`.
 inline int PartnerOf(const ViewPair& pair, int view) { return pair.a == view ? pair.b : pair.a; }
 
-// Matches `view` against up to options.window earlier usable views, verifies
+// Matches `view` against up to options.window earlier usable views, and
+// against the older views loop detection finds (loop_detection.h), verifies
 // each under the current intrinsics, and keeps the verified pairs (in
 // *pairs, their inliers in scene->builder; call scene->RebuildTracks()
-// after). Returns the number of verified inliers.
-int MatchAgainstWindow(int view, const SfmOptions& options, Scene* scene, std::vector<ViewPair>* pairs);
+// after). Returns the number of verified inliers; the older views verified
+// go to *loop_views.
+int MatchAgainstWindow(
+    int view, const SfmOptions& options, Scene* scene, std::vector<ViewPair>* pairs, std::vector<int>* loop_views);
 
 // The pair's matches verified again under the current intrinsics, which RISE
 // may have refined since the pair was verified.

@@ -15,3 +15,4 @@ rise_add_test(NAME sfm/frame_source_test SRCS frame_source_test.cc
   DEPS rise::sfm opencv_core opencv_imgcodecs opencv_videoio)
 # rise::sfm alone: OpenCV must not be needed to include its headers.
 rise_add_test(NAME sfm/public_headers_test SRCS public_headers_test.cc DEPS rise::sfm)
+rise_add_test(NAME sfm/loop_detection_test SRCS loop_detection_test.cc DEPS rise::sfm INTERNAL)

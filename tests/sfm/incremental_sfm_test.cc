@@ -122,6 +122,12 @@ TEST(IncrementalSfmOptionsTest, InvalidOptionsAreReportedInsteadOfAborting) {
   o = SfmOptions();
   o.final_round_iterations = 0;
   EXPECT_NE(o.Validate().message().find("final_round_iterations"), std::string::npos);
+  o = SfmOptions();
+  o.loop_min_shared = 0.0;
+  EXPECT_NE(o.Validate().message().find("loop_min_shared"), std::string::npos);
+  o = SfmOptions();
+  o.loop_candidates = -1;
+  EXPECT_NE(o.Validate().message().find("loop_candidates"), std::string::npos);
 }
 
 TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
@@ -256,6 +262,59 @@ TEST_F(IncrementalSfmTest, GuidedMatchingContinuesTracksPastTheWindow) {
     EXPECT_LT(centre_m, 0.01 * 4.0);
   }
   EXPECT_GT(track[1], track[0]);
+}
+
+// A view that returns to where the sequence started (rendered a second time,
+// 0.1 m higher) is matched by appearance with the views that saw the place
+// first, beyond a window of one view, and shares more points with them than
+// without loop detection, which matches nothing beyond the window. (Every
+// view of this scene sees the same box, so views a few steps back are loop
+// candidates too: they overlap.)
+TEST_F(IncrementalSfmTest, AViewThatRevisitsTheStartIsMatchedWithTheViewsThatSawIt) {
+  SyntheticSequenceOptions again;
+  again.num_views = 8;
+  again.arc_deg = 42.0;
+  again.height_m = 1.3;
+  Result<SyntheticSequence> second = RenderSyntheticSequence(again);
+  ASSERT_TRUE(second.ok()) << second.status().message();
+  constexpr int kRevisited = 1, kRevisit = 6;
+  int shared[2] = {0, 0};
+  for (int candidates : {0, 2}) {
+    SCOPED_TRACE("loop_candidates " + std::to_string(candidates));
+    SfmOptions o = TestOptions();
+    o.window = 1;
+    o.loop_candidates = candidates;
+    IncrementalSfm sfm(o);
+    sfm.SetCalibration(Calibration());
+    for (int i = 0; i < kRevisit; ++i) {
+      const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+      ASSERT_TRUE(i == 0 || r.registered) << r.name << ": " << r.message;
+      for (int v : r.loop_views) EXPECT_LT(v, i - 1) << r.name;
+    }
+    const SfmViewReport r = sfm.AddView("revisit.png", second->images[kRevisited]);
+    ASSERT_TRUE(r.registered) << r.message;
+    if (candidates == 0) {
+      EXPECT_TRUE(r.loop_views.empty());
+    } else {
+      ASSERT_EQ(r.loop_views.size(), 2u);
+      // The window matched view 5 only; the place is views 0-2.
+      for (int v : r.loop_views) EXPECT_LE(v, 2);
+    }
+    ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+    const SfmReconstruction rec = sfm.Reconstruction();
+    int& both = shared[candidates > 0 ? 1 : 0];
+    for (const SfmReconstruction::Point& p : rec.points) {
+      bool start = false, back = false;
+      for (const auto& ob : p.observations) {
+        start = start || ob.image == kRevisited;
+        back = back || ob.image == kRevisit;
+      }
+      both += start && back ? 1 : 0;
+    }
+    std::printf("loop_candidates %d: loop views of the revisit %zu, %d points seen from view %d and on return\n",
+                candidates, r.loop_views.size(), both, kRevisited);
+  }
+  EXPECT_GT(shared[1], shared[0] + 100);
 }
 
 // With PnP out of reach (no view may register by it), every view after the

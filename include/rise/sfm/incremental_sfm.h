@@ -41,6 +41,15 @@ struct SfmOptions {
   MatchOptions matching;
   VerifyOptions verify;
   int window = 8;  // each new view is matched against this many previous views.
+  // Loop detection: each new view is also matched against up to
+  // loop_candidates registered views older than the window that share at
+  // least loop_min_shared of a sample of loop_sample of its descriptors
+  // (Lowe's ratio test in their FLANN indices; 32 older views at most,
+  // evenly spaced), so a sequence that returns to a place matches the views
+  // that saw it first. Unrelated views share about 0.05 (KITTI). 0: off.
+  int loop_candidates = 2;
+  double loop_min_shared = 0.15;
+  int loop_sample = 100;
   IntrinsicsRefinement refine_intrinsics = IntrinsicsRefinement::kNone;
   // Reprojection factors' kernel, scale in pixels (pseudo-Huber by default).
   RobustKernel kernel = OnlineRunOptions().kernel;
@@ -96,7 +105,8 @@ struct SfmViewReport {
   bool skipped = false;      // unreadable, blank or too small: never used.
   std::string message;       // why skipped, or how registered.
   int features = 0;
-  int matches = 0;           // verified inliers against the previous views.
+  int matches = 0;           // verified inliers against the previous views (window and loop).
+  std::vector<int> loop_views;  // views older than the window it was matched with (SfmOptions::loop_candidates).
   bool registered = false;   // registered now (as one of the first pair, or by PnP).
   std::vector<int> late;     // earlier views registered in this step (they failed before).
   int registered_views = 0;  // so far.
