@@ -321,7 +321,7 @@ int RunSfm(const SfmArgs& args) {
                         {"registered", r.registered},
                         {"late", r.late}, {"registered_views", r.registered_views}, {"points", r.points},
                         {"observations", r.observations}, {"observations_removed", r.observations_removed},
-                        {"observations_guided", r.observations_guided},
+                        {"observations_guided", r.observations_guided}, {"points_merged", r.points_merged},
                         {"rms_px", r.rms_px},
                         {"time_s", {{"features", r.time_features_s}, {"matching", r.time_matching_s},
                                     {"registration", r.time_registration_s}, {"update", r.time_update_s}}}});

@@ -185,6 +185,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
   }
   Timer t_reg;
   const int guided_before = scene.guided_observations;
+  const int merged_before = scene.merged_points;
   if (st.initialized && st.o.retriangulate) st.Retriangulate();
   bool staged = false;
   if (!st.initialized) {
@@ -227,6 +228,7 @@ SfmViewReport IncrementalSfm::AddView(const std::string& name,
   }
   r.time_registration_s = t_reg.ElapsedSeconds();
   r.observations_guided = scene.guided_observations - guided_before;
+  r.points_merged = scene.merged_points - merged_before;
   if (staged) {
     const int before = static_cast<int>(scene.solver.updates().size());
     r.update = scene.solver.Update();

@@ -205,6 +205,32 @@ int Scene::ContinueTracks(int view) {
   return added;
 }
 
+bool Scene::MergePoints(int keep, int gone) {
+  Point& a = points[keep];
+  Point& b = points[gone];
+  if (keep == gone || a.observations.empty() || b.observations.empty()) return false;
+  const Eigen::Vector3d X = PointOf(keep);
+  for (const FeatureRef& f : b.observations) {
+    if (Sees(keep, f.image)) return false;  // two keypoints of one image would be one point.
+    const double e = ErrorIn(f.image, X, f.feature);
+    if (!(e >= 0.0 && e <= o.max_error_px)) return false;
+  }
+  const std::vector<FeatureRef> moved = b.observations;
+  for (int entry : b.entries) {
+    Observation& ob = observations[entry];
+    const Status s = solver.RemoveFactor(ob.factor);
+    RISE_CHECK(s.ok()) << s.message();  // a live observation's factor, removed once.
+    ob.removed = true;
+    views[ob.image].point_of[ob.keypoint] = -1;
+    ++removed_observations;
+  }
+  b.observations.clear();
+  b.entries.clear();
+  for (const FeatureRef& f : moved) AddObservation(keep, f.image, f.feature);
+  ++merged_points;
+  return true;
+}
+
 void Scene::ExtendTracks() {
   for (const Track& track : tracks.tracks) {
     int point = -1;
@@ -214,7 +240,24 @@ void Scene::ExtendTracks() {
       if (p >= 0 && point >= 0 && p != point) conflict = true;
       if (p >= 0) point = p;
     }
-    if (conflict) continue;
+    if (conflict) {
+      // Two points on one track (a loop closed, or a track that broke and
+      // met itself again): the one seen more often takes the other's
+      // observations where they all reproject at its position (COLMAP's
+      // MergeTracks); otherwise the track stays as it is.
+      std::vector<int> distinct;
+      for (const FeatureRef& f : track.features) {
+        const int p = views[f.image].point_of[f.feature];
+        if (p >= 0 && std::find(distinct.begin(), distinct.end(), p) == distinct.end()) distinct.push_back(p);
+      }
+      std::stable_sort(distinct.begin(), distinct.end(), [&](int x, int y) {
+        return points[x].observations.size() > points[y].observations.size();
+      });
+      bool merged_all = true;
+      for (size_t k = 1; k < distinct.size(); ++k) merged_all = MergePoints(distinct[0], distinct[k]) && merged_all;
+      if (!merged_all) continue;
+      point = distinct[0];
+    }
     if (point >= 0) {
       const Eigen::Vector3d X = PointOf(point);
       for (const FeatureRef& f : track.features) {

@@ -114,8 +114,14 @@ struct Scene {
   int ContinueTracks(int view);
   int guided_observations = 0;  // added by ContinueTracks since the last report.
   // New points from tracks with two or more registered views, and new
-  // observations of existing points in registered views.
+  // observations of existing points in registered views; a track that meets
+  // two points merges them (MergePoints).
   void ExtendTracks();
+  // Moves every observation of `gone` to `keep` (their factors are removed
+  // and added again on `keep`) when each reprojects within max_error_px of
+  // keep's position and no image sees both; false (nothing changed) else.
+  bool MergePoints(int keep, int gone);
+  int merged_points = 0;  // by MergePoints, since the run began.
 
   // Takes observations worse than max_error_px (or behind their camera) out
   // of the solver, for points that moved, or whose views moved, in an update

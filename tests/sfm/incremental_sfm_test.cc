@@ -293,10 +293,13 @@ TEST_F(IncrementalSfmTest, AViewThatRevisitsTheStartIsMatchedWithTheViewsThatSaw
     }
     const SfmViewReport r = sfm.AddView("revisit.png", second->images[kRevisited]);
     ASSERT_TRUE(r.registered) << r.message;
+    std::printf("loop_candidates %d: %d points merged on return\n", candidates, r.points_merged);
     if (candidates == 0) {
       EXPECT_TRUE(r.loop_views.empty());
     } else {
       ASSERT_EQ(r.loop_views.size(), 2u);
+      // The place's points met the ones the window carried along: merged.
+      EXPECT_GE(r.points_merged, 1);
       // The window matched view 5 only; the place is views 0-2.
       for (int v : r.loop_views) EXPECT_LE(v, 2);
     }

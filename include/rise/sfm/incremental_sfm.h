@@ -114,6 +114,7 @@ struct SfmViewReport {
   int observations = 0;      // reprojection factors in the solver so far.
   int observations_removed = 0;  // by this view's update (SfmOptions::remove_outliers).
   int observations_guided = 0;   // found by projecting map points (SfmOptions::guided_matching).
+  int points_merged = 0;         // merged into another point their track met (COLMAP's MergeTracks).
   double rms_px = 0.0;       // RMS reprojection error over every observation at the estimate.
   double time_features_s = 0.0, time_matching_s = 0.0, time_registration_s = 0.0, time_update_s = 0.0;
   UpdateSummary update;      // the RISE update run for this view (update.update == 0: none).
