@@ -11,10 +11,11 @@ namespace rise {
 namespace {
 
 // sum_k values[k] x[cols[k]] over k in [begin, size): the inner loop of every
-// solve and product on R. Four partial sums break the chain of dependent
-// additions (one add's latency per entry otherwise), which is what bounds a
-// gathered dot product; every pass uses this one, so Solve() and
-// SolveChanged() with tolerance 0 still agree bit for bit.
+// solve and product on R, one definition so that Solve() and SolveChanged()
+// with tolerance 0 agree bit for bit. Four partial sums keep consecutive
+// gathers from waiting on each other's addition; on sphere2500 the pass is
+// bound by reading the rows, so that gained little (the prefetch below is
+// what paid).
 inline double RowDot(const SparseRow& row, size_t begin, const double* x) {
   const int* cols = row.cols.data();
   const double* values = row.values.data();
