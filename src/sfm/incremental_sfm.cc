@@ -339,6 +339,10 @@ const RelativeRegistration* SfmInspector::last_relative(int view) const {
   return view >= 0 && static_cast<size_t>(view) < all.size() && all[view] ? &*all[view] : nullptr;
 }
 
+void SfmTestHooks::SetMatchFilter(std::function<void(int, int, FeatureMatches*)> filter) {
+  sfm_.state_->scene.match_filter = std::move(filter);
+}
+
 }  // namespace internal
 
 }  // namespace rise

@@ -2,6 +2,9 @@
 #ifndef RISE_SRC_SFM_INCREMENTAL_SFM_INSPECTOR_H_
 #define RISE_SRC_SFM_INCREMENTAL_SFM_INSPECTOR_H_
 
+#include <functional>
+
+#include "rise/sfm/features.h"
 #include "rise/sfm/incremental_sfm.h"
 
 #include "registration.h"
@@ -24,6 +27,19 @@ class SfmInspector {
 
  private:
   const IncrementalSfm& sfm_;
+};
+
+// Write access for robustness tests: a filter that every view pair's
+// putative matches (window and loop pairs alike) pass through before
+// geometric verification, e.g. to replace some with wrong ones.
+class SfmTestHooks {
+ public:
+  explicit SfmTestHooks(IncrementalSfm* sfm) : sfm_(*sfm) {}
+  // filter(a, b, matches): a < b are the views; may change the matches.
+  void SetMatchFilter(std::function<void(int, int, FeatureMatches*)> filter);
+
+ private:
+  IncrementalSfm& sfm_;
 };
 
 }  // namespace rise::internal

@@ -4,6 +4,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <unordered_map>
@@ -69,6 +70,9 @@ struct Scene {
   std::vector<Point> points;
   std::vector<Observation> observations;  // per reprojection factor, in the order added.
   TrackBuilder builder;
+  // Tests only (SfmTestHooks): sees each pair's putative matches before
+  // verification (views a < b).
+  std::function<void(int, int, FeatureMatches*)> match_filter;
   TrackSet tracks;
   std::unordered_map<int64_t, int> track_of;  // (image, feature) -> index in tracks.tracks.
 

@@ -16,8 +16,9 @@ int MatchAgainstWindow(
   std::vector<View>& views = scene->views;
   int inliers = 0;
   auto match = [&](int prev) {
-    const FeatureMatches m = MatchFeatures(
+    FeatureMatches m = MatchFeatures(
         views[prev].features, *views[prev].index, views[view].features, *views[view].index, options.matching);
+    if (scene->match_filter) scene->match_filter(prev, view, &m);
     CameraCalibration ka = scene->CalibrationOf(prev), kb = scene->CalibrationOf(view);
     TwoViewGeometry g = VerifyMatches(views[prev].features, views[view].features, m, &ka, &kb, options.verify);
     if (g.model == TwoViewGeometry::Model::kNone) return false;

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -188,6 +189,43 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   EXPECT_LT(errors[errors.size() / 2], 0.5);
 }
 
+
+// Robustness: with 10% of every pair's putative matches replaced by wrong
+// ones (a random keypoint of the second view), the first views still register
+// and the cameras stay within the clean run's bounds; verification and the
+// robust kernel keep the wrong matches out of the poses.
+TEST_F(IncrementalSfmTest, TenPercentWrongMatchesKeepThePosesWithinTheCleanBounds) {
+  IncrementalSfm sfm(TestOptions());
+  sfm.SetCalibration(Calibration());
+  std::mt19937 rng(11);
+  int replaced = 0, total = 0;
+  internal::SfmTestHooks(&sfm).SetMatchFilter([&](int, int, FeatureMatches* matches) {
+    // Any keypoint of the second view up to the highest one matched.
+    int keypoints = 0;
+    for (const auto& m : *matches) keypoints = std::max(keypoints, m.second + 1);
+    std::uniform_int_distribution<int> any(0, std::max(0, keypoints - 1));
+    for (auto& [i, j] : *matches) {
+      if (std::uniform_real_distribution<double>(0.0, 1.0)(rng) < 0.1) j = any(rng), ++replaced;
+    }
+    total += static_cast<int>(matches->size());
+  });
+  for (int i = 0; i < kShortRun; ++i) {
+    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+    EXPECT_TRUE(i == 0 || r.registered) << r.name << ": " << r.message;
+  }
+  EXPECT_EQ(sfm.num_registered(), kShortRun);
+  ASSERT_GT(total, 0);
+  EXPECT_NEAR(static_cast<double>(replaced) / total, 0.1, 0.02);
+  ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+  const SfmReconstruction rec = sfm.Reconstruction();
+  double rotation_deg = 0.0, centre_m = 0.0;
+  Compare(rec, &rotation_deg, &centre_m);
+  std::printf("10%% wrong matches (%d of %d): rotation %.3f deg, centres %.4f m, %zu points\n", replaced, total,
+              rotation_deg, centre_m, rec.points.size());
+  // The clean run's bounds (RegistersEveryViewOnlineAndMatchesTheGroundTruth).
+  EXPECT_LT(rotation_deg, 0.5);
+  EXPECT_LT(centre_m, 0.01 * 4.0);
+}
 
 // Observations that reproject above max_error_px after an update leave the
 // solver (IncrementalSolver::RemoveFactor). At 0.3 px (PnP and

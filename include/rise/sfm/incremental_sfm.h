@@ -25,6 +25,7 @@ namespace rise {
 
 namespace internal {
 class SfmInspector;
+class SfmTestHooks;
 }
 
 // Which intrinsics RISE estimates, shared by all views of one camera; the
@@ -188,6 +189,7 @@ class IncrementalSfm {
 
  private:
   friend class internal::SfmInspector;
+  friend class internal::SfmTestHooks;
   struct State;
   std::unique_ptr<State> state_;
 };
