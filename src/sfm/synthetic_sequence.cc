@@ -166,6 +166,15 @@ Status SyntheticSequenceOptions::Validate() const {
   if (!(arc_deg >= 0.0 && arc_deg < 360.0)) return bad("arc_deg", arc_deg, "must be in [0, 360)");
   if (!(radius_m > 0.8 && radius_m < 5.5)) return bad("radius_m", radius_m, "must be in (0.8, 5.5): outside the box, inside the scene");
   if (!(height_m > 0.0 && height_m < 4.0)) return bad("height_m", height_m, "must be in (0, 4): above the ground, below the wall's top");
+  if (path == Path::kForward) {
+    if (!(std::abs(forward_x_m) > 0.8 && std::abs(forward_x_m) < 5.5)) {
+      return bad("forward_x_m", forward_x_m, "must be in (0.8, 5.5) in magnitude: beside the box, inside the scene");
+    }
+    const double end = -radius_m + forward_step_m * (num_views - 1);
+    if (!(forward_step_m > 0.0) || !(end < 2.5)) {
+      return bad("forward_step_m", forward_step_m, "must be > 0 and end the path before the back wall (y < 2.5)");
+    }
+  }
   if (supersampling < 1 || supersampling > 8) return bad("supersampling", supersampling, "must be in [1, 8]");
   if (num_threads < 1) return bad("num_threads", num_threads, "must be >= 1");
   if (!(marker_radius_m > 0.0) || !std::isfinite(marker_radius_m)) {
@@ -209,11 +218,17 @@ Result<SyntheticSequence> RenderSyntheticSequence(const SyntheticSequenceOptions
   for (int i = 0; i < options.num_views; ++i) {
     const double fraction = options.num_views == 1 ? 0.5 : static_cast<double>(i) / (options.num_views - 1);
     const double a = (fraction - 0.5) * options.arc_deg * kPi / 180.0;
-    const Eigen::Vector3d centre(options.radius_m * std::sin(a), -options.radius_m * std::cos(a), options.height_m);
+    Eigen::Vector3d centre(options.radius_m * std::sin(a), -options.radius_m * std::cos(a), options.height_m);
+    Eigen::Vector3d look = target;
+    if (options.path == SyntheticSequenceOptions::Path::kForward) {
+      centre = Eigen::Vector3d(options.forward_x_m, -options.radius_m + options.forward_step_m * i, options.height_m);
+      // Ahead and slightly down, so the textured ground fills the lower image.
+      look = centre + Eigen::Vector3d(0.0, 4.0, -0.6);
+    }
     char name[32];
     std::snprintf(name, sizeof(name), "view_%03d.png", i);
     sequence.names.push_back(name);
-    sequence.cam_from_world.push_back(LookAt(centre, target));
+    sequence.cam_from_world.push_back(LookAt(centre, look));
     sequence.images.push_back(Render(scene, options, sequence.intrinsics, sequence.cam_from_world.back()));
   }
   return sequence;

@@ -222,6 +222,40 @@ TEST(SyntheticSequenceOptionsTest, ValidateNamesTheField) {
   options = SyntheticSequenceOptions();
   options.supersampling = 0;
   EXPECT_FALSE(options.Validate().ok());
+  // A forward path must pass beside the box and stop before the wall.
+  options = SyntheticSequenceOptions();
+  options.path = SyntheticSequenceOptions::Path::kForward;
+  EXPECT_TRUE(options.Validate().ok()) << options.Validate().message();
+  options.forward_x_m = 0.3;
+  EXPECT_NE(options.Validate().message().find("forward_x_m"), std::string::npos);
+  options.forward_x_m = 1.2;
+  options.num_views = 40;
+  EXPECT_NE(options.Validate().message().find("forward_step_m"), std::string::npos);
+}
+
+// The forward path: every camera on the line x = forward_x_m, forward_step_m
+// apart, looking ahead (+y) and a little down.
+TEST(SyntheticSequenceOptionsTest, ForwardPathDrivesAlongY) {
+  SyntheticSequenceOptions options;
+  options.path = SyntheticSequenceOptions::Path::kForward;
+  options.num_views = 3;
+  options.width = 64;
+  options.height = 48;
+  options.focal_px = 50.0;
+  options.supersampling = 1;
+  const Result<SyntheticSequence> s = RenderSyntheticSequence(options);
+  ASSERT_TRUE(s.ok()) << s.status().message();
+  for (int i = 0; i < 3; ++i) {
+    const Vector6d& pose = s->cam_from_world[i];
+    const Eigen::Matrix3d R = AngleAxisToRotationMatrix(pose.head<3>());
+    const Eigen::Vector3d centre = -R.transpose() * pose.tail<3>();
+    EXPECT_NEAR(centre.x(), options.forward_x_m, 1e-12);
+    EXPECT_NEAR(centre.y(), -options.radius_m + options.forward_step_m * i, 1e-12);
+    EXPECT_NEAR(centre.z(), options.height_m, 1e-12);
+    const Eigen::Vector3d axis = R.row(2).transpose();  // the viewing direction in the world.
+    EXPECT_GT(axis.y(), 0.98);
+    EXPECT_LT(axis.z(), 0.0);
+  }
 }
 
 }  // namespace

@@ -21,7 +21,8 @@ namespace rise {
 // 0 <= z <= 4), each face covered with its own seeded random texture of grey
 // blobs (1 cm texels, blobs 3-20 texels), the sky a flat grey. Cameras look at
 // the box centre (0, 0, 0.5) from an arc of radius `radius_m` around it at
-// height `height_m`, swept from -arc_deg / 2 to +arc_deg / 2 about -y.
+// height `height_m`, swept from -arc_deg / 2 to +arc_deg / 2 about -y
+// (Path::kArc), or drive straight past it (Path::kForward).
 struct SyntheticSequenceOptions {
   int num_views = 8;
   int width = 640;                 // pixels.
@@ -30,6 +31,14 @@ struct SyntheticSequenceOptions {
   double arc_deg = 40.0;           // total sweep of the camera path around the box.
   double radius_m = 4.0;           // camera distance from the box's vertical axis.
   double height_m = 1.2;           // camera height above the ground.
+  // kForward instead: the cameras drive straight ahead along +y at
+  // x = forward_x_m, height height_m, from y = -radius_m, forward_step_m
+  // apart, looking along the path (so the box passes on one side): forward
+  // motion, where a sequence's scale drifts (arc_deg is unused).
+  enum class Path { kArc, kForward };
+  Path path = Path::kArc;
+  double forward_x_m = 1.2;
+  double forward_step_m = 0.3;
   uint32_t seed = 1;               // textures; the same seed gives the same bytes.
   int supersampling = 2;           // s x s rays per pixel (box filter), against aliasing at edges.
   int num_threads = 1;             // rendering only; the bytes do not depend on it.
