@@ -702,6 +702,9 @@ PYBIND11_MODULE(_rise, m) {
           v["registered_views"] = r.registered_views;
           v["points"] = r.points;
           v["observations"] = r.observations;
+          v["observations_removed"] = r.observations_removed;
+          v["observations_guided"] = r.observations_guided;
+          v["points_merged"] = r.points_merged;
           v["rms_px"] = r.rms_px;
           v["update_time_s"] = r.time_update_s;
           views.append(v);
