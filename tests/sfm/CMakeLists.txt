@@ -16,3 +16,6 @@ rise_add_test(NAME sfm/frame_source_test SRCS frame_source_test.cc
 # rise::sfm alone: OpenCV must not be needed to include its headers.
 rise_add_test(NAME sfm/public_headers_test SRCS public_headers_test.cc DEPS rise::sfm)
 rise_add_test(NAME sfm/loop_detection_test SRCS loop_detection_test.cc DEPS rise::sfm INTERNAL)
+rise_add_test(NAME sfm/forward_motion_test SRCS forward_motion_test.cc DEPS rise::core rise::sfm)
+# 16 rendered views: minutes under the sanitizers (see tests/solve/CMakeLists.txt).
+set_tests_properties(sfm/forward_motion_test PROPERTIES LABELS "heavy")
