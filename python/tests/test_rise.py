@@ -13,6 +13,16 @@ import rise
 DATASETS = pathlib.Path(os.environ.get("RISE_DATASETS", pathlib.Path(__file__).resolve().parents[3] / "shared" / "datasets"))
 
 
+def cli_report(tmp_path, args):
+    """The `rise` command's --report for args (quiet), to compare the bindings with; skips without RISE_CLI."""
+    cli = os.environ.get("RISE_CLI")
+    if not cli:
+        pytest.skip("RISE_CLI (the rise binary) is not set; ctest sets it")
+    report = tmp_path / "report.json"
+    subprocess.run([cli, *args, "--quiet", "--report", str(report)], check=True, stdout=subprocess.DEVNULL)
+    return json.loads(report.read_text())
+
+
 def dataset(relative):
     path = DATASETS / relative
     if not path.exists():
@@ -188,13 +198,7 @@ def test_ladybug49_refines_to_the_cost_of_rise_bal(tmp_path):
     problem, _, _ = rise.bal_problem(bal, loss="pseudo-huber", scale=1.0)
     summary = rise.solve(problem, method="dogleg", threads=2)
     assert summary.usable, summary.brief_report()
-    cli = os.environ.get("RISE_CLI")
-    if not cli:
-        pytest.skip("RISE_CLI (the rise binary) is not set; ctest sets it")
-    report = tmp_path / "report.json"
-    subprocess.run([cli, "bal", str(path), "--threads", "2", "--quiet", "--report", str(report)], check=True,
-                   stdout=subprocess.DEVNULL)
-    expected = json.loads(report.read_text())
+    expected = cli_report(tmp_path, ["bal", str(path), "--threads", "2"])
     # Deterministic per thread count: the same iterations, the same cost.
     assert summary.iterations == expected["iterations"]
     assert summary.final_cost == expected["final_cost"]
@@ -212,13 +216,7 @@ def test_sfm_on_a_staged_sequence_matches_the_command(tmp_path):
     assert min(result["track_lengths"]) >= 2
     assert all(im["registered"] for im in result["images"])
     assert result["summary"].usable
-    cli = os.environ.get("RISE_CLI")
-    if not cli:
-        pytest.skip("RISE_CLI (the rise binary) is not set; ctest sets it")
-    report = tmp_path / "sfm.json"
-    subprocess.run([cli, "sfm", str(folder), "--threads", "1", "--quiet", "--report", str(report)], check=True,
-                   stdout=subprocess.DEVNULL)
-    expected = json.loads(report.read_text())
+    expected = cli_report(tmp_path, ["sfm", str(folder), "--threads", "1"])
     assert expected["registered"] == result["registered"]
     assert expected["points"] == len(result["points"])
 
