@@ -252,6 +252,18 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
       if (st.stamp[f] != st.stamp_value) st.stamp[f] = st.stamp_value, eval.push_back(f);
     }
   }
+  // Gathered variable by variable, the factors come in no memory order: a
+  // camera's observations scatter over the whole point array. Evaluated in
+  // id order (BAL: point order), they read factors and points sequentially;
+  // when most factors are evaluated, one scan of the stamps yields that order.
+  if (eval.size() > static_cast<size_t>(m) / 8) {
+    eval.clear();
+    for (int f = 0; f < m; ++f) {
+      if (st.stamp[f] == st.stamp_value) eval.push_back(f);
+    }
+  } else {
+    std::sort(eval.begin(), eval.end());
+  }
   p->trial = st.factor_objective;
   ParallelFor(static_cast<int>(eval.size()), options_.num_threads, [&](int begin, int end, int) {
     for (int k = begin; k < end; ++k) p->trial[eval[k]] = problem_.FactorObjective(eval[k], p->proposed.data());

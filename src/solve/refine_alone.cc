@@ -24,13 +24,18 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
                            const std::vector<int>* factors) {
   const std::vector<int>& fs = factors != nullptr ? *factors : problem.factors_of(variable);
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
+  RISE_CHECK(dim <= SchurMaxDim) << problem.VariableName(variable);
   double* x = parameters->data() + off;
   double lambda = 1e-4;
-  std::vector<double> r, J;
-  std::vector<double*> jac;
+  // Re-triangulation refines thousands of points per update: no allocation
+  // per point or iteration (the blocks are bounded; the buffers per thread).
+  using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, SchurMaxDim, SchurMaxDim>;
+  using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, SchurMaxDim, 1>;
+  thread_local std::vector<double> r, J;
+  thread_local std::vector<double*> jac;
   for (int it = 0; it < 20; ++it) {
-    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(dim, dim);
-    Eigen::VectorXd g = Eigen::VectorXd::Zero(dim);
+    Block H = Block::Zero(dim, dim);
+    Column g = Column::Zero(dim);
     for (int f : fs) {
       const Factor& factor = problem.factor(f);
       const int k = factor.residual_dim();
@@ -48,11 +53,11 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
     }
     bool improved = false;
     while (!improved && lambda < 1e12) {
-      Eigen::MatrixXd D = H;
+      Block D = H;
       D.diagonal() *= 1.0 + lambda;
-      const Eigen::VectorXd delta = D.ldlt().solve(-g);
+      const Column delta = D.ldlt().solve(-g);
       if (!delta.allFinite()) break;
-      const Eigen::VectorXd old = Eigen::Map<const Eigen::VectorXd>(x, dim);
+      const Column old = Eigen::Map<const Column>(x, dim);
       Problem::Plus(problem.manifold(variable), dim, old.data(), delta.data(), x);
       const double trial = VariableObjective(problem, variable, parameters->data(), factors);
       if (trial < objective) {
@@ -62,7 +67,7 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
         lambda = std::max(lambda / 10.0, 1e-12);
         if (tiny) return objective;
       } else {
-        Eigen::Map<Eigen::VectorXd>(x, dim) = old;
+        Eigen::Map<Column>(x, dim) = old;
         lambda *= 10.0;
       }
     }
