@@ -57,6 +57,11 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
       D.diagonal() *= 1.0 + lambda;
       const Column delta = D.ldlt().solve(-g);
       if (!delta.allFinite()) break;
+      // At convergence the trial only measures rounding, and a rejection
+      // would raise lambda through twenty more evaluations of the factors:
+      // stop once the model itself promises no measurable gain.
+      const double predicted = -(2.0 * g.dot(delta) + delta.dot(H * delta));
+      if (!(predicted > 1e-12 * objective)) return objective;
       const Column old = Eigen::Map<const Column>(x, dim);
       Problem::Plus(problem.manifold(variable), dim, old.data(), delta.data(), x);
       const double trial = VariableObjective(problem, variable, parameters->data(), factors);
