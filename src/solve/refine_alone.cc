@@ -46,10 +46,18 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
         if (factor.variables()[j] == variable) jac[j] = J.data();
       }
       if (!problem.Linearize(f, r.data(), jac.data(), parameters->data())) return objective;
-      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> Jm(J.data(), k, dim);
-      const Eigen::Map<const Eigen::VectorXd> rm(r.data(), k);
-      H.noalias() += Jm.transpose() * Jm;
-      g.noalias() += Jm.transpose() * rm;
+      // By hand: blocks of 2 x 9 or 2 x 3 are far below what a general
+      // matrix product pays for its setup.
+      for (int row = 0; row < k; ++row) {
+        const double* Jr = J.data() + static_cast<size_t>(row) * dim;
+        for (int a = 0; a < dim; ++a) {
+          g[a] += Jr[a] * r[row];
+          for (int b = 0; b <= a; ++b) H(a, b) += Jr[a] * Jr[b];
+        }
+      }
+    }
+    for (int a = 0; a < dim; ++a) {
+      for (int b = a + 1; b < dim; ++b) H(a, b) = H(b, a);
     }
     bool improved = false;
     while (!improved && lambda < 1e12) {
