@@ -1,8 +1,8 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // TrackBuilder: chains of matches become one track; components with two
-// features of one image are dropped whole; min_length; the result does not
-// depend on match order or repeats; random ground-truth tracks are recovered
-// exactly from their pairwise matches.
+// features of one image are split, nearest images first; min_length; the
+// result does not depend on match order or repeats; random ground-truth
+// tracks are recovered exactly from their pairwise matches.
 #include "rise/sfm/tracks.h"
 
 #include <algorithm>
@@ -33,26 +33,51 @@ TEST(TrackBuilderTest, ChainsMatchesAcrossImages) {
   ASSERT_EQ(set.tracks.size(), 2u);
   EXPECT_EQ(Features(set.tracks[0]), (std::vector<FeatureRef>{{0, 1}, {1, 2}}));
   EXPECT_EQ(Features(set.tracks[1]), (std::vector<FeatureRef>{{0, 5}, {1, 7}, {2, 3}}));
-  EXPECT_EQ(set.num_inconsistent_dropped, 0);
+  EXPECT_EQ(set.num_inconsistent_split, 0);
   EXPECT_EQ(set.num_short_dropped, 0);
   EXPECT_EQ(builder.num_features(), 5);
 }
 
-TEST(TrackBuilderTest, ComponentsWithTwoFeaturesInOneImageAreDropped) {
+TEST(TrackBuilderTest, ComponentsWithTwoFeaturesInOneImageAreSplitNearestImagesFirst) {
   TrackBuilder builder;
   builder.AddMatches(0, 1, {{5, 7}, {9, 9}});
   builder.AddMatches(1, 2, {{7, 3}, {9, 4}});
   builder.AddMatches(0, 2, {{6, 3}});  // joins (0, 6) to the track holding (0, 5).
   const TrackSet set = builder.Build();
-  ASSERT_EQ(set.tracks.size(), 1u);
-  EXPECT_EQ(Features(set.tracks[0]), (std::vector<FeatureRef>{{0, 9}, {1, 9}, {2, 4}}));
-  EXPECT_EQ(set.num_inconsistent_dropped, 1);
+  // The matches between neighbouring images keep (0, 5), (1, 7), (2, 3);
+  // (0, 6) is left alone, too short to be a track.
+  ASSERT_EQ(set.tracks.size(), 2u);
+  EXPECT_EQ(Features(set.tracks[0]), (std::vector<FeatureRef>{{0, 5}, {1, 7}, {2, 3}}));
+  EXPECT_EQ(Features(set.tracks[1]), (std::vector<FeatureRef>{{0, 9}, {1, 9}, {2, 4}}));
+  EXPECT_EQ(set.num_inconsistent_split, 1);
+  EXPECT_EQ(set.num_short_dropped, 1);
 
-  // One feature matched to two features of the same image: inconsistent too.
+  // The same matches in another order split the same way.
+  TrackBuilder reversed;
+  reversed.AddMatches(0, 2, {{6, 3}});
+  reversed.AddMatches(1, 2, {{9, 4}, {7, 3}});
+  reversed.AddMatches(0, 1, {{9, 9}, {5, 7}});
+  const TrackSet again = reversed.Build();
+  ASSERT_EQ(again.tracks.size(), 2u);
+  EXPECT_EQ(Features(again.tracks[0]), Features(set.tracks[0]));
+  EXPECT_EQ(Features(again.tracks[1]), Features(set.tracks[1]));
+
+  // One feature matched to two features of the same image: the first of
+  // them (by feature) keeps it.
   TrackBuilder fork;
-  fork.AddMatches(0, 1, {{1, 1}, {1, 2}});
-  EXPECT_TRUE(fork.Build().tracks.empty());
-  EXPECT_EQ(fork.Build().num_inconsistent_dropped, 1);
+  fork.AddMatches(0, 1, {{1, 2}, {1, 1}});
+  const TrackSet forked = fork.Build();
+  ASSERT_EQ(forked.tracks.size(), 1u);
+  EXPECT_EQ(Features(forked.tracks[0]), (std::vector<FeatureRef>{{0, 1}, {1, 1}}));
+  EXPECT_EQ(forked.num_inconsistent_split, 1);
+
+  // A chain whose ends meet in one image: a long track survives the split.
+  TrackBuilder chain;
+  for (int i = 0; i < 6; ++i) chain.AddMatches(i, i + 1, {{0, 0}});
+  chain.AddMatches(6, 0, {{0, 1}});  // a wrong match back to another feature of image 0.
+  const TrackSet long_track = chain.Build();
+  ASSERT_EQ(long_track.tracks.size(), 1u);
+  EXPECT_EQ(long_track.tracks[0].features.size(), 7u);
 }
 
 TEST(TrackBuilderTest, MinLengthAndRebuildingAfterMoreMatches) {
@@ -111,7 +136,7 @@ TEST(TrackBuilderTest, RecoversRandomTracksInAnyOrder) {
   repeated.insert(repeated.end(), matches.begin(), matches.begin() + matches.size() / 3);
   const TrackSet b = build(repeated);
   EXPECT_TRUE(SameTracks(a, b));
-  EXPECT_EQ(a.num_inconsistent_dropped, 0);
+  EXPECT_EQ(a.num_inconsistent_split, 0);
   std::sort(truth.begin(), truth.end(), [](const auto& x, const auto& y) { return x.front() < y.front(); });
   ASSERT_EQ(a.tracks.size(), truth.size());
   for (size_t i = 0; i < truth.size(); ++i) EXPECT_EQ(a.tracks[i].features, truth[i]) << "track " << i;

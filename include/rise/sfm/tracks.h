@@ -29,16 +29,19 @@ struct TrackOptions {
 struct TrackSet {
   // Sorted by their first feature, so the result does not depend on the order matches were added.
   std::vector<Track> tracks;
-  int num_inconsistent_dropped = 0;  // connected components with two features in one image.
-  int num_short_dropped = 0;         // consistent components shorter than min_length.
+  int num_inconsistent_split = 0;  // connected components with two features in one image.
+  int num_short_dropped = 0;       // tracks (consistent components or parts) shorter than min_length.
 };
 
 // Chains pairwise feature matches into tracks with union-find (near O(n) in
-// the number of matches). A component holding two features of one image is
-// DROPPED whole, not split: it means some match in it is wrong, and nothing
-// tells which one, so any split may keep the wrong match and give a point
-// with a bad observation; dropping costs a few tracks. (OpenMVG's
-// TracksBuilder does the same.) Matches may arrive in any order and repeat.
+// the number of matches). A component holding two features of one image has
+// a wrong or ambiguous match somewhere; it is split, not dropped: its
+// matches join features again, those between the nearest images first,
+// wherever the part keeps one feature per image. Dropping such components
+// whole lost the longest tracks (KITTI: 657 components holding 11.4k of 86k
+// tracked features); a wrong match that survives the split still has to
+// reproject within the triangulation threshold to become an observation.
+// Matches may arrive in any order and repeat.
 class TrackBuilder {
  public:
   // Matches (feature in image_a, feature in image_b) between two different
@@ -51,10 +54,13 @@ class TrackBuilder {
  private:
   int Index(const FeatureRef& f);
   int Find(int i) const;
+  // The consistent parts of one component, from its matches (nodes).
+  std::vector<Track> Split(const std::vector<std::pair<int, int>>& edges) const;
 
   std::unordered_map<int64_t, int> index_;  // (image << 32 | feature) -> node.
   std::vector<FeatureRef> features_;        // node -> feature.
   mutable std::vector<int> parent_;         // union-find forest, path-halved on Find.
+  std::vector<std::pair<int, int>> edges_;  // every match (nodes, smaller first), for Split.
 };
 
 }  // namespace rise
