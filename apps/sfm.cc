@@ -37,6 +37,7 @@ struct SfmArgs {
   int window = 8;
   int loop_candidates = SfmOptions().loop_candidates;
   double loop_min_shared = SfmOptions().loop_min_shared;
+  double min_angle = SfmOptions().min_angle_deg;
   std::string loss = "pseudo-huber";
   double loss_scale = 1.0;
   std::string refine_intrinsics = "auto";
@@ -110,6 +111,7 @@ int RunSfm(const SfmArgs& args) {
   options.window = args.window;
   options.loop_candidates = args.loop_candidates;
   options.loop_min_shared = args.loop_min_shared;
+  options.min_angle_deg = args.min_angle;
   Result<LossType> loss = ParseLossType(args.loss);
   if (!loss.ok()) {
     PrintError(kCmd, "--loss: " + loss.status().message());
@@ -303,7 +305,7 @@ int RunSfm(const SfmArgs& args) {
   j["mean_track_length"] = rec.points.empty() ? 0.0 : static_cast<double>(track_sum) / rec.points.size();
   j["settings"] = {{"features", args.features}, {"max_features", args.max_features}, {"every", args.every},
                    {"max_dim", args.max_dim}, {"window", args.window}, {"loop_candidates", args.loop_candidates},
-                   {"loop_min_shared", args.loop_min_shared}, {"loss", args.loss},
+                   {"loop_min_shared", args.loop_min_shared}, {"min_angle_deg", args.min_angle}, {"loss", args.loss},
                    {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
                    {"final_batch", args.final_batch}, {"keep_outliers", args.keep_outliers},
                    {"guided_matching", !args.no_guided_matching},
@@ -372,6 +374,10 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   cmd->add_option("--loop-min-shared", args->loop_min_shared,
                   "share of a view's sampled descriptors an older view must match (Lowe's ratio) to be a loop candidate")
       ->check(CLI::Range(1e-9, 1.0))
+      ->capture_default_str();
+  cmd->add_option("--min-angle", args->min_angle,
+                  "degrees: a new point needs two of its rays this far apart (COLMAP's tri_min_angle)")
+      ->check(CLI::Range(0.0, 90.0))
       ->capture_default_str();
   cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")
       ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))

@@ -55,7 +55,7 @@ PartnerFailure RegisterRelativeTo(
   unit_b.tail<3>() = g.t;
   int in_front = 0;
   const double parallax = MedianParallax(pair.a, pair.b, unit_a, unit_b, g.inliers, scene, &in_front);
-  if (in_front < o.init_min_inliers / 2 || parallax < o.min_angle_deg * kDegToRad) {
+  if (in_front < o.init_min_inliers / 2 || parallax < o.relative_min_angle_deg * kDegToRad) {
     return {RegistrationFailure::kTooLittleParallax, partner, parallax};
   }
   // Each point seen fixes s by its ray: u x (R P + s t) = 0.

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -129,6 +130,12 @@ TEST(IncrementalSfmOptionsTest, InvalidOptionsAreReportedInsteadOfAborting) {
   o = SfmOptions();
   o.loop_candidates = -1;
   EXPECT_NE(o.Validate().message().find("loop_candidates"), std::string::npos);
+  o = SfmOptions();
+  o.min_angle_deg = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(o.Validate().message().find("min_angle_deg"), std::string::npos);
+  o = SfmOptions();
+  o.init_min_angle_deg = -1.0;
+  EXPECT_NE(o.Validate().message().find("init_min_angle_deg"), std::string::npos);
 }
 
 TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {

@@ -62,10 +62,14 @@ struct SfmOptions {
   int pnp_min_confirmed_inliers = 10;  // or this many when an essential matrix with a registered view gives its rotation.
   // A view with too few points for PnP (a turn onto new ground) takes its
   // relative pose from an essential matrix with a registered view (at least
-  // init_min_inliers inliers, median parallax min_angle_deg), the baseline's
-  // length from the points it sees.
+  // init_min_inliers inliers, median parallax relative_min_angle_deg), the
+  // baseline's length from the points it sees.
   bool relative_registration = true;
-  double min_angle_deg = 1.0;        // a new point needs rays this far apart.
+  double relative_min_angle_deg = 1.0;
+  // A new point needs two rays this far apart. (COLMAP's tri_min_angle is
+  // 1.5: on the staged sequences that gains KITTI little and costs Sceaux
+  // 13% of its observations at fewer per point; docs/benchmarks.md.)
+  double min_angle_deg = 1.0;
   double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
   // After each update, observations of what it moved that reproject worse
   // than max_error_px (or behind their camera) leave the solver
