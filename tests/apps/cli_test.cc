@@ -1065,6 +1065,8 @@ TEST_F(CliTest, SfmBadInputIsAClearErrorAndWritesNothing) {
        std::vector<std::vector<std::string>>{{"sfm", empty.string(), "--features", "surf"},
                                              {"sfm", empty.string(), "--refine-intrinsics", "all"},
                                              {"sfm", empty.string(), "--loss-scale", "0"},
+                                             {"sfm", empty.string(), "--min-angle", "90"},
+                                             {"sfm", empty.string(), "--min-angle", "nan"},
                                              {"sfm"}}) {
     const CliResult u = Run(args);
     EXPECT_EQ(u.exit_code, 2) << Describe(u);
