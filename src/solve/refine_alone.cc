@@ -20,17 +20,18 @@ double VariableObjective(const Problem& problem, int variable, const double* par
   return s;
 }
 
-double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
-                           const std::vector<int>* factors) {
+namespace {
+
+// Block and Column: bounded stack storage for the usual small variables
+// (re-triangulation refines thousands of points per update: no allocation
+// per point or iteration), heap storage beyond SchurMaxDim.
+template <typename Block, typename Column>
+double RefineAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
+                   const std::vector<int>* factors) {
   const std::vector<int>& fs = factors != nullptr ? *factors : problem.factors_of(variable);
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
-  RISE_CHECK(dim <= SchurMaxDim) << problem.VariableName(variable);
   double* x = parameters->data() + off;
   double lambda = 1e-4;
-  // Re-triangulation refines thousands of points per update: no allocation
-  // per point or iteration (the blocks are bounded; the buffers per thread).
-  using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, SchurMaxDim, SchurMaxDim>;
-  using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, SchurMaxDim, 1>;
   thread_local std::vector<double> r, J;
   thread_local std::vector<double*> jac;
   for (int it = 0; it < 20; ++it) {
@@ -87,6 +88,18 @@ double RefineVariableAlone(const Problem& problem, int variable, double objectiv
     if (!improved) break;
   }
   return objective;
+}
+
+}  // namespace
+
+double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
+                           const std::vector<int>* factors) {
+  if (problem.dim(variable) <= SchurMaxDim) {
+    using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, SchurMaxDim, SchurMaxDim>;
+    using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, SchurMaxDim, 1>;
+    return RefineAlone<Block, Column>(problem, variable, objective, parameters, factors);
+  }
+  return RefineAlone<Eigen::MatrixXd, Eigen::VectorXd>(problem, variable, objective, parameters, factors);
 }
 
 bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,

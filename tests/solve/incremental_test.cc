@@ -13,6 +13,7 @@
 #include "rise/model/se3_factors.h"
 #include "rise/solve/batch_solvers.h"
 #include "rise/solve/covariance.h"
+#include "rise/solve/refine_alone.h"
 #include "solve/incremental_inspector.h"
 
 namespace rise {
@@ -91,6 +92,60 @@ double MaxDiff(const std::vector<double>& a, const std::vector<double>& b) {
   double m = 0.0;
   for (size_t i = 0; i < a.size(); ++i) m = std::max(m, std::abs(a[i] - b[i]));
   return m;
+}
+
+// r = A x - b: the least-squares x is known in closed form.
+class AffineFactor final : public Factor {
+ public:
+  AffineFactor(int var, Eigen::MatrixXd A, Eigen::VectorXd b)
+      : Factor(static_cast<int>(A.rows()), {var}), A_(std::move(A)), b_(std::move(b)) {}
+  bool Evaluate(const double* const* values, double* residual, double* const* jacobians) const override {
+    const Eigen::Map<const Eigen::VectorXd> x(values[0], A_.cols());
+    Eigen::Map<Eigen::VectorXd>(residual, A_.rows()) = A_ * x - b_;
+    if (jacobians != nullptr && jacobians[0] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(jacobians[0], A_.rows(),
+                                                                                          A_.cols()) = A_;
+    }
+    return true;
+  }
+
+ private:
+  Eigen::MatrixXd A_;
+  Eigen::VectorXd b_;
+};
+
+TEST(RefineVariableAloneTest, ReachesTheLeastSquaresSolutionForSmallAndLargeVariables) {
+  // 3 (a point: bounded stack blocks) and 20 (beyond them: heap blocks).
+  for (int dim : {3, 20}) {
+    std::mt19937 rng(7);
+    std::normal_distribution<double> n(0.0, 1.0);
+    Problem problem;
+    const std::vector<double> start(dim, 0.0);
+    const int v = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, start.data(), dim);
+    Eigen::MatrixXd stacked(0, dim);
+    Eigen::VectorXd rhs(0);
+    for (int f = 0; f < 4; ++f) {
+      Eigen::MatrixXd A(dim, dim);
+      Eigen::VectorXd b(dim);
+      for (int i = 0; i < dim; ++i) {
+        b[i] = n(rng);
+        for (int j = 0; j < dim; ++j) A(i, j) = n(rng) + (i == j ? 3.0 : 0.0);
+      }
+      problem.AddFactor(std::make_unique<AffineFactor>(v, A, b));
+      stacked.conservativeResize(stacked.rows() + dim, Eigen::NoChange);
+      stacked.bottomRows(dim) = A;
+      rhs.conservativeResize(rhs.size() + dim);
+      rhs.tail(dim) = b;
+    }
+    const Eigen::VectorXd best = stacked.colPivHouseholderQr().solve(rhs);
+    std::vector<double> params = problem.parameters();
+    const double before = VariableObjective(problem, v, params.data());
+    const double after = RefineVariableAlone(problem, v, before, &params);
+    const Eigen::Map<const Eigen::VectorXd> x(params.data() + problem.parameter_offset(v), dim);
+    EXPECT_LT((x - best).norm(), 1e-8 * (1.0 + best.norm())) << "dim " << dim;
+    EXPECT_NEAR(after, (stacked * best - rhs).squaredNorm(), 1e-10 * before) << "dim " << dim;
+    EXPECT_NEAR(after, VariableObjective(problem, v, params.data()), 1e-12 * before) << "dim " << dim;
+  }
 }
 
 TEST(IncrementalTest, SingleRelinearizedUpdateEqualsFirstBatchDogLegIteration) {
