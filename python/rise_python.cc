@@ -649,7 +649,7 @@ PYBIND11_MODULE(_rise, m) {
       "sfm",
       [](const py::object& images, const std::optional<std::filesystem::path>& calibration,
          const std::string& features, int max_features, int max_dim, int window, int loop_candidates,
-         const std::string& refine_intrinsics, bool final_batch, int threads,
+         double min_angle, const std::string& refine_intrinsics, bool final_batch, int threads,
          const std::function<void(py::dict)>& progress) {
         SfmOptions o;
         o.features.type = Take(ParseFeatureType(features));
@@ -657,6 +657,7 @@ PYBIND11_MODULE(_rise, m) {
         o.features.max_dim = max_dim;
         o.window = window;
         o.loop_candidates = loop_candidates;
+        o.min_angle_deg = min_angle;
         o.final_batch = final_batch;
         o.incremental.num_threads = threads;
         std::optional<CameraCalibration> calib;
@@ -753,7 +754,8 @@ PYBIND11_MODULE(_rise, m) {
       },
       py::arg("images"), py::arg("calibration") = py::none(), py::arg("features") = "sift",
       py::arg("max_features") = 8000, py::arg("max_dim") = 0, py::arg("window") = SfmOptions().window,
-      py::arg("loop_candidates") = SfmOptions().loop_candidates, py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
+      py::arg("loop_candidates") = SfmOptions().loop_candidates, py::arg("min_angle") = SfmOptions().min_angle_deg,
+      py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
       py::arg("progress") = nullptr,
       "Incremental SfM as rise sfm runs it on a folder (or a list of image paths): RISE refines after every view. "
       "Returns views (the per-view reports), registered, cameras, images (cam_from_world (w, t)), points (N, 3), "

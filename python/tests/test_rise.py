@@ -219,6 +219,8 @@ def test_sfm_on_a_staged_sequence_matches_the_command(tmp_path):
     expected = cli_report(tmp_path, ["sfm", str(folder), "--threads", "1"])
     assert expected["registered"] == result["registered"]
     assert expected["points"] == len(result["points"])
+    with pytest.raises(ValueError, match="min_angle_deg"):
+        rise.sfm(folder, min_angle=float("nan"))
 
 
 def test_the_command_level_solves_take_any_method_online_ones_too():
