@@ -56,15 +56,12 @@ Status SfmOptions::Validate() const {
     return Status::InvalidArgument("ratio " + std::to_string(matching.ratio) + ": must be in (0, 1]");
   }
   if (!(max_error_px > 0.0)) return Status::InvalidArgument("max_error_px: must be > 0");
-  if (!(min_angle_deg >= 0.0 && min_angle_deg < 90.0)) {
-    return Status::InvalidArgument("min_angle_deg " + std::to_string(min_angle_deg) + ": must be in [0, 90)");
-  }
-  if (!(relative_min_angle_deg >= 0.0 && relative_min_angle_deg < 90.0)) {
-    return Status::InvalidArgument("relative_min_angle_deg " + std::to_string(relative_min_angle_deg) +
-                                   ": must be in [0, 90)");
-  }
-  if (!(init_min_angle_deg >= 0.0 && init_min_angle_deg < 90.0)) {
-    return Status::InvalidArgument("init_min_angle_deg " + std::to_string(init_min_angle_deg) + ": must be in [0, 90)");
+  for (const auto& [name, deg] : {std::pair<const char*, double>{"min_angle_deg", min_angle_deg},
+                                   {"relative_min_angle_deg", relative_min_angle_deg},
+                                   {"init_min_angle_deg", init_min_angle_deg}}) {
+    if (!(deg >= 0.0 && deg < 90.0)) {
+      return Status::InvalidArgument(std::string(name) + " " + std::to_string(deg) + ": must be in [0, 90)");
+    }
   }
   if (init_min_inliers < 8) return Status::InvalidArgument("init_min_inliers: must be >= 8");
   if (pnp_min_inliers < 6) return Status::InvalidArgument("pnp_min_inliers: must be >= 6");
