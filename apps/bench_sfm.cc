@@ -45,6 +45,8 @@ struct Outcome {
   bool ok = false;
   std::string message;
   int views = 0, registered = 0, points = 0, models = 0;
+  int two_view_points = 0;  // points observed in two images only,
+  long long two_view_observations = 0;  // and their observations (as counted in `observations`).
   long long observations = 0;
   double mean_px = 0.0, median_px = 0.0, rms_px = 0.0, time_s = 0.0;
 };
@@ -76,6 +78,8 @@ int CountImages(const fs::path& dir) {
   for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) n += e.is_regular_file(ec) && IsImageFile(e.path());
   return n;
 }
+
+Status DescribeColmapModel(const fs::path& dir, Outcome* out);
 
 // rise sfm in a child process (this very binary), as a user runs it.
 Outcome RunRise(const std::string& input, const std::string& calib, int threads, const fs::path& work) {
@@ -110,6 +114,14 @@ Outcome RunRise(const std::string& input, const std::string& calib, int threads,
     out.message = report.string() + ": " + e.what();
     return out;
   }
+  // Track lengths from the model it wrote, read as COLMAP's is.
+  Outcome model;
+  if (Status s = DescribeColmapModel(work / "model", &model); !s.ok()) {
+    out.message = s.message();
+    return out;
+  }
+  out.two_view_points = model.two_view_points;
+  out.two_view_observations = model.two_view_observations;
   out.models = 1;
   out.ok = true;
   return out;
@@ -130,7 +142,11 @@ Status DescribeColmapModel(const fs::path& dir, Outcome* out) {
   std::unordered_map<int, const ColmapImage*> image_of;
   for (const ColmapImage& im : model->images) image_of[im.image_id] = &im;
   std::vector<double> errors;
+  out->two_view_points = 0;
+  out->two_view_observations = 0;
   for (const ColmapPoint3D& p : model->points) {
+    const size_t before = errors.size();
+    out->two_view_points += p.track.size() == 2 ? 1 : 0;
     for (const ColmapTrackElement& t : p.track) {
       const auto im_it = image_of.find(t.image_id);
       if (im_it == image_of.end()) continue;
@@ -146,6 +162,7 @@ Status DescribeColmapModel(const fs::path& dir, Outcome* out) {
       const Eigen::Vector2d observed = im.points2d[t.point2d_idx].xy - Eigen::Vector2d(0.5, 0.5);
       errors.push_back((Eigen::Vector2d(px[0], px[1]) - observed).norm());
     }
+    if (p.track.size() == 2) out->two_view_observations += static_cast<long long>(errors.size() - before);
   }
   out->registered = static_cast<int>(model->images.size());
   out->points = static_cast<int>(model->points.size());
@@ -219,6 +236,8 @@ Outcome RunColmap(const BenchSfmArgs& args, const std::string& input, const std:
       out.registered = m.registered;
       out.points = m.points;
       out.observations = m.observations;
+      out.two_view_points = m.two_view_points;
+      out.two_view_observations = m.two_view_observations;
       out.mean_px = m.mean_px, out.median_px = m.median_px, out.rms_px = m.rms_px;
     }
   }
@@ -235,13 +254,19 @@ Outcome RunColmap(const BenchSfmArgs& args, const std::string& input, const std:
 std::string Row(const std::string& name, const std::string& tool, const Outcome& o) {
   char line[512];
   if (!o.ok) {
-    std::snprintf(line, sizeof(line), "| %s | %s | %d | 0 (%s) |  |  |  |  |  | %.1f |\n", name.c_str(), tool.c_str(),
+    std::snprintf(line, sizeof(line), "| %s | %s | %d | 0 (%s) |  |  |  |  |  |  |  | %.1f |\n", name.c_str(), tool.c_str(),
                   o.views, o.message.substr(0, 200).c_str(), o.time_s);
     return line;
   }
-  std::snprintf(line, sizeof(line), "| %s | %s | %d | %d | %d | %lld | %.3f | %.3f | %.3f | %.1f |\n", name.c_str(),
-                tool.c_str(), o.views, o.registered, o.points, o.observations, o.rms_px, o.mean_px, o.median_px,
-                o.time_s);
+  // Observations per point over all points, and over those seen three times or more (COLMAP's mapper
+  // leaves two-view tracks out by default; rise keeps them unless --ignore-two-view-tracks).
+  const int long_points = o.points - o.two_view_points;
+  const double per_point = o.points > 0 ? static_cast<double>(o.observations) / o.points : 0.0;
+  const double per_long_point =
+      long_points > 0 ? static_cast<double>(o.observations - o.two_view_observations) / long_points : 0.0;
+  std::snprintf(line, sizeof(line), "| %s | %s | %d | %d | %d | %lld | %.2f | %d | %.2f | %.3f | %.3f | %.3f | %.1f |\n",
+                name.c_str(), tool.c_str(), o.views, o.registered, o.points, o.observations, per_point,
+                o.two_view_points, per_long_point, o.rms_px, o.mean_px, o.median_px, o.time_s);
   return line;
 }
 
@@ -254,8 +279,9 @@ int RunBenchSfm(const BenchSfmArgs& args) {
   std::printf("rise sfm (defaults) and COLMAP (feature_extractor, sequential_matcher, mapper: defaults, CPU, "
               "%d threads, one shared camera); errors over each model's observations, OpenCV pixels\n\n",
               args.threads);
-  std::printf("| images | tool | views | registered | points | observations | RMS px | mean px | median px | total s |\n");
-  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("| images | tool | views | registered | points | observations | obs / point | 2-view points | "
+              "obs / point (3+ views) | RMS px | mean px | median px | total s |\n");
+  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   std::fflush(stdout);
   std::vector<std::string> ratios;
   int status = 0;

@@ -44,6 +44,7 @@ struct SfmArgs {
   bool final_batch = false;
   bool keep_outliers = false;
   bool no_guided_matching = false;
+  bool ignore_two_view_tracks = false;
   std::string output;
   std::string report;
   std::string plot;
@@ -122,6 +123,7 @@ int RunSfm(const SfmArgs& args) {
   options.final_batch = args.final_batch;
   options.remove_outliers = !args.keep_outliers;
   options.guided_matching = !args.no_guided_matching;
+  options.ignore_two_view_tracks = args.ignore_two_view_tracks;
   // RISE's evaluation and re-triangulation, and OpenCV's detection and matching.
   options.incremental.num_threads = args.threads;
   SetFeatureThreads(args.threads);
@@ -302,6 +304,7 @@ int RunSfm(const SfmArgs& args) {
   j["points"] = static_cast<int>(rec.points.size());
   j["observations"] = static_cast<int>(errors.size());
   j["reprojection_error_px"] = {{"mean", err.mean}, {"median", err.median}, {"rms", err.rms}};
+  j["points_two_view_removed"] = sfm.two_view_points_removed();
   j["mean_track_length"] = rec.points.empty() ? 0.0 : static_cast<double>(track_sum) / rec.points.size();
   j["settings"] = {{"features", args.features}, {"max_features", args.max_features}, {"every", args.every},
                    {"max_dim", args.max_dim}, {"window", args.window}, {"loop_candidates", args.loop_candidates},
@@ -309,6 +312,7 @@ int RunSfm(const SfmArgs& args) {
                    {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
                    {"final_batch", args.final_batch}, {"keep_outliers", args.keep_outliers},
                    {"guided_matching", !args.no_guided_matching},
+                   {"ignore_two_view_tracks", args.ignore_two_view_tracks},
                    {"calibration", args.calib}, {"threads", args.threads}};
   nlohmann::json cams = nlohmann::json::array();
   for (const SfmReconstruction::Camera& c : rec.cameras) {
@@ -393,6 +397,8 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
                 "keep observations above 4 px in the solver (they are still filtered from the outputs)");
   cmd->add_flag("--no-guided-matching", args->no_guided_matching,
                 "do not project map points into a registered view to continue their tracks");
+  cmd->add_flag("--ignore-two-view-tracks", args->ignore_two_view_tracks,
+                "before the final rounds, drop points whose tracks span two images only (COLMAP's default)");
   cmd->add_option("--threads", args->threads,
                   "threads for feature detection and matching (OpenCV) and RISE (results are deterministic per count)")
       ->check(CLI::Range(1, 1024))

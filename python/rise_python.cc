@@ -650,8 +650,9 @@ PYBIND11_MODULE(_rise, m) {
       [](const py::object& images, const std::optional<std::filesystem::path>& calibration,
          const std::string& features, int max_features, int max_dim, int window, int loop_candidates,
          double min_angle, const std::string& refine_intrinsics, bool final_batch, int threads,
-         const std::function<void(py::dict)>& progress) {
+         const std::function<void(py::dict)>& progress, bool ignore_two_view_tracks) {
         SfmOptions o;
+        o.ignore_two_view_tracks = ignore_two_view_tracks;
         o.features.type = Take(ParseFeatureType(features));
         o.features.max_features = max_features;
         o.features.max_dim = max_dim;
@@ -749,6 +750,7 @@ PYBIND11_MODULE(_rise, m) {
         out["points"] = xyz;
         out["colors"] = rgb;
         out["track_lengths"] = track;
+        out["points_two_view_removed"] = sfm.two_view_points_removed();
         out["summary"] = summary;
         return out;
       },
@@ -756,7 +758,7 @@ PYBIND11_MODULE(_rise, m) {
       py::arg("max_features") = 8000, py::arg("max_dim") = 0, py::arg("window") = SfmOptions().window,
       py::arg("loop_candidates") = SfmOptions().loop_candidates, py::arg("min_angle") = SfmOptions().min_angle_deg,
       py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
-      py::arg("progress") = nullptr,
+      py::arg("progress") = nullptr, py::arg("ignore_two_view_tracks") = SfmOptions().ignore_two_view_tracks,
       "Incremental SfM as rise sfm runs it on a folder (or a list of image paths): RISE refines after every view. "
       "Returns views (the per-view reports), registered, cameras, images (cam_from_world (w, t)), points (N, 3), "
       "colors, track_lengths and the summary; progress(view_report) after each view");

@@ -87,6 +87,7 @@ struct IncrementalSfm::State {
   std::vector<internal::ViewPair> pairs;
   internal::Retriangulator retriangulator;
   bool initialized = false;
+  int two_view_points_removed = 0;
   bool polished = false;
   SfmReconstruction polished_result;
   // Per view, the latest attempt of each strategy (SfmInspector's, for tests).
@@ -269,6 +270,7 @@ Summary IncrementalSfm::Finish() {
   final_options.settings.stop.max_iterations = st.o.final_relinearizations;
   final_options.settings.stop.function_tolerance = st.o.final_tolerance;
   final_options.settings.regularization = st.o.final_regularization;
+  if (st.o.ignore_two_view_tracks) st.two_view_points_removed = st.scene.RemoveTwoViewPoints();
   if (st.o.retriangulate) st.Retriangulate();
   const RefinementRounds rounds =
       RefineInRounds(&solver,
@@ -327,6 +329,8 @@ SfmReconstruction IncrementalSfm::Reconstruction() const {
 
 int IncrementalSfm::num_registered() const { return state_->scene.num_registered(); }
 
+int IncrementalSfm::two_view_points_removed() const { return state_->two_view_points_removed; }
+
 bool IncrementalSfm::initialized() const { return state_->initialized; }
 
 const SfmOptions& IncrementalSfm::options() const { return state_->o; }
@@ -344,6 +348,13 @@ const PnpRegistration* SfmInspector::last_pnp(int view) const {
 const RelativeRegistration* SfmInspector::last_relative(int view) const {
   const auto& all = sfm_.state_->last_relative;
   return view >= 0 && static_cast<size_t>(view) < all.size() && all[view] ? &*all[view] : nullptr;
+}
+
+int SfmInspector::two_view_points() const {
+  const Scene& scene = sfm_.state_->scene;
+  int n = 0;
+  for (int p = 0; p < static_cast<int>(scene.points.size()); ++p) n += scene.IsTwoViewPoint(p) ? 1 : 0;
+  return n;
 }
 
 void SfmTestHooks::SetMatchFilter(std::function<void(int, int, FeatureMatches*)> filter) {

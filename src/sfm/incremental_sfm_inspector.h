@@ -24,6 +24,8 @@ class SfmInspector {
   // AddView.
   const PnpRegistration* last_pnp(int view) const;
   const RelativeRegistration* last_relative(int view) const;
+  // Points in the solver whose observations and tracks span two images only.
+  int two_view_points() const;
 
  private:
   const IncrementalSfm& sfm_;

@@ -108,25 +108,55 @@ int Scene::RemoveOutliers(int since) {
     }
     if (kept == static_cast<int>(p.observations.size())) continue;
     if (kept < 2) std::fill(out.begin(), out.end(), 1);  // one ray fixes no point.
-    std::vector<FeatureRef> observations_left;
-    std::vector<int> entries_left;
-    for (size_t k = 0; k < p.observations.size(); ++k) {
-      if (!out[k]) {
-        observations_left.push_back(p.observations[k]);
-        entries_left.push_back(p.entries[k]);
-        continue;
-      }
-      Observation& ob = observations[p.entries[k]];
-      const Status s = solver.RemoveFactor(ob.factor);
-      RISE_CHECK(s.ok()) << s.message();  // each observation's factor is removed once, here.
-      ob.removed = true;
-      views[ob.image].point_of[ob.keypoint] = -1;
-      ++removed;
-    }
-    p.observations = std::move(observations_left);
-    p.entries = std::move(entries_left);
+    removed += RemoveObservations(static_cast<int>(i), out);
   }
+  return removed;
+}
+
+int Scene::RemoveObservations(int point, const std::vector<char>& out) {
+  Point& p = points[point];
+  std::vector<FeatureRef> observations_left;
+  std::vector<int> entries_left;
+  int removed = 0;
+  for (size_t k = 0; k < p.observations.size(); ++k) {
+    if (!out[k]) {
+      observations_left.push_back(p.observations[k]);
+      entries_left.push_back(p.entries[k]);
+      continue;
+    }
+    Observation& ob = observations[p.entries[k]];
+    const Status s = solver.RemoveFactor(ob.factor);
+    RISE_CHECK(s.ok()) << s.message();  // each observation's factor is removed once, here.
+    ob.removed = true;
+    views[ob.image].point_of[ob.keypoint] = -1;
+    ++removed;
+  }
+  p.observations = std::move(observations_left);
+  p.entries = std::move(entries_left);
   removed_observations += removed;
+  return removed;
+}
+
+bool Scene::IsTwoViewPoint(int point) const {
+  const Point& p = points[point];
+  std::vector<int> images;
+  for (const FeatureRef& f : p.observations) {
+    images.push_back(f.image);
+    const auto it = track_of.find(Key(f.image, f.feature));
+    if (it == track_of.end()) continue;  // a guided observation: not on a track.
+    for (const FeatureRef& g : tracks.tracks[it->second].features) images.push_back(g.image);
+  }
+  std::sort(images.begin(), images.end());
+  return p.observations.size() >= 2 && std::unique(images.begin(), images.end()) - images.begin() == 2;
+}
+
+int Scene::RemoveTwoViewPoints() {
+  int removed = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (!IsTwoViewPoint(static_cast<int>(i))) continue;
+    RemoveObservations(static_cast<int>(i), std::vector<char>(points[i].observations.size(), 1));
+    ++removed;
+  }
   return removed;
 }
 

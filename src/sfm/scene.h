@@ -132,6 +132,15 @@ struct Scene {
   // after `since` (a count of updates); a point left with one observation
   // loses it too. Returns the observations removed.
   int RemoveOutliers(int since);
+  // A point in the solver whose observations and tracks span two images only:
+  // no third view checks it (COLMAP's two-view track).
+  bool IsTwoViewPoint(int point) const;
+  // Takes every two-view point out of the solver (SfmOptions::
+  // ignore_two_view_tracks). Returns the points removed.
+  int RemoveTwoViewPoints();
+  // Removes the point's observations k with out[k] set from the solver.
+  // Returns how many.
+  int RemoveObservations(int point, const std::vector<char>& out);
   int num_observations() const { return static_cast<int>(observations.size()) - removed_observations; }
   int num_points() const;  // points still in the solver (two or more observations).
   int removed_observations = 0;

@@ -270,6 +270,42 @@ TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
   for (const SfmReconstruction::Point& p : rec.points) EXPECT_GE(p.observations.size(), 2u);
 }
 
+// SfmOptions::ignore_two_view_tracks: the points no third view checks stay
+// in the solver online and leave it at Finish, so the model holds none of
+// them, fewer points than the same run keeping them, and the clean run's
+// pose bounds.
+TEST_F(IncrementalSfmTest, IgnoredTwoViewTracksLeaveTheModelAtFinish) {
+  size_t points[2] = {0, 0};
+  for (bool ignore : {false, true}) {
+    SCOPED_TRACE(ignore ? "ignored" : "kept");
+    SfmOptions o = TestOptions();
+    o.ignore_two_view_tracks = ignore;
+    IncrementalSfm sfm(o);
+    sfm.SetCalibration(Calibration());
+    AddShortRun(&sfm);
+    const internal::SfmInspector inspect(sfm);
+    const int before = inspect.two_view_points();
+    EXPECT_GT(before, 0) << "no two-view track: the test does not cover them";
+    ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+    if (ignore) {
+      EXPECT_EQ(sfm.two_view_points_removed(), before);
+      EXPECT_EQ(inspect.two_view_points(), 0);
+    } else {
+      EXPECT_EQ(sfm.two_view_points_removed(), 0);
+      EXPECT_EQ(inspect.two_view_points(), before);
+    }
+    const SfmReconstruction rec = sfm.Reconstruction();
+    points[ignore ? 1 : 0] = rec.points.size();
+    double rotation_deg = 0.0, centre_m = 0.0;
+    Compare(rec, &rotation_deg, &centre_m);
+    std::printf("%s: %d two-view points, %zu points in the model, rotation %.3f deg, centres %.4f m\n",
+                ignore ? "ignored" : "kept", before, rec.points.size(), rotation_deg, centre_m);
+    EXPECT_LT(rotation_deg, 0.5);
+    EXPECT_LT(centre_m, 0.01 * 4.0);
+  }
+  EXPECT_LT(points[1], points[0]);
+}
+
 // Guided matching: with a window of one view, tracks end where a match to
 // the previous view is missed; projecting the map into each registered view
 // continues them. It must find observations, give longer tracks than the

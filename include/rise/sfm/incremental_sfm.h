@@ -81,6 +81,13 @@ struct SfmOptions {
   // their last observation's nearest neighbour in the view (Lowe's ratio),
   // so tracks continue past the matching window (COLMAP's track completion).
   bool guided_matching = true;
+  // At Finish, points whose tracks and observations span two images leave
+  // the solver before the final rounds (COLMAP's tri_ignore_two_view_tracks,
+  // on there by default). Online they stay: the next views register and
+  // continue tracks on them. Off by default: on the staged sequences it
+  // lifts observations per point to COLMAP's level but moves the camera
+  // centres slightly away from the references (docs/benchmarks.md).
+  bool ignore_two_view_tracks = false;
   // RISE with online BA's defaults: the Schur-structured factor, fluid
   // relinearization, IRLS, Jacobian-scaled trust region from 1e4, regularization 1e-4.
   IncrementalOptions incremental;
@@ -186,6 +193,7 @@ class IncrementalSfm {
 
   SfmReconstruction Reconstruction() const;
   int num_registered() const;
+  int two_view_points_removed() const;  // by Finish (SfmOptions::ignore_two_view_tracks).
   bool initialized() const;
   const SfmOptions& options() const;
   const Status& status() const;  // SfmOptions::Validate() of the options given.
