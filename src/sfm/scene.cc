@@ -235,6 +235,15 @@ int Scene::ContinueTracks(int view) {
   return added;
 }
 
+void Scene::CompleteFrom(int point, const Track& component) {
+  const Eigen::Vector3d X = PointOf(point);
+  for (const FeatureRef& f : component.features) {
+    if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0 || Sees(point, f.image)) continue;
+    const double e = ErrorIn(f.image, X, f.feature);
+    if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, f.image, f.feature);
+  }
+}
+
 bool Scene::MergePoints(int keep, int gone) {
   Point& a = points[keep];
   Point& b = points[gone];
@@ -262,7 +271,9 @@ bool Scene::MergePoints(int keep, int gone) {
 }
 
 void Scene::ExtendTracks() {
-  for (const Track& track : tracks.tracks) {
+  for (size_t t = 0; t < tracks.tracks.size(); ++t) {
+    const Track& track = tracks.tracks[t];
+    const int split = tracks.component[t];
     int point = -1;
     bool conflict = false;
     for (const FeatureRef& f : track.features) {
@@ -295,6 +306,7 @@ void Scene::ExtendTracks() {
         const double e = ErrorIn(f.image, X, f.feature);
         if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, f.image, f.feature);
       }
+      if (split >= 0) CompleteFrom(point, tracks.split_components[split]);
       continue;
     }
     std::vector<FeatureRef> obs;
@@ -321,6 +333,7 @@ void Scene::ExtendTracks() {
     p.rgb = views[good[0].image].features.colors[good[0].feature];
     points.push_back(p);
     for (const FeatureRef& f : good) AddObservation(static_cast<int>(points.size()) - 1, f.image, f.feature);
+    if (split >= 0) CompleteFrom(static_cast<int>(points.size()) - 1, tracks.split_components[split]);
   }
 }
 

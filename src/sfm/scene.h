@@ -121,6 +121,10 @@ struct Scene {
   // observations of existing points in registered views; a track that meets
   // two points merges them (MergePoints).
   void ExtendTracks();
+  // Observations of `point` in registered views from the free features of
+  // the split component its track came from, where they reproject within
+  // max_error_px (COLMAP's CompleteTracks follows correspondences the same way).
+  void CompleteFrom(int point, const Track& component);
   // Moves every observation of `gone` to `keep` (their factors are removed
   // and added again on `keep`) when each reprojects within max_error_px of
   // keep's position and no image sees both; false (nothing changed) else.

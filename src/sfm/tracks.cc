@@ -138,23 +138,41 @@ TrackSet TrackBuilder::Build(const TrackOptions& options) const {
     if (inconsistent[c]) edges_of[c].push_back(e);
   }
   TrackSet set;
-  auto keep = [&](Track&& track) {
+  std::vector<std::pair<Track, int>> kept;  // track, index in set.split_components (or -1).
+  auto keep = [&](Track&& track, int split) {
     if (static_cast<int>(track.features.size()) < options.min_length) {
       ++set.num_short_dropped;
     } else {
-      set.tracks.push_back(std::move(track));
+      kept.emplace_back(std::move(track), split);
     }
   };
   for (size_t c = 0; c < components.size(); ++c) {
     if (!inconsistent[c]) {
-      keep(std::move(components[c]));
+      keep(std::move(components[c]), -1);
       continue;
     }
     ++set.num_inconsistent_split;
-    for (Track& part : Split(edges_of[static_cast<int>(c)])) keep(std::move(part));
+    const int split = static_cast<int>(set.split_components.size());
+    for (Track& part : Split(edges_of[static_cast<int>(c)])) keep(std::move(part), split);
+    set.split_components.push_back(std::move(components[c]));
   }
-  std::sort(set.tracks.begin(), set.tracks.end(),
-            [](const Track& a, const Track& b) { return a.features.front() < b.features.front(); });
+  // Both lists in the order of their first features, whatever order the matches came in.
+  auto first = [](const Track& a, const Track& b) { return a.features.front() < b.features.front(); };
+  std::vector<int> by_first(set.split_components.size()), rank(set.split_components.size());
+  for (size_t i = 0; i < by_first.size(); ++i) by_first[i] = static_cast<int>(i);
+  std::sort(by_first.begin(), by_first.end(),
+            [&](int a, int b) { return first(set.split_components[a], set.split_components[b]); });
+  std::vector<Track> split_sorted;
+  for (size_t i = 0; i < by_first.size(); ++i) {
+    rank[by_first[i]] = static_cast<int>(i);
+    split_sorted.push_back(std::move(set.split_components[by_first[i]]));
+  }
+  set.split_components = std::move(split_sorted);
+  std::sort(kept.begin(), kept.end(), [&](const auto& a, const auto& b) { return first(a.first, b.first); });
+  for (auto& [track, split] : kept) {
+    set.tracks.push_back(std::move(track));
+    set.component.push_back(split < 0 ? -1 : rank[split]);
+  }
   return set;
 }
 

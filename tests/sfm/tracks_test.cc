@@ -51,6 +51,11 @@ TEST(TrackBuilderTest, ComponentsWithTwoFeaturesInOneImageAreSplitNearestImagesF
   EXPECT_EQ(Features(set.tracks[1]), (std::vector<FeatureRef>{{0, 9}, {1, 9}, {2, 4}}));
   EXPECT_EQ(set.num_inconsistent_split, 1);
   EXPECT_EQ(set.num_short_dropped, 1);
+  // The component they were split from is kept whole, for track completion;
+  // the other track was a whole component.
+  ASSERT_EQ(set.split_components.size(), 1u);
+  EXPECT_EQ(Features(set.split_components[0]), (std::vector<FeatureRef>{{0, 5}, {0, 6}, {1, 7}, {2, 3}}));
+  EXPECT_EQ(set.component, (std::vector<int>{0, -1}));
 
   // The same matches in another order split the same way.
   TrackBuilder reversed;
@@ -61,6 +66,9 @@ TEST(TrackBuilderTest, ComponentsWithTwoFeaturesInOneImageAreSplitNearestImagesF
   ASSERT_EQ(again.tracks.size(), 2u);
   EXPECT_EQ(Features(again.tracks[0]), Features(set.tracks[0]));
   EXPECT_EQ(Features(again.tracks[1]), Features(set.tracks[1]));
+  ASSERT_EQ(again.split_components.size(), 1u);
+  EXPECT_EQ(Features(again.split_components[0]), Features(set.split_components[0]));
+  EXPECT_EQ(again.component, set.component);
 
   // One feature matched to two features of the same image: the first of
   // them (by feature) keeps it.

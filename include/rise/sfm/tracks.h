@@ -29,6 +29,12 @@ struct TrackOptions {
 struct TrackSet {
   // Sorted by their first feature, so the result does not depend on the order matches were added.
   std::vector<Track> tracks;
+  // Every feature of each component that was split (sorted by first feature,
+  // two or more per image), and per track its index there (-1: the track is
+  // a whole component). A point on one part may still take the others'
+  // features where they reproject (track completion across the split).
+  std::vector<Track> split_components;
+  std::vector<int> component;
   int num_inconsistent_split = 0;  // connected components with two features in one image.
   int num_short_dropped = 0;       // tracks (consistent components or parts) shorter than min_length.
 };
