@@ -251,23 +251,45 @@ Result<ViewFeatures> DetectFeatures(const Image& given, const FeatureOptions& op
     case FeatureType::kOrb: detector = cv::ORB::create(options.max_features); break;
     case FeatureType::kAkaze: detector = cv::AKAZE::create(); break;
   }
-  detector->detect(grey, keypoints);
-  if (static_cast<int>(keypoints.size()) > options.max_features) {
-    if (options.type == FeatureType::kSift) {
+  cv::Mat descriptors;
+  if (options.type == FeatureType::kSift) {
+    // One pass: SIFT's compute() builds the Gaussian pyramid again, which
+    // cost more than describing every keypoint (Sceaux, 2832 x 2128: 3.6 s
+    // against 5.9 s for detect + compute of 8000, the same descriptors).
+    cv::Mat all;
+    detector->detectAndCompute(grey, cv::noArray(), keypoints, all);
+    if (static_cast<int>(keypoints.size()) > options.max_features) {
       // The largest scales, as COLMAP keeps: on a large image the strongest
       // responses are nearly all fine-scale ones, which another view at a
       // different distance does not see (measured on Sceaux: a close-up's
       // verified matches 43 with the strongest 8000, 369 downscaled).
-      std::stable_sort(keypoints.begin(), keypoints.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
-        return a.size != b.size ? a.size > b.size : a.response > b.response;
+      std::vector<int> order(keypoints.size());
+      for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+      std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+        const cv::KeyPoint& ka = keypoints[a];
+        const cv::KeyPoint& kb = keypoints[b];
+        return ka.size != kb.size ? ka.size > kb.size : ka.response > kb.response;
       });
+      order.resize(options.max_features);
+      std::vector<cv::KeyPoint> kept;
+      kept.reserve(order.size());
+      descriptors.create(static_cast<int>(order.size()), all.cols, all.type());
+      for (size_t i = 0; i < order.size(); ++i) {
+        kept.push_back(keypoints[order[i]]);
+        all.row(order[i]).copyTo(descriptors.row(static_cast<int>(i)));
+      }
+      keypoints.swap(kept);
     } else {
-      cv::KeyPointsFilter::retainBest(keypoints, options.max_features);
+      descriptors = all;
     }
-    keypoints.resize(std::min<size_t>(keypoints.size(), options.max_features));
+  } else {
+    detector->detect(grey, keypoints);
+    if (static_cast<int>(keypoints.size()) > options.max_features) {
+      cv::KeyPointsFilter::retainBest(keypoints, options.max_features);
+      keypoints.resize(std::min<size_t>(keypoints.size(), options.max_features));
+    }
+    detector->compute(grey, keypoints, descriptors);
   }
-  cv::Mat descriptors;
-  detector->compute(grey, keypoints, descriptors);
   out.descriptors = internal::DescriptorsFromCv(descriptors);
   out.keypoints.reserve(keypoints.size());
   out.colors.reserve(keypoints.size());
