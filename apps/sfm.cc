@@ -60,8 +60,8 @@ std::string ViewsCsv(const std::vector<SfmViewReport>& reports, const SfmReconst
   std::string csv = "view,registered,registered_views,points,observations,rms_px,update_time_s,cx,cy,cz,dx,dy,dz,fx,fy,fz\n";
   char buf[512];
   for (const SfmViewReport& r : reports) {
-    const SfmReconstruction::Image* im = nullptr;
-    for (const SfmReconstruction::Image& candidate : rec.images) {
+    const SfmReconstruction::View* im = nullptr;
+    for (const SfmReconstruction::View& candidate : rec.views) {
       if (candidate.name == r.name && candidate.registered) im = &candidate;
     }
     Eigen::Vector3d c = Eigen::Vector3d::Constant(NAN), d = c, f = c;
@@ -259,13 +259,13 @@ int RunSfm(const SfmArgs& args) {
   const ErrorStats err = DescribeErrors(errors);
   int registered = 0;
   std::vector<std::string> unregistered;
-  for (const SfmReconstruction::Image& im : rec.images) {
+  for (const SfmReconstruction::View& im : rec.views) {
     if (im.registered) ++registered;
     else unregistered.push_back(im.name);
   }
   std::printf("rise sfm: %d of %zu views registered, %zu points, %zu observations, reprojection error mean %.3f px, "
               "median %.3f px, rms %.3f px, %.2f s\n",
-              registered, rec.images.size(), rec.points.size(), errors.size(), err.mean, err.median, err.rms,
+              registered, rec.views.size(), rec.points.size(), errors.size(), err.mean, err.median, err.rms,
               total.ElapsedSeconds());
   if (!sfm.initialized()) {
     PrintError(kCmd, "no initial pair: no two views share enough verified matches with enough parallax (no output written)");
@@ -298,7 +298,7 @@ int RunSfm(const SfmArgs& args) {
   }
   nlohmann::json j;
   j["input"] = args.input;
-  j["views"] = static_cast<int>(rec.images.size());
+  j["views"] = static_cast<int>(rec.views.size());
   j["registered"] = registered;
   j["unregistered"] = unregistered;
   j["points"] = static_cast<int>(rec.points.size());

@@ -726,7 +726,7 @@ PYBIND11_MODULE(_rise, m) {
           d["height"] = c.height;
           cameras.append(d);
         }
-        for (const SfmReconstruction::Image& im : rec.images) {
+        for (const SfmReconstruction::View& im : rec.views) {
           py::dict d;
           d["name"] = im.name;
           d["registered"] = im.registered;

@@ -29,9 +29,9 @@ ColmapModel ToColmapModel(const SfmReconstruction& rec) {
     model.cameras.push_back(ColmapCameraFromPinhole(static_cast<int>(c) + 1, rec.cameras[c].intrinsics,
                                                     rec.cameras[c].width, rec.cameras[c].height));
   }
-  std::vector<int> image_index(rec.images.size(), -1);
-  for (size_t i = 0; i < rec.images.size(); ++i) {
-    const SfmReconstruction::Image& im = rec.images[i];
+  std::vector<int> image_index(rec.views.size(), -1);
+  for (size_t i = 0; i < rec.views.size(); ++i) {
+    const SfmReconstruction::View& im = rec.views[i];
     if (!im.registered) continue;
     ColmapImage out;
     out.image_id = static_cast<int>(i) + 1;
@@ -67,10 +67,10 @@ ColmapModel ToColmapModel(const SfmReconstruction& rec) {
 BalProblem ToBalProblem(const SfmReconstruction& rec) {
   BalProblem bal;
   const Eigen::Matrix3d flip = Eigen::Vector3d(1.0, -1.0, -1.0).asDiagonal();
-  std::vector<int> camera_of(rec.images.size(), -1);
-  std::vector<std::vector<Eigen::Vector2d>> rays(rec.images.size());
-  for (size_t i = 0; i < rec.images.size(); ++i) {
-    const SfmReconstruction::Image& im = rec.images[i];
+  std::vector<int> camera_of(rec.views.size(), -1);
+  std::vector<std::vector<Eigen::Vector2d>> rays(rec.views.size());
+  for (size_t i = 0; i < rec.views.size(); ++i) {
+    const SfmReconstruction::View& im = rec.views[i];
     if (!im.registered) continue;
     camera_of[i] = bal.num_cameras();
     const PinholeIntrinsics& K = rec.cameras[im.camera].intrinsics;
@@ -84,7 +84,7 @@ BalProblem ToBalProblem(const SfmReconstruction& rec) {
     const SfmReconstruction::Point& pt = rec.points[p];
     bal.points.insert(bal.points.end(), pt.X.data(), pt.X.data() + 3);
     for (const SfmReconstruction::Observation& ob : pt.observations) {
-      const double f = rec.cameras[rec.images[ob.image].camera].intrinsics[0];
+      const double f = rec.cameras[rec.views[ob.image].camera].intrinsics[0];
       const Eigen::Vector2d& r = rays[ob.image][ob.keypoint];
       bal.observations.push_back({camera_of[ob.image], static_cast<int>(p), f * r.x(), -f * r.y()});
     }
@@ -94,7 +94,7 @@ BalProblem ToBalProblem(const SfmReconstruction& rec) {
 
 Status StageColouredPly(const SfmReconstruction& rec, const std::filesystem::path& path, FileTransaction* transaction) {
   int cameras = 0;
-  for (const SfmReconstruction::Image& im : rec.images) cameras += im.registered ? 1 : 0;
+  for (const SfmReconstruction::View& im : rec.views) cameras += im.registered ? 1 : 0;
   return transaction->Add(
       path,
       [&](std::ostream& os) {
@@ -110,7 +110,7 @@ Status StageColouredPly(const SfmReconstruction& rec, const std::filesystem::pat
           os.write(buf, sizeof(buf));
         };
         for (const SfmReconstruction::Point& p : rec.points) vertex(p.X, p.rgb[0], p.rgb[1], p.rgb[2]);
-        for (const SfmReconstruction::Image& im : rec.images) {
+        for (const SfmReconstruction::View& im : rec.views) {
           if (!im.registered) continue;
           const Eigen::Vector3d c = -RotationOf(im.cam_from_world).transpose() * im.cam_from_world.tail<3>();
           vertex(c, 255, 0, 0);
@@ -123,9 +123,9 @@ Status StageColouredPly(const SfmReconstruction& rec, const std::filesystem::pat
 Result<std::string> TracksPng(const SfmReconstruction& rec, const Image& pixels, int last) {
   if (pixels.empty()) return Status::InvalidArgument("tracks image: empty image");
   if (Status s = pixels.Validate(); !s.ok()) return Status::InvalidArgument("tracks image: " + s.message());
-  if (last < 0 || last >= static_cast<int>(rec.images.size())) {
+  if (last < 0 || last >= static_cast<int>(rec.views.size())) {
     return Status::InvalidArgument("tracks image: image " + std::to_string(last) + " of " +
-                                   std::to_string(rec.images.size()));
+                                   std::to_string(rec.views.size()));
   }
   const cv::Mat given = internal::CvView(pixels);
   cv::Mat canvas;
@@ -140,13 +140,13 @@ Result<std::string> TracksPng(const SfmReconstruction& rec, const Image& pixels,
     const SfmReconstruction::Observation* here = nullptr;
     std::vector<cv::Point> path;
     for (const SfmReconstruction::Observation& ob : p.observations) {
-      const Eigen::Vector2d& k = rec.images[ob.image].keypoints[ob.keypoint];
+      const Eigen::Vector2d& k = rec.views[ob.image].keypoints[ob.keypoint];
       path.emplace_back(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y())));
       if (ob.image == last) here = &ob;
     }
     if (here == nullptr) continue;
     cv::polylines(canvas, path, false, cv::Scalar(0, 200, 255), 1, cv::LINE_AA);
-    const Eigen::Vector2d& k = rec.images[last].keypoints[here->keypoint];
+    const Eigen::Vector2d& k = rec.views[last].keypoints[here->keypoint];
     cv::circle(canvas, cv::Point(static_cast<int>(std::lround(k.x())), static_cast<int>(std::lround(k.y()))), 2,
                cv::Scalar(0, 255, 0), cv::FILLED, cv::LINE_AA);
   }

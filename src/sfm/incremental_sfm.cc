@@ -306,13 +306,13 @@ SfmReconstruction IncrementalSfm::Reconstruction() const {
     rec.cameras.push_back(out);
   }
   for (const internal::View& v : scene.views) {
-    SfmReconstruction::Image im;
+    SfmReconstruction::View im;
     im.name = v.name;
     im.camera = std::max(v.camera, 0);
     im.registered = v.registered;
     if (v.registered) im.cam_from_world = Eigen::Map<const Vector6d>(scene.solver.problem().values(v.pose_var));
     im.keypoints = v.features.keypoints;
-    rec.images.push_back(std::move(im));
+    rec.views.push_back(std::move(im));
   }
   for (const internal::Point& p : scene.points) {
     SfmReconstruction::Point out;

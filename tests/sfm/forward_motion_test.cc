@@ -53,7 +53,7 @@ TEST(IncrementalSfmForwardTest, ForwardMotionKeepsItsScaleDriftUnderHalfAPercent
   const SfmReconstruction rec = sfm.Reconstruction();
   Eigen::Matrix3Xd est(3, so.num_views), truth(3, so.num_views);
   for (int k = 0; k < so.num_views; ++k) {
-    est.col(k) = Centre(rec.images[k].cam_from_world);
+    est.col(k) = Centre(rec.views[k].cam_from_world);
     truth.col(k) = Centre(seq->cam_from_world[k]);
   }
   const Eigen::Matrix4d T = Eigen::umeyama(est, truth, true);

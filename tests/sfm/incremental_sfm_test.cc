@@ -74,12 +74,12 @@ class IncrementalSfmTest : public testing::RenderedSequenceTest {
   // centres onto the true ones.
   static void Compare(const SfmReconstruction& rec, double* rotation_deg, double* centre_m) {
     std::vector<int> ids;
-    for (size_t i = 0; i < rec.images.size(); ++i) {
-      if (rec.images[i].registered) ids.push_back(static_cast<int>(i));
+    for (size_t i = 0; i < rec.views.size(); ++i) {
+      if (rec.views[i].registered) ids.push_back(static_cast<int>(i));
     }
     Eigen::Matrix3Xd est(3, ids.size()), truth(3, ids.size());
     for (size_t k = 0; k < ids.size(); ++k) {
-      est.col(k) = Centre(rec.images[ids[k]].cam_from_world);
+      est.col(k) = Centre(rec.views[ids[k]].cam_from_world);
       truth.col(k) = Centre(sequence_->cam_from_world[ids[k]]);
     }
     const Eigen::Matrix4d T = Eigen::umeyama(est, truth, true);
@@ -92,7 +92,7 @@ class IncrementalSfmTest : public testing::RenderedSequenceTest {
       *centre_m = std::max(*centre_m, (c - truth.col(k)).norm());
       // cam_from_world rotation in the aligned world: R_est Rs^T.
       const Eigen::Matrix3d dR = Rotation(sequence_->cam_from_world[ids[k]]).transpose() *
-                                 Rotation(rec.images[ids[k]].cam_from_world) * Rs.transpose();
+                                 Rotation(rec.views[ids[k]].cam_from_world) * Rs.transpose();
       *rotation_deg = std::max(*rotation_deg, RotationMatrixToAngleAxis(dR).norm() * 180.0 / M_PI);
     }
   }
@@ -184,8 +184,8 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   EXPECT_LT(centre_m, 0.01 * 4.0);
   // The gauge: the first pair (views 0 and 1, 6 degrees apart) keeps view 0
   // at the origin and a unit baseline.
-  EXPECT_EQ(rec.images[0].cam_from_world, Vector6d::Zero());
-  EXPECT_NEAR((Centre(rec.images[1].cam_from_world) - Centre(rec.images[0].cam_from_world)).norm(), 1.0, 1e-3);
+  EXPECT_EQ(rec.views[0].cam_from_world, Vector6d::Zero());
+  EXPECT_NEAR((Centre(rec.views[1].cam_from_world) - Centre(rec.views[0].cam_from_world)).norm(), 1.0, 1e-3);
   // Points reproject as the report says.
   std::vector<double> errors;
   for (const SfmReconstruction::Point& p : rec.points) {
@@ -516,7 +516,7 @@ TEST_F(IncrementalSfmTest, BadViewsAreReportedAndSkipped) {
   for (int i = 1; i < 4; ++i) EXPECT_TRUE(sfm.AddView(sequence_->names[i], View(i)).registered) << i;
   sfm.Finish();
   EXPECT_EQ(sfm.num_registered(), 4);
-  EXPECT_EQ(sfm.Reconstruction().images.size(), 9u);
+  EXPECT_EQ(sfm.Reconstruction().views.size(), 9u);
 }
 
 // A calibration file need not give the image size; the camera then takes the

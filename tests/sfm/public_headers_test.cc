@@ -33,7 +33,7 @@ TEST(PublicHeadersTest, ImagesInReportsOutWithoutOpenCv) {
   EXPECT_TRUE(b.skipped);
   EXPECT_EQ(b.view, 1);
   const SfmReconstruction rec = sfm.Reconstruction();
-  EXPECT_EQ(rec.images.size(), 2u);
+  EXPECT_EQ(rec.views.size(), 2u);
   // TracksPng needs a registered image's pixels: bad input is an error.
   EXPECT_FALSE(TracksPng(rec, Image(), 0).ok());
   EXPECT_FALSE(TracksPng(rec, Image(8, 8, 3), 5).ok());

@@ -138,7 +138,8 @@ struct SfmReconstruction {
     PinholeIntrinsics intrinsics = PinholeIntrinsics::Zero();
     int width = 0, height = 0;
   };
-  struct Image {
+  // A view of the input (registered or not); named apart from rise::Image, its pixels.
+  struct View {
     std::string name;
     int camera = 0;
     bool registered = false;
@@ -146,7 +147,7 @@ struct SfmReconstruction {
     std::vector<Eigen::Vector2d> keypoints;      // OpenCV pixels of the given image.
   };
   struct Observation {
-    int image = 0, keypoint = 0;
+    int image = 0, keypoint = 0;  // index in views, and in that view's keypoints.
     double error_px = 0.0;
   };
   struct Point {
@@ -155,7 +156,7 @@ struct SfmReconstruction {
     std::vector<Observation> observations;
   };
   std::vector<Camera> cameras;
-  std::vector<Image> images;
+  std::vector<View> views;
   std::vector<Point> points;
 };
 
