@@ -359,13 +359,32 @@ FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a,
   if (a.descriptors.empty() || b.descriptors.empty() || a.descriptors.type() != b.descriptors.type()) return out;
   std::vector<std::vector<DescriptorMatch>> ab, ba;
   index_b.Knn(a.descriptors, 2, &ab);
-  if (options.mutual) index_a.Knn(b.descriptors, 1, &ba);
+  std::vector<std::pair<int, int>> passed;  // (i, j) through the ratio test.
   for (const std::vector<DescriptorMatch>& m : ab) {
     if (m.empty()) continue;
     if (m.size() > 1 && !(m[0].distance < options.ratio * m[1].distance)) continue;
-    const int i = m[0].query, j = m[0].train;
-    if (options.mutual && (j < 0 || j >= static_cast<int>(ba.size()) || ba[j].empty() || ba[j][0].train != i)) continue;
-    out.emplace_back(i, j);
+    passed.emplace_back(m[0].query, m[0].train);
+  }
+  if (!options.mutual) return passed;
+  // The way back is searched only for the features of b that some feature of
+  // a chose: a search per query does not depend on the others, and most of
+  // b's features are nobody's choice (the second search cost as much as the first).
+  std::vector<int> slot(b.descriptors.rows(), -1), rows;
+  for (const auto& [i, j] : passed) {
+    if (j >= 0 && j < b.descriptors.rows() && slot[j] < 0) slot[j] = static_cast<int>(rows.size()), rows.push_back(j);
+  }
+  DescriptorMatrix chosen(static_cast<int>(rows.size()), b.descriptors.cols(), b.descriptors.type());
+  const auto* from = static_cast<const unsigned char*>(b.descriptors.data());
+  auto* to = static_cast<unsigned char*>(chosen.mutable_data());
+  for (size_t r = 0; r < rows.size(); ++r) {
+    std::copy_n(from + static_cast<size_t>(rows[r]) * b.descriptors.row_bytes(), b.descriptors.row_bytes(),
+                to + r * b.descriptors.row_bytes());
+  }
+  index_a.Knn(chosen, 1, &ba);
+  for (const auto& [i, j] : passed) {
+    if (j < 0 || j >= b.descriptors.rows() || slot[j] < 0) continue;
+    const std::vector<DescriptorMatch>& back = ba[slot[j]];
+    if (!back.empty() && back[0].train == i) out.emplace_back(i, j);
   }
   return out;
 }
