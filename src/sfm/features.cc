@@ -361,7 +361,7 @@ FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a,
   index_b.Knn(a.descriptors, 2, &ab);
   std::vector<std::pair<int, int>> passed;  // (i, j) through the ratio test.
   for (const std::vector<DescriptorMatch>& m : ab) {
-    if (m.empty()) continue;
+    if (m.empty() || m[0].train < 0 || m[0].train >= b.descriptors.rows()) continue;
     if (m.size() > 1 && !(m[0].distance < options.ratio * m[1].distance)) continue;
     passed.emplace_back(m[0].query, m[0].train);
   }
@@ -371,7 +371,7 @@ FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a,
   // b's features are nobody's choice (the second search cost as much as the first).
   std::vector<int> slot(b.descriptors.rows(), -1), rows;
   for (const auto& [i, j] : passed) {
-    if (j >= 0 && j < b.descriptors.rows() && slot[j] < 0) slot[j] = static_cast<int>(rows.size()), rows.push_back(j);
+    if (slot[j] < 0) slot[j] = static_cast<int>(rows.size()), rows.push_back(j);
   }
   DescriptorMatrix chosen(static_cast<int>(rows.size()), b.descriptors.cols(), b.descriptors.type());
   const auto* from = static_cast<const unsigned char*>(b.descriptors.data());
@@ -382,7 +382,6 @@ FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a,
   }
   index_a.Knn(chosen, 1, &ba);
   for (const auto& [i, j] : passed) {
-    if (j < 0 || j >= b.descriptors.rows() || slot[j] < 0) continue;
     const std::vector<DescriptorMatch>& back = ba[slot[j]];
     if (!back.empty() && back[0].train == i) out.emplace_back(i, j);
   }

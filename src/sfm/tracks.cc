@@ -146,32 +146,27 @@ TrackSet TrackBuilder::Build(const TrackOptions& options) const {
       kept.emplace_back(std::move(track), split);
     }
   };
-  for (size_t c = 0; c < components.size(); ++c) {
+  // Components in the order of their first features, so split_components
+  // comes out sorted whatever order the matches came in; the tracks are
+  // sorted at the end (a split component's parts start at different features).
+  auto first = [](const Track& a, const Track& b) { return a.features.front() < b.features.front(); };
+  std::vector<int> by_first(components.size());
+  for (size_t c = 0; c < by_first.size(); ++c) by_first[c] = static_cast<int>(c);
+  std::sort(by_first.begin(), by_first.end(), [&](int a, int b) { return first(components[a], components[b]); });
+  for (int c : by_first) {
     if (!inconsistent[c]) {
       keep(std::move(components[c]), -1);
       continue;
     }
     ++set.num_inconsistent_split;
     const int split = static_cast<int>(set.split_components.size());
-    for (Track& part : Split(edges_of[static_cast<int>(c)])) keep(std::move(part), split);
+    for (Track& part : Split(edges_of[c])) keep(std::move(part), split);
     set.split_components.push_back(std::move(components[c]));
   }
-  // Both lists in the order of their first features, whatever order the matches came in.
-  auto first = [](const Track& a, const Track& b) { return a.features.front() < b.features.front(); };
-  std::vector<int> by_first(set.split_components.size()), rank(set.split_components.size());
-  for (size_t i = 0; i < by_first.size(); ++i) by_first[i] = static_cast<int>(i);
-  std::sort(by_first.begin(), by_first.end(),
-            [&](int a, int b) { return first(set.split_components[a], set.split_components[b]); });
-  std::vector<Track> split_sorted;
-  for (size_t i = 0; i < by_first.size(); ++i) {
-    rank[by_first[i]] = static_cast<int>(i);
-    split_sorted.push_back(std::move(set.split_components[by_first[i]]));
-  }
-  set.split_components = std::move(split_sorted);
   std::sort(kept.begin(), kept.end(), [&](const auto& a, const auto& b) { return first(a.first, b.first); });
   for (auto& [track, split] : kept) {
     set.tracks.push_back(std::move(track));
-    set.component.push_back(split < 0 ? -1 : rank[split]);
+    set.component.push_back(split);
   }
   return set;
 }
