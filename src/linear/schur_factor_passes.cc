@@ -49,10 +49,16 @@ void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd*
       const Variable& rv = vars_[var];
       vc.segment(rv.root_col, rv.dim) = v->segment(rv.col, rv.dim);
     }
-    if (n_root_ > 0) {
+    if (n_root_ > 0 && !vc.isZero(0.0)) {
       Rv->tail(n_root_).noalias() = L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>().transpose() * vc;
+    } else {
+      Rv->tail(n_root_).setZero();
     }
   }
+  // A v that is zero on the root (the difference of two steps that agree on
+  // every camera) reads no R_pc, and a point whose part of v is zero reads
+  // nothing: the products with zero would add exact zeros.
+  const bool root_zero = Rv != nullptr && vc.isZero(0.0);
   ParallelFor(num_points(), options_.num_threads, [&](int begin, int end, int) {
     for (int p = begin; p < end; ++p) {
       const Point& P = points_[p];
@@ -89,13 +95,21 @@ void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd*
       if (Rv != nullptr) {
         double* o = Rv->data() + P.row;
         const double* x = v->data() + col;
+        if (root_zero) {
+          bool zero = true;
+          for (int i = 0; i < dim; ++i) zero = zero && x[i] == 0.0;
+          if (zero) {
+            for (int i = 0; i < dim; ++i) o[i] = 0.0;
+            continue;
+          }
+        }
         for (int i = 0; i < dim; ++i) {
           const double* row = B + i * stride;
           double s = 0.0;
           for (int j = i; j < dim; ++j) s += row[j] * x[j];
           o[i] = s;
         }
-        for (int a = 0; a < P.num_roots; ++a) {
+        for (int a = 0; a < P.num_roots && !root_zero; ++a) {
           if (dim == 3 && refs[a].dim == 9) {
             AccumulateRows<9>(B + dim + refs[a].offset, stride, 3, vc.data() + refs[a].root_col, 1.0, o);
           } else {

@@ -35,6 +35,7 @@ inline MethodPolicy PolicyOf(IncrementalMethod method) {
 struct IncrementalSolver::Proposal {
   Eigen::VectorXd h;         // the dog-leg (or GN) step from x_lin, unscaled.
   Eigen::VectorXd q, h_gn, Rq;  // ComputeStep's s.*s.*g, R^-1 d and R q.
+  Eigen::VectorXd Rh;           // R h, from d and R q without another pass over R.
   Eigen::VectorXd h_taken;   // the step the proposal takes (h where a variable moved, delta elsewhere).
   Eigen::VectorXd scale;
   Eigen::VectorXd tolerance;  // kRowSparse: per column, the partial back-substitution's.

@@ -143,7 +143,8 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
     h = scale.cwiseProduct(h_scaled);
   }
   // Exact model reduction L(0) - L(h) = |d|^2 - |d - R h|^2 = 2 d.Rh - |Rh|^2.
-  Eigen::VectorXd Rh = b * R.d();
+  Eigen::VectorXd& Rh = p->Rh;
+  Rh = b * R.d();
   if (a != 0.0) Rh -= (a * alpha) * Rq;
   p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
   p->degenerate = !(p->predicted > 0.0) || AtRoundingLevel(h);
@@ -231,9 +232,12 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
       }
     }
     if (held_back) {
-      // L(0) - L(h) = 2 d.Rh - |Rh|^2 for the step actually taken.
+      // L(0) - L(h) = 2 d.Rh - |Rh|^2 for the step actually taken. h and
+      // h_taken differ only on held-back variables (in BA mostly points, each
+      // its own block of R), so R h_taken = R h - R (h - h_taken) costs a
+      // product with a sparse vector, not a pass over all of R.
       const SquareRootInformation& R = st.system->factor();
-      const Eigen::VectorXd Rh = R.Multiply(p->h_taken);
+      const Eigen::VectorXd Rh = p->Rh - R.Multiply(p->h - p->h_taken);
       p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
     }
   }
@@ -243,13 +247,21 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   std::vector<int>& eval = p->evaluate;
   eval.clear();
   ++st.stamp_value;
+  const int live = m - problem_.num_removed_factors();
+  int live_stamped = 0;
   for (int f = 0; f < m; ++f) {
-    if (!st.factor_valid[f]) st.stamp[f] = st.stamp_value, eval.push_back(f);
+    if (!st.factor_valid[f]) st.stamp[f] = st.stamp_value, eval.push_back(f), live_stamped += problem_.IsRemoved(f) ? 0 : 1;
   }
-  for (int v = 0; v < n_vars; ++v) {
-    if (!p->moved[v]) continue;
-    for (int f : problem_.factors_of(v)) {
-      if (st.stamp[f] != st.stamp_value) st.stamp[f] = st.stamp_value, eval.push_back(f);
+  // Cameras and poses first: their long factor lists often cover every
+  // factor (in BA each update moves every camera), and then the points'
+  // lists, one scattered allocation each, need not be read at all.
+  for (int pass = 0; pass < 2 && live_stamped < live; ++pass) {
+    const bool points = pass == 1;
+    for (int v = 0; v < n_vars && live_stamped < live; ++v) {
+      if (!p->moved[v] || (problem_.role(v) == VariableRole::kPoint) != points) continue;
+      for (int f : problem_.factors_of(v)) {
+        if (st.stamp[f] != st.stamp_value) st.stamp[f] = st.stamp_value, eval.push_back(f), ++live_stamped;
+      }
     }
   }
   // Gathered variable by variable, the factors come in no memory order: a
