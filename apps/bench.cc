@@ -106,7 +106,6 @@ void RegisterBench(CLI::App* app, int* exit_code) {
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   bal->callback([args, exit_code] { *exit_code = RunBenchBal(*args); });
-  RegisterBenchSfm(bench, exit_code);
 }
 
 }  // namespace rise::app

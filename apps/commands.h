@@ -22,7 +22,7 @@ namespace rise::app {
 // through *exit_code once CLI11 has parsed the command line.
 void RegisterBal(CLI::App* app, int* exit_code);
 void RegisterBench(CLI::App* app, int* exit_code);
-// `rise bench sfm`, under `bench`.
+// `rise bench sfm`, under `bench` (both sfm commands: in rise-sfm.so).
 void RegisterBenchSfm(CLI::App* bench, int* exit_code);
 void RegisterGenerateBal(CLI::App* app, int* exit_code);
 void RegisterSpheres(CLI::App* app, int* exit_code);

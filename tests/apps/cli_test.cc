@@ -98,11 +98,12 @@ class CliTest : public ::testing::Test {
     fs::remove_all(dir_, ec);
   }
 
-  // Runs `rise args...` with stdout and stderr captured in files of dir_.
-  CliResult Run(const std::vector<std::string>& args) {
+  // Runs `rise args...` with stdout and stderr captured in files of dir_
+  // (`env`: VAR=value words put before the command).
+  CliResult Run(const std::vector<std::string>& args, const std::string& env = "") {
     const fs::path out = dir_ / ".stdout";
     const fs::path err = dir_ / ".stderr";
-    std::string command = ShellQuote(RISE_CLI_PATH);
+    std::string command = (env.empty() ? "" : "env " + env + " ") + ShellQuote(RISE_CLI_PATH);
     for (const std::string& a : args) command += " " + ShellQuote(a);
     command += " >" + ShellQuote(out.string()) + " 2>" + ShellQuote(err.string()) + " </dev/null";
     CliResult r;
@@ -139,6 +140,29 @@ TEST_F(CliTest, HelpExitsZero) {
   EXPECT_EQ(r.exit_code, 0) << Describe(r);
   EXPECT_TRUE(Contains(r.out, "bal")) << r.out;
   EXPECT_TRUE(Contains(r.out, "generate-bal")) << r.out;
+}
+
+TEST_F(CliTest, HelpListsTheSfmCommandsOfTheModule) {
+  const CliResult r = Run({"--help"});
+  EXPECT_EQ(r.exit_code, 0) << Describe(r);
+  EXPECT_TRUE(Contains(r.out, "Incremental structure from motion")) << r.out;
+  EXPECT_FALSE(Contains(r.out, "unavailable")) << r.out;
+  const CliResult bench = Run({"bench", "--help"});
+  EXPECT_TRUE(Contains(bench.out, "rise sfm and COLMAP")) << bench.out;
+}
+
+TEST_F(CliTest, CommandsWithoutImagesDoNotLoadOpenCv) {
+  // OpenCV's readers pull in GDAL, GDCM and FFmpeg: 0.18 s before anything
+  // runs. Only the sfm commands (and help, which lists them) load them.
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{"posegraph", "--help"}, {"bal", "--help"}, {"bench", "bal", "--help"}}) {
+    const CliResult r = Run(args, "LD_DEBUG=libs");
+    EXPECT_EQ(r.exit_code, 0) << Describe(r);
+    EXPECT_FALSE(Contains(r.err, "libopencv")) << args[0] << " loaded OpenCV";
+  }
+  const CliResult sfm = Run({"sfm", "--help"}, "LD_DEBUG=libs");
+  EXPECT_EQ(sfm.exit_code, 0) << Describe(sfm);
+  EXPECT_TRUE(Contains(sfm.err, "libopencv_imgcodecs")) << "LD_DEBUG=libs printed nothing: the check above proves nothing";
 }
 
 TEST_F(CliTest, VersionNamesRiseAndItsLibraries) {

@@ -59,6 +59,10 @@ if ! "$prefix/bin/rise" --help >"$scratch/rise-help.txt" 2>&1; then
   fail "$prefix/bin/rise --help exited non-zero"
 fi
 grep -q "generate-bal" "$scratch/rise-help.txt" || fail "$prefix/bin/rise --help does not list generate-bal"
+# rise sfm comes from the module rise-sfm.so, found relative to the installed binary.
+grep -q "^  sfm .*structure from motion" "$scratch/rise-help.txt" ||
+  fail "$prefix/bin/rise --help does not list a working sfm (is rise-sfm.so installed?): $(grep '^  sfm' "$scratch/rise-help.txt")"
+"$prefix/bin/rise" --version | grep -q "OpenCV [0-9]" || fail "$prefix/bin/rise --version names no OpenCV: the sfm module did not load"
 
 # 3. The installed package.
 config=$(find "$prefix" -name riseConfig.cmake -print | head -n 1)
