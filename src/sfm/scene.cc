@@ -106,6 +106,17 @@ int Scene::RemoveOutliers(int since) {
       out[k] = !(e >= 0.0 && e <= o.max_error_px);
       kept += out[k] ? 0 : 1;
     }
+    if (kept >= 2) {
+      // Rays that an update brought closer than a new point needs pin its
+      // depth too weakly: the point goes (COLMAP's FilterPoints,
+      // filter_min_tri_angle), and its track may make a point again once a
+      // view adds parallax.
+      std::vector<Eigen::Vector3d> centres;
+      for (size_t k = 0; k < p.observations.size(); ++k) {
+        if (!out[k]) centres.push_back(CentreOf(PoseOf(p.observations[k].image)));
+      }
+      if (MaxAngle(centres, X) < o.min_angle_deg * kDegToRad) kept = 0;
+    }
     if (kept == static_cast<int>(p.observations.size())) continue;
     if (kept < 2) std::fill(out.begin(), out.end(), 1);  // one ray fixes no point.
     removed += RemoveObservations(static_cast<int>(i), out);

@@ -270,6 +270,39 @@ TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
   for (const SfmReconstruction::Point& p : rec.points) EXPECT_GE(p.observations.size(), 2u);
 }
 
+// Rays that an update brings under min_angle_deg apart take their point out
+// of the solver, so after every view each point of the model keeps two rays
+// that far apart. With a threshold inside the scene's spread of angles and
+// no reprojection threshold to speak of, only the angle removes anything.
+TEST_F(IncrementalSfmTest, PointsWhoseRaysComeUnderTheMinimumAngleLeaveTheSolver) {
+  SfmOptions o = TestOptions();
+  o.min_angle_deg = 8.0;  // consecutive views are 6 degrees apart around the box.
+  o.max_error_px = 1000.0;
+  IncrementalSfm sfm(o);
+  sfm.SetCalibration(Calibration());
+  int removed = 0;
+  for (int i = 0; i < kShortRun; ++i) {
+    const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+    ASSERT_FALSE(r.update.failed) << r.update.message;
+    removed += r.observations_removed;
+    const SfmReconstruction rec = sfm.Reconstruction();
+    int narrow = 0;
+    for (const SfmReconstruction::Point& p : rec.points) {
+      double widest = 0.0;
+      for (size_t a = 0; a < p.observations.size(); ++a) {
+        for (size_t b = a + 1; b < p.observations.size(); ++b) {
+          const Eigen::Vector3d u = Centre(rec.views[p.observations[a].image].cam_from_world) - p.X;
+          const Eigen::Vector3d v = Centre(rec.views[p.observations[b].image].cam_from_world) - p.X;
+          widest = std::max(widest, std::acos(std::clamp(u.dot(v) / (u.norm() * v.norm()), -1.0, 1.0)));
+        }
+      }
+      narrow += widest * 180.0 / M_PI < o.min_angle_deg - 1e-9 ? 1 : 0;
+    }
+    EXPECT_EQ(narrow, 0) << r.name << ": points whose rays are under " << o.min_angle_deg << " degrees apart";
+  }
+  EXPECT_GT(removed, 0) << "no ray came under the angle: the test does not cover the filter";
+}
+
 // SfmOptions::ignore_two_view_tracks: the points no third view checks stay
 // in the solver online and leave it at Finish, so the model holds none of
 // them, fewer points than the same run keeping them, and the clean run's

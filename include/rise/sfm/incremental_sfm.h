@@ -66,15 +66,17 @@ struct SfmOptions {
   // baseline's length from the points it sees.
   bool relative_registration = true;
   double relative_min_angle_deg = 1.0;
-  // A new point needs two rays this far apart. (COLMAP's tri_min_angle is
-  // 1.5: on the staged sequences that gains KITTI little and costs Sceaux
-  // 13% of its observations at fewer per point; docs/benchmarks.md.)
-  double min_angle_deg = 1.0;
+  // A new point needs two rays this far apart, and one whose rays an update
+  // brings closer leaves the solver (with remove_outliers). COLMAP's
+  // tri_min_angle and filter_min_tri_angle; 1.5 rather than 1 cut KITTI's
+  // centre error by a tenth (docs/benchmarks.md).
+  double min_angle_deg = 1.5;
   double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
   // After each update, observations of what it moved that reproject worse
   // than max_error_px (or behind their camera) leave the solver
-  // (IncrementalSolver::RemoveFactor); a point left with one goes too. Its
-  // keypoints may rejoin later when they reproject well again.
+  // (IncrementalSolver::RemoveFactor); a point left with one, or with rays
+  // under min_angle_deg apart, goes too. Its keypoints may rejoin later
+  // when they reproject well again.
   bool remove_outliers = true;
   // After a view registers, map points it does not observe yet are projected
   // into it and take the keypoint within max_error_px whose descriptor is
