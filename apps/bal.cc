@@ -32,7 +32,7 @@ struct BalArgs {
   bool quiet = false;
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
-  int relinearize_every = IncrementalOptions().relinearize_every;  // fluid relinearization only.
+  int relinearize_every = IncrementalOptions().relinearize_every;  // and what moved, always.
   int final_relinearizations = 100;
   bool retriangulate = true;
 };
@@ -215,8 +215,9 @@ int RunBal(BalArgs args) {
       std::cout << "rise bal: " << args.input << ": " << bal->num_cameras() << " cameras, " << bal->num_points()
                 << " points, " << bal->num_observations() << " observations (read in " << read_time << " s)\n"
                 << "solver " << args.solver << " (camera by camera, relinearizing "
-                << (args.relinearize_every > 0 ? "everything every " + std::to_string(args.relinearize_every) + " cameras"
-                                               : std::string("what moved"))
+                << "what moved"
+                << (args.relinearize_every > 0 ? ", and everything every " + std::to_string(args.relinearize_every) + " cameras"
+                                               : std::string())
                 << ", then up to " << args.final_relinearizations << " final batch dog-leg iterations), loss "
                 << args.loss << " (scale " << args.loss_scale << "), threads " << args.threads << std::endl;
     }
@@ -258,7 +259,7 @@ void RegisterBal(CLI::App* app, int* exit_code) {
       ->check(CLI::IsMember({"dogleg", "gn", "lm", "ceres-lm", "ceres-dogleg", "rise", "isam"}))
       ->capture_default_str();
   cmd->add_option("--relinearize-every", args->relinearize_every,
-                  "rise/isam: relinearize everything every N cameras (0: only what moved)")
+                  "rise/isam: also relinearize everything every N cameras (0: only what moved)")
       ->check(CLI::Range(0, 1 << 30))
       ->capture_default_str();
   cmd->add_option("--final-relinearizations", args->final_relinearizations,

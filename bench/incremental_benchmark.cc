@@ -391,7 +391,7 @@ int main(int argc, char** argv) {
   app.add_option("--bal", bal, "BAL files");
   app.add_option("--threads", threads)->check(CLI::Range(1, 64))->capture_default_str();
   app.add_option("--relinearize-every", g.relinearize_every, "pose graph")->check(CLI::PositiveNumber)->capture_default_str();
-  app.add_option("--bal-relinearize-every", b.relinearize_every, "BAL: full relinearization period (default: fluid only)");
+  app.add_option("--bal-relinearize-every", b.relinearize_every, "BAL: full relinearization period (default: IncrementalOptions'; 0: fluid only)");
   app.add_option("--relinearize-threshold", b.relinearize_threshold, "BAL: fluid relinearization thresholds POINT OTHER")
       ->expected(2);
   app.add_option("--wildfire-threshold", b.wildfire_threshold, "BAL: wildfire thresholds POINT OTHER")->expected(2);

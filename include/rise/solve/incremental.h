@@ -61,8 +61,11 @@ struct IncrementalOptions {
   // Relinearize everything (and reorder, and factor from scratch) on every
   // N-th update; 1 relinearizes every time, 0 only when forced or when fluid
   // relinearization would touch full_relinearization_fraction of the factors.
-  // The paper used 100; BA relinearizes fluidly, only what moved.
-  int relinearize_every = 0;
+  // The paper used 100 (PoseGraph()). BA relinearizes what moved, and all of
+  // it every 10 cameras: fluidly alone, the linearization points went stale
+  // and the online estimate ended 1.2-2.7x above the batch optimum on the
+  // staged BAL problems (1.01-1.28x with it; docs/benchmarks.md).
+  int relinearize_every = 10;
   IncrementalOrdering ordering = IncrementalOrdering::kConstrainedColamd;  // kRowSparse only.
   // kRowSparse: relinearize (and so reorder) before the period is up once the
   // Givens work that the aging ordering added since the last relinearization
