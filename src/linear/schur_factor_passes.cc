@@ -41,6 +41,10 @@ void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd*
       h->segment(rv.col, rv.dim) = hc.segment(rv.root_col, rv.dim);
     }
   }
+  // A v that is zero on the root (the difference of two steps that agree on
+  // every camera) reads no R_pc, and a point whose part of v is zero reads
+  // nothing: the products with zero would add exact zeros.
+  bool root_zero = false;
   if (Rv != nullptr) {
     RISE_CHECK(v != nullptr && v->size() == n_cols_) << "R v needs v of " << n_cols_;
     Rv->resize(point_rows_ + n_root_);
@@ -49,16 +53,13 @@ void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd*
       const Variable& rv = vars_[var];
       vc.segment(rv.root_col, rv.dim) = v->segment(rv.col, rv.dim);
     }
-    if (n_root_ > 0 && !vc.isZero(0.0)) {
-      Rv->tail(n_root_).noalias() = L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>().transpose() * vc;
-    } else {
+    root_zero = vc.isZero(0.0);
+    if (root_zero) {
       Rv->tail(n_root_).setZero();
+    } else {
+      Rv->tail(n_root_).noalias() = L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>().transpose() * vc;
     }
   }
-  // A v that is zero on the root (the difference of two steps that agree on
-  // every camera) reads no R_pc, and a point whose part of v is zero reads
-  // nothing: the products with zero would add exact zeros.
-  const bool root_zero = Rv != nullptr && vc.isZero(0.0);
   ParallelFor(num_points(), options_.num_threads, [&](int begin, int end, int) {
     for (int p = begin; p < end; ++p) {
       const Point& P = points_[p];

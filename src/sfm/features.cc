@@ -140,6 +140,21 @@ uint8_t* DescriptorMatrix::mutable_uint8_row(int r) {
   return bytes_.data() + static_cast<size_t>(r) * cols_;
 }
 
+void DescriptorMatrix::CopyRow(int r, const DescriptorMatrix& from, int from_row) {
+  RISE_DCHECK(type_ == from.type_ && cols_ == from.cols_ && r >= 0 && r < rows_ && from_row >= 0 &&
+              from_row < from.rows_)
+      << "row " << r << " of " << rows_ << " from row " << from_row << " of " << from.rows_;
+  const size_t bytes = row_bytes();
+  std::memcpy(static_cast<uint8_t*>(mutable_data()) + static_cast<size_t>(r) * bytes,
+              static_cast<const uint8_t*>(from.data()) + static_cast<size_t>(from_row) * bytes, bytes);
+}
+
+DescriptorMatrix DescriptorMatrix::Rows(const std::vector<int>& rows) const {
+  DescriptorMatrix out(static_cast<int>(rows.size()), cols_, type_);
+  for (size_t i = 0; i < rows.size(); ++i) out.CopyRow(static_cast<int>(i), *this, rows[i]);
+  return out;
+}
+
 void SetFeatureThreads(int num_threads) { cv::setNumThreads(num_threads); }
 
 const char* FeatureTypeName(FeatureType type) {
@@ -373,14 +388,7 @@ FeatureMatches MatchFeatures(const ViewFeatures& a, const FeatureIndex& index_a,
   for (const auto& [i, j] : passed) {
     if (slot[j] < 0) slot[j] = static_cast<int>(rows.size()), rows.push_back(j);
   }
-  DescriptorMatrix chosen(static_cast<int>(rows.size()), b.descriptors.cols(), b.descriptors.type());
-  const auto* from = static_cast<const unsigned char*>(b.descriptors.data());
-  auto* to = static_cast<unsigned char*>(chosen.mutable_data());
-  for (size_t r = 0; r < rows.size(); ++r) {
-    std::copy_n(from + static_cast<size_t>(rows[r]) * b.descriptors.row_bytes(), b.descriptors.row_bytes(),
-                to + r * b.descriptors.row_bytes());
-  }
-  index_a.Knn(chosen, 1, &ba);
+  index_a.Knn(b.descriptors.Rows(rows), 1, &ba);
   for (const auto& [i, j] : passed) {
     const std::vector<DescriptorMatch>& back = ba[slot[j]];
     if (!back.empty() && back[0].train == i) out.emplace_back(i, j);

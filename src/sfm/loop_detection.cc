@@ -2,22 +2,15 @@
 #include "loop_detection.h"
 
 #include <algorithm>
-#include <cstring>
 
 namespace rise::internal {
 
 DescriptorMatrix SampleRows(const DescriptorMatrix& descriptors, int size) {
   const int rows = descriptors.rows();
   const int take = std::max(0, std::min(rows, size));
-  DescriptorMatrix out(take, descriptors.cols(), descriptors.type());
-  const auto* in = static_cast<const unsigned char*>(descriptors.data());
-  auto* to = static_cast<unsigned char*>(out.mutable_data());
-  const size_t bytes = descriptors.row_bytes();
-  for (int i = 0; i < take; ++i) {
-    const int r = static_cast<int>(static_cast<long long>(i) * rows / take);
-    std::memcpy(to + i * bytes, in + static_cast<size_t>(r) * bytes, bytes);
-  }
-  return out;
+  std::vector<int> picked(take);
+  for (int i = 0; i < take; ++i) picked[i] = static_cast<int>(static_cast<long long>(i) * rows / take);
+  return descriptors.Rows(picked);
 }
 
 double SharedFraction(const DescriptorMatrix& sample, const FeatureIndex& index, double ratio) {

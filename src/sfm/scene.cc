@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 
 #include "rise/core/check.h"
@@ -216,10 +215,7 @@ int Scene::ContinueTracks(int view) {
                            v.features.descriptors.type());
   for (size_t c = 0; c < candidates.size(); ++c) {
     const FeatureRef& last = points[candidates[c]].observations.back();
-    const DescriptorMatrix& from = views[last.image].features.descriptors;
-    std::memcpy(static_cast<uint8_t*>(queries.mutable_data()) + c * queries.row_bytes(),
-                static_cast<const uint8_t*>(from.data()) + static_cast<size_t>(last.feature) * from.row_bytes(),
-                queries.row_bytes());
+    queries.CopyRow(static_cast<int>(c), views[last.image].features.descriptors, last.feature);
   }
   // The view's nearest neighbour of the query must be distinct (Lowe's
   // ratio against the second) and lie where the pose puts the point. A

@@ -316,5 +316,33 @@ TEST(ReadImageTest, ChannelsAndDepths) {
   fs::remove_all(dir);
 }
 
+TEST(DescriptorMatrixTest, RowsAndCopyRowTakeWholeRowsOfEitherType) {
+  for (const DescriptorMatrix::Type type : {DescriptorMatrix::Type::kFloat32, DescriptorMatrix::Type::kUint8}) {
+    DescriptorMatrix m(4, 3, type);
+    for (int r = 0; r < 4; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        if (type == DescriptorMatrix::Type::kFloat32) m.mutable_float_row(r)[c] = 10.0f * r + c;
+        else m.mutable_uint8_row(r)[c] = static_cast<uint8_t>(10 * r + c);
+      }
+    }
+    const DescriptorMatrix picked = m.Rows({3, 0, 3});
+    ASSERT_EQ(picked.rows(), 3);
+    ASSERT_EQ(picked.cols(), 3);
+    ASSERT_EQ(picked.type(), type);
+    DescriptorMatrix one(1, 3, type);
+    one.CopyRow(0, m, 2);
+    const int expected_rows[] = {3, 0, 3};
+    for (int c = 0; c < 3; ++c) {
+      for (int r = 0; r < 3; ++r) {
+        const double got = type == DescriptorMatrix::Type::kFloat32 ? picked.float_row(r)[c] : picked.uint8_row(r)[c];
+        EXPECT_EQ(got, 10.0 * expected_rows[r] + c) << "row " << r << " column " << c;
+      }
+      const double copied = type == DescriptorMatrix::Type::kFloat32 ? one.float_row(0)[c] : one.uint8_row(0)[c];
+      EXPECT_EQ(copied, 20.0 + c);
+    }
+    EXPECT_EQ(m.Rows({}).rows(), 0);
+  }
+}
+
 }  // namespace
 }  // namespace rise

@@ -59,6 +59,10 @@ class DescriptorMatrix {
   float* mutable_float_row(int r);
   const uint8_t* uint8_row(int r) const;
   uint8_t* mutable_uint8_row(int r);
+  // Row r := row `from_row` of `from` (same type and columns; RISE_DCHECK).
+  void CopyRow(int r, const DescriptorMatrix& from, int from_row);
+  // The given rows, in that order.
+  DescriptorMatrix Rows(const std::vector<int>& rows) const;
 
  private:
   int rows_ = 0, cols_ = 0;
