@@ -25,9 +25,8 @@ Status StageCovariance(const Problem& problem, CovarianceGauge gauge, int thread
   // Each variable by its role and its index among that role ("camera 3" is
   // BAL's camera 3, "pose 7" the graph's pose 7).
   std::vector<int> role_index(problem.num_variables());
-  int counts[4] = {0, 0, 0, 0};
+  int counts[kNumVariableRoles] = {};
   for (int v = 0; v < problem.num_variables(); ++v) role_index[v] = counts[static_cast<int>(problem.role(v))]++;
-  static const char* kRoles[4] = {"camera", "point", "pose", "other"};
   nlohmann::json blocks = nlohmann::json::array();
   for (size_t i = 0; i < c->variables.size(); ++i) {
     const int v = c->variables[i];
@@ -38,7 +37,7 @@ Status StageCovariance(const Problem& problem, CovarianceGauge gauge, int thread
       for (Eigen::Index k = 0; k < m.cols(); ++k) row[k] = m(r, k);
       rows.push_back(row);
     }
-    blocks.push_back({{"role", kRoles[static_cast<int>(problem.role(v))]},
+    blocks.push_back({{"role", VariableRoleName(problem.role(v))},
                       {"index", role_index[v]},
                       {"covariance", rows}});
   }

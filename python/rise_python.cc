@@ -81,16 +81,8 @@ VariableRole ParseRole(const std::string& name) {
   if (name == "point") return VariableRole::kPoint;
   if (name == "pose") return VariableRole::kPose;
   if (name == "other") return VariableRole::kOther;
-  throw py::value_error("role '" + name + "': expected camera, point, pose or other");
-}
-const char* RoleName(VariableRole role) {
-  switch (role) {
-    case VariableRole::kCamera: return "camera";
-    case VariableRole::kPoint: return "point";
-    case VariableRole::kPose: return "pose";
-    case VariableRole::kOther: return "other";
-  }
-  return "other";
+  if (name == "intrinsics") return VariableRole::kIntrinsics;
+  throw py::value_error("role '" + name + "': expected camera, point, pose, other or intrinsics");
 }
 
 Eigen::VectorXd Vector(const py::array_t<double, py::array::c_style | py::array::forcecast>& a, int size,
@@ -225,7 +217,7 @@ void DefineAdders(py::class_<Target>* c) {
          return t.AddVariable(mf, ParseRole(role), v.data(), static_cast<int>(v.size()));
        },
        py::arg("manifold"), py::arg("role"), py::arg("values"),
-       "Adds a variable ('euclidean' | 'bal_camera' | 'se3'; 'camera' | 'point' | 'pose' | 'other'); returns its id")
+       "Adds a variable ('euclidean' | 'bal_camera' | 'se3'; 'camera' | 'point' | 'pose' | 'other' | 'intrinsics'); returns its id")
       .def(
           "add_bal_observation",
           [](Target& t, int camera, int point, double x, double y, const std::string& loss, double scale,
@@ -491,7 +483,7 @@ PYBIND11_MODULE(_rise, m) {
       .def_property_readonly("num_variables", &Problem::num_variables)
       .def_property_readonly("num_factors", &Problem::num_factors)
       .def("dim", &Problem::dim)
-      .def("role", [](const Problem& p, int v) { return RoleName(p.role(v)); })
+      .def("role", [](const Problem& p, int v) { return VariableRoleName(p.role(v)); })
       .def("variable_name", &Problem::VariableName)
       .def(
           "set_values",

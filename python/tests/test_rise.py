@@ -94,6 +94,10 @@ def test_bad_input_raises_instead_of_aborting(tmp_path):
     p = problem.add_variable("euclidean", "point", [0.0, 0.0, 1.0])
     with pytest.raises(ValueError):
         problem.add_variable("se3", "pose", [0.0, 1.0])
+    with pytest.raises(ValueError, match="intrinsics"):
+        problem.add_variable("euclidean", "lens", [1.0])
+    k = problem.add_variable("euclidean", "intrinsics", [500.0, 0.0])
+    assert problem.role(k) == "intrinsics"
     with pytest.raises(ValueError):
         problem.set_values(p, [1.0, 2.0])
     with pytest.raises(ValueError, match="unknown"):

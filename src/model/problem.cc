@@ -55,10 +55,22 @@ void Problem::SetConstant(int variable, bool constant) {
   variables_[variable].constant = constant;
 }
 
+const char* VariableRoleName(VariableRole role) {
+  switch (role) {
+    case VariableRole::kCamera: return "camera";
+    case VariableRole::kPoint: return "point";
+    case VariableRole::kPose: return "pose";
+    case VariableRole::kOther: return "other";
+    case VariableRole::kIntrinsics: return "intrinsics";
+  }
+  return "other";
+}
+
 std::string Problem::VariableName(int variable) const {
-  static const char* kRoleNames[] = {"camera", "point", "pose", "variable"};
   const Variable& v = variables_[variable];
-  return std::string(kRoleNames[static_cast<int>(v.role)]) + " " + std::to_string(v.role_index);
+  // "variable 3" reads better in a message than "other 3".
+  const char* name = v.role == VariableRole::kOther ? "variable" : VariableRoleName(v.role);
+  return std::string(name) + " " + std::to_string(v.role_index);
 }
 
 std::string Problem::FactorDescription(int factor) const {

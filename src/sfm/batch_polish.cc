@@ -19,7 +19,7 @@ Summary PolishReconstruction(const RobustKernel& kernel, SfmReconstruction* reco
   std::vector<int> cam_var(rec.cameras.size()), pose_var(rec.views.size(), -1);
   for (size_t c = 0; c < rec.cameras.size(); ++c) {
     cam_var[c] = problem.AddVariable(
-        Manifold::kEuclidean, VariableRole::kCamera, rec.cameras[c].intrinsics.data(), kPinholeIntrinsicsDim);
+        Manifold::kEuclidean, VariableRole::kIntrinsics, rec.cameras[c].intrinsics.data(), kPinholeIntrinsicsDim);
     problem.SetConstant(cam_var[c], true);
   }
   bool gauge = false;

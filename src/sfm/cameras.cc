@@ -63,15 +63,15 @@ void CameraRegistry::AddVariableOnce(int camera, IncrementalSolver* solver) {
   const PinholeIntrinsics& K = cam.calibration.intrinsics;
   switch (refinement_) {
     case IntrinsicsRefinement::kNone:
-      cam.var = solver->AddVariable(Manifold::kEuclidean, VariableRole::kCamera, K.data(), kPinholeIntrinsicsDim);
+      cam.var = solver->AddVariable(Manifold::kEuclidean, VariableRole::kIntrinsics, K.data(), kPinholeIntrinsicsDim);
       solver->SetConstant(cam.var, true);
       break;
     case IntrinsicsRefinement::kFocal:
-      cam.var = solver->AddVariable(Manifold::kEuclidean, VariableRole::kCamera, K.data(), 1);
+      cam.var = solver->AddVariable(Manifold::kEuclidean, VariableRole::kIntrinsics, K.data(), 1);
       break;
     case IntrinsicsRefinement::kFocalRadial: {
       const double fk[2] = {K[0], K[4]};
-      cam.var = solver->AddVariable(Manifold::kEuclidean, VariableRole::kCamera, fk, 2);
+      cam.var = solver->AddVariable(Manifold::kEuclidean, VariableRole::kIntrinsics, fk, 2);
       break;
     }
   }

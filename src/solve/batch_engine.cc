@@ -149,7 +149,7 @@ std::vector<std::string> BatchEngine::StructureWarnings() const {
   // A value far out of its kind's range (a point 1e200 away, a focal length
   // of 1e12) leaves its own factors flat or dominant; the solve goes on, but
   // the user should know which one it is.
-  std::vector<std::vector<std::pair<double, int>>> norms_by_role(4);
+  std::vector<std::vector<std::pair<double, int>>> norms_by_role(kNumVariableRoles);
   for (int v = 0; v < problem_->num_variables(); ++v) {
     if (layout_.offset[v] < 0) continue;
     const double x = Eigen::Map<const Eigen::VectorXd>(problem_->values(v), problem_->dim(v)).stableNorm();

@@ -265,8 +265,7 @@ bool IncrementalSolver::PlanRelinearization(bool force, std::vector<int>* variab
     const int col = st.system->column(v);
     if (col < 0) continue;
     bool relinearize = st.marked[v] != 0;
-    const double tau = problem_.role(v) == VariableRole::kPoint ? options_.relinearize_threshold.point
-                                                                : options_.relinearize_threshold.other;
+    const double tau = options_.relinearize_threshold.For(problem_.role(v));
     // |delta_i| / s_i is the change of all its factors' whitened residuals
     // together; over sqrt(its factors) it is their RMS change, which decides
     // how stale a linearization is, so that one threshold fits a camera seen

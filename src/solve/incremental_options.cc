@@ -2,6 +2,7 @@
 // IncrementalOptions: names, validation and the pose-graph preset.
 #include <cmath>
 #include <sstream>
+#include <string>
 
 #include "rise/solve/incremental.h"
 
@@ -20,9 +21,24 @@ const char* IncrementalFactorizationName(IncrementalFactorization factorization)
   return "?";
 }
 
+namespace {
+
+std::string Braced(const VariableThresholds& t) {
+  std::ostringstream os;
+  os << "{point " << t.point << ", other " << t.other << ", intrinsics " << t.intrinsics << "}";
+  return os.str();
+}
+
+}  // namespace
+
 Status IncrementalOptions::Validate() const {
   std::ostringstream os;
-  auto threshold_ok = [](const VariableThresholds& t) { return t.point >= 0.0 && t.other >= 0.0; };
+  auto threshold_ok = [](const VariableThresholds& t, bool finite) {
+    for (double x : {t.point, t.other, t.intrinsics}) {
+      if (!(x >= 0.0) || (finite && !std::isfinite(x))) return false;
+    }
+    return true;
+  };
   if (!(initial_radius > 0.0) || !std::isfinite(initial_radius)) {
     os << "IncrementalOptions::initial_radius = " << initial_radius << ": must be finite and > 0";
   } else if (!(max_radius >= initial_radius)) {
@@ -42,17 +58,13 @@ Status IncrementalOptions::Validate() const {
        << ")";
   } else if (!(regularization >= 0.0 && regularization < 1.0)) {
     os << "IncrementalOptions::regularization = " << regularization << ": must be in [0, 1)";
-  } else if (!threshold_ok(relinearize_threshold)) {
-    os << "IncrementalOptions::relinearize_threshold = {" << relinearize_threshold.point << ", "
-       << relinearize_threshold.other << "}: must be >= 0";
-  } else if (!threshold_ok(wildfire_threshold) || !std::isfinite(wildfire_threshold.point) ||
-             !std::isfinite(wildfire_threshold.other)) {
-    os << "IncrementalOptions::wildfire_threshold = {" << wildfire_threshold.point << ", " << wildfire_threshold.other
-       << "}: must be finite and >= 0";
-  } else if (!threshold_ok(back_substitution_threshold) || !std::isfinite(back_substitution_threshold.point) ||
-             !std::isfinite(back_substitution_threshold.other)) {
-    os << "IncrementalOptions::back_substitution_threshold = {" << back_substitution_threshold.point << ", "
-       << back_substitution_threshold.other << "}: must be finite and >= 0";
+  } else if (!threshold_ok(relinearize_threshold, false)) {
+    os << "IncrementalOptions::relinearize_threshold = " << Braced(relinearize_threshold) << ": must be >= 0";
+  } else if (!threshold_ok(wildfire_threshold, true)) {
+    os << "IncrementalOptions::wildfire_threshold = " << Braced(wildfire_threshold) << ": must be finite and >= 0";
+  } else if (!threshold_ok(back_substitution_threshold, true)) {
+    os << "IncrementalOptions::back_substitution_threshold = " << Braced(back_substitution_threshold)
+       << ": must be finite and >= 0";
   } else if (!(full_relinearization_fraction >= 0.0 && full_relinearization_fraction <= 1.0)) {
     os << "IncrementalOptions::full_relinearization_fraction = " << full_relinearization_fraction
        << ": must be in [0, 1]";

@@ -68,7 +68,7 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
     for (int v = 0; v < problem_.num_variables(); ++v) {
       const int col = st.system->column(v);
       if (col < 0) continue;
-      const double t = problem_.role(v) == VariableRole::kPoint ? tau.point : tau.other;
+      const double t = tau.For(problem_.role(v));
       for (int i = col; i < col + problem_.dim(v); ++i) tolerance[i] = t / (1.0 + std::sqrt(column_sq[i]));
     }
     internal::StepVectors& sv = st.step_vectors;
@@ -213,7 +213,7 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
     for (int v = 0; v < n_vars; ++v) {
       const int col = st.system->column(v);
       if (col < 0) continue;
-      const double t = problem_.role(v) == VariableRole::kPoint ? tau.point : tau.other;
+      const double t = tau.For(problem_.role(v));
       double change = 0.0;
       for (int i = 0; i < problem_.dim(v); ++i) {
         change = std::max(change, std::abs(p->h[col + i] - st.delta[col + i]) / p->scale[col + i]);

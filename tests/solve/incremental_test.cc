@@ -550,6 +550,58 @@ TEST(IncrementalTest, RegularizedRelinearizationWithAnUntouchedVariableDoesNotAb
   }
 }
 
+// r = k x - y: k is shared by every factor, as a camera's intrinsics are by
+// its observations; each x by one.
+class ScaledObservation final : public Factor {
+ public:
+  ScaledObservation(int k, int x, double y) : Factor(1, {k, x}), y_(y) {}
+  bool Evaluate(const double* const* values, double* residual, double* const* jacobians) const override {
+    residual[0] = values[0][0] * values[1][0] - y_;
+    if (jacobians != nullptr && jacobians[0] != nullptr) jacobians[0][0] = values[1][0];
+    if (jacobians != nullptr && jacobians[1] != nullptr) jacobians[1][0] = values[0][0];
+    return true;
+  }
+
+ private:
+  double y_;
+};
+
+TEST(IncrementalTest, SharedIntrinsicsRelinearizeAtTheirOwnThreshold) {
+  const VariableThresholds two(1.0, 2.0);
+  EXPECT_EQ(two.For(VariableRole::kIntrinsics), 2.0) << "without their own, intrinsics take `other`";
+  EXPECT_EQ(VariableThresholds(1.0, 2.0, 3.0).For(VariableRole::kIntrinsics), 3.0);
+  EXPECT_EQ(VariableThresholds(1.0, 2.0, 3.0).For(VariableRole::kCamera), 2.0);
+  EXPECT_EQ(VariableThresholds(1.0, 2.0, 3.0).For(VariableRole::kPoint), 1.0);
+
+  // The same problem twice, k as shared intrinsics and as any other
+  // variable. Only intrinsics have a threshold that k's first step passes,
+  // so only then does the second update relinearize it (and so all of its
+  // factors: a full relinearization).
+  for (VariableRole role : {VariableRole::kIntrinsics, VariableRole::kOther}) {
+    SCOPED_TRACE(VariableRoleName(role));
+    IncrementalOptions o;
+    o.relinearize_every = 0;
+    o.relinearize_threshold = {1e9, 1e9, 1e-6};
+    IncrementalSolver solver(o);
+    const double k0 = 1.0;
+    const int k = solver.AddVariable(Manifold::kEuclidean, role, &k0, 1);
+    auto add = [&](int first, int last) {
+      for (int i = first; i < last; ++i) {
+        const double x0 = 1.0 + 0.1 * i;
+        const int x = solver.AddVariable(Manifold::kEuclidean, VariableRole::kOther, &x0, 1);
+        solver.AddFactor(std::make_unique<ScaledObservation>(k, x, 2.0 * x0));
+      }
+    };
+    add(0, 6);
+    ASSERT_FALSE(solver.Update().failed);
+    ASSERT_NE(solver.problem().values(k)[0], k0) << "the first step must move k";
+    add(6, 8);
+    const UpdateSummary u = solver.Update();
+    ASSERT_FALSE(u.failed) << u.message;
+    EXPECT_EQ(u.relinearized, role == VariableRole::kIntrinsics);
+  }
+}
+
 TEST(IncrementalTest, IsamReportsSingularSystemAsEarlyTermination) {
   for (int relin : {1, 100}) {
     IncrementalOptions o = IncrementalOptions::PoseGraph();

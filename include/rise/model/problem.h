@@ -18,9 +18,14 @@ enum class Manifold {
   kSe3,        // 6: (w, t) with (R, t) <- Exp(dw, dt) * (R, t); tangent rotation first (rise/core/se3.h).
 };
 
-// What a variable is, for messages ("camera 12", "point 803") and for solvers
-// that eliminate points first (Schur complement).
-enum class VariableRole { kCamera, kPoint, kPose, kOther };
+// What a variable is, for messages ("camera 12", "point 803"), for solvers
+// that eliminate points first (Schur complement), and for incremental
+// thresholds per kind. kIntrinsics: a camera's intrinsics shared by all of
+// its views, so that every observation of that camera depends on it.
+enum class VariableRole { kCamera, kPoint, kPose, kOther, kIntrinsics };
+inline constexpr int kNumVariableRoles = 5;
+// "camera" | "point" | "pose" | "other" | "intrinsics" (reports, Python).
+const char* VariableRoleName(VariableRole role);
 
 // Variables (parameter blocks with an update rule, optionally held constant)
 // and factors (each with its robust kernel). Both can be added at any time;
@@ -114,7 +119,7 @@ class Problem {
   std::vector<Variable> variables_;
   std::vector<FactorEntry> factors_;
   std::vector<double> parameters_;
-  int role_counts_[4] = {0, 0, 0, 0};
+  int role_counts_[kNumVariableRoles] = {};
   int num_removed_ = 0;
 };
 

@@ -45,8 +45,19 @@ const char* IncrementalFactorizationName(IncrementalFactorization factorization)
 // |step_i| / s_i over a variable's components (s: the Jacobian scaling, so
 // about the change of the whitened residuals it causes).
 struct VariableThresholds {
-  double point = 0.0;  // VariableRole::kPoint.
-  double other = 0.0;  // cameras, poses, intrinsics, the rest.
+  VariableThresholds() = default;
+  // Shared intrinsics take `other` unless given their own.
+  VariableThresholds(double point_threshold, double other_threshold)
+      : point(point_threshold), other(other_threshold), intrinsics(other_threshold) {}
+  VariableThresholds(double point_threshold, double other_threshold, double intrinsics_threshold)
+      : point(point_threshold), other(other_threshold), intrinsics(intrinsics_threshold) {}
+  double For(VariableRole role) const {
+    return role == VariableRole::kPoint ? point : role == VariableRole::kIntrinsics ? intrinsics : other;
+  }
+
+  double point = 0.0;       // VariableRole::kPoint.
+  double other = 0.0;       // cameras, poses, the rest.
+  double intrinsics = 0.0;  // VariableRole::kIntrinsics.
 };
 
 // The defaults are online bundle adjustment's (a camera or view per update:
@@ -107,8 +118,14 @@ struct IncrementalOptions {
   // factor): on the BAL ladder 8 cost time with no gain, 32 ended ladybug-73
   // at +0.96% after 91 final iterations (docs/benchmarks.md). The kSqrtCost
   // model is nonlinear at the kernel's scale (at 16 it ended ladybug-73 at 9x
-  // the batch cost): it needs 0.5 (PoseGraph()'s).
-  VariableThresholds relinearize_threshold{16.0, 16.0};
+  // the batch cost): it needs 0.5 (PoseGraph()'s). Intrinsics shared by every
+  // view of a camera take 4: their RMS is diluted by the many observations
+  // near the image centre that k1 hardly moves, and a stale k1 or f skews
+  // every camera's Jacobians. At 16, `rise sfm` on Sceaux (no calibration)
+  // held k1 at -0.07 through the online phase against its -0.16, and kept
+  // 20694 observations against 26298 at 4 (docs/benchmarks.md). Relinearizing
+  // them touches every factor, so it is a full relinearization.
+  VariableThresholds relinearize_threshold{16.0, 16.0, 4.0};
   // Wildfire (kSchur): a proposal moves a variable only where its step
   // differs from the accepted one by more than this; the rest keep their
   // estimate, so only the factors of what moved are evaluated again. The
