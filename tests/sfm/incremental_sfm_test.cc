@@ -18,6 +18,7 @@
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
 
 #include "rise/core/so3.h"
 #include "rise/model/problem.h"
@@ -347,6 +348,10 @@ TEST_F(IncrementalSfmTest, GuidedMatchingContinuesTracksPastTheWindow) {
   double track[2] = {0.0, 0.0};
   for (bool guided : {false, true}) {
     SCOPED_TRACE(guided ? "guided" : "window only");
+    // Both runs draw the same RANSAC samples (OpenCV's per-thread RNG, which
+    // earlier runs in this process leave anywhere): the difference between
+    // them is guided matching's, not the draw's.
+    cv::setRNGSeed(12345);
     SfmOptions o = TestOptions();
     o.window = 1;
     o.guided_matching = guided;
