@@ -383,6 +383,59 @@ TEST_F(IncrementalSfmTest, GuidedMatchingContinuesTracksPastTheWindow) {
   EXPECT_GT(track[1], track[0]);
 }
 
+// A track broken by missed matches makes the same place two points; a view
+// that matches both halves joins them (MergePoints). Views 3 and 4 lose
+// their matches with views 0-2 for every even keypoint of theirs, so a place
+// whose keypoints in both are even gets a second point from views 3-4. View
+// 5 (window 3) matches view 2 again: its tracks meet both points, which
+// merge. Guided matching is off: it would give views 3 and 4 their old
+// points back before any second point is made.
+TEST_F(IncrementalSfmTest, PointsOfATrackBrokenByMissedMatchesMergeWhenAViewMatchesBoth) {
+  int merged[2] = {0, 0};
+  for (bool broken : {false, true}) {
+    SCOPED_TRACE(broken ? "broken" : "whole");
+    cv::setRNGSeed(12345);
+    SfmOptions o = TestOptions();
+    o.window = 3;
+    o.guided_matching = false;
+    o.loop_candidates = 0;
+    IncrementalSfm sfm(o);
+    sfm.SetCalibration(Calibration());
+    int dropped = 0;
+    if (broken) {
+      internal::SfmTestHooks(&sfm).SetMatchFilter([&](int a, int b, FeatureMatches* matches) {
+        if (a > 2 || (b != 3 && b != 4)) return;
+        const size_t before = matches->size();
+        matches->erase(std::remove_if(matches->begin(), matches->end(), [](const auto& m) { return m.second % 2 == 0; }),
+                       matches->end());
+        dropped += static_cast<int>(before - matches->size());
+      });
+    }
+    for (int i = 0; i < 6; ++i) {
+      const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
+      ASSERT_TRUE(i == 0 || r.registered) << r.name << ": " << r.message;
+      if (i < 5) EXPECT_EQ(r.points_merged, 0) << r.name << ": nothing links the halves before view 5";
+      if (i == 5) merged[broken ? 1 : 0] = r.points_merged;
+    }
+    ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+    const SfmReconstruction rec = sfm.Reconstruction();
+    for (const SfmReconstruction::Point& p : rec.points) {
+      std::vector<int> images;
+      for (const auto& ob : p.observations) images.push_back(ob.image);
+      std::sort(images.begin(), images.end());
+      EXPECT_EQ(std::adjacent_find(images.begin(), images.end()), images.end()) << "a point sees an image twice";
+    }
+    double rotation_deg = 0.0, centre_m = 0.0;
+    Compare(rec, &rotation_deg, &centre_m);
+    std::printf("%s: %d matches dropped, %d points merged at view 5, rotation %.3f deg, centres %.4f m\n",
+                broken ? "broken" : "whole", dropped, merged[broken ? 1 : 0], rotation_deg, centre_m);
+    EXPECT_LT(rotation_deg, 0.5);
+    EXPECT_LT(centre_m, 0.01 * 4.0);
+  }
+  EXPECT_GT(merged[1], 20) << "the broken tracks' second points should merge back";
+  EXPECT_GT(merged[1], 4 * merged[0] + 10);
+}
+
 // A view that returns to where the sequence started (rendered a second time,
 // 0.1 m higher) is matched by appearance with the views that saw the place
 // first, beyond a window of one view, and shares more points with them than
@@ -400,6 +453,7 @@ TEST_F(IncrementalSfmTest, AViewThatRevisitsTheStartIsMatchedWithTheViewsThatSaw
   int shared[2] = {0, 0};
   for (int candidates : {0, 2}) {
     SCOPED_TRACE("loop_candidates " + std::to_string(candidates));
+    cv::setRNGSeed(12345);
     SfmOptions o = TestOptions();
     o.window = 1;
     o.loop_candidates = candidates;
@@ -417,8 +471,10 @@ TEST_F(IncrementalSfmTest, AViewThatRevisitsTheStartIsMatchedWithTheViewsThatSaw
       EXPECT_TRUE(r.loop_views.empty());
     } else {
       ASSERT_EQ(r.loop_views.size(), 2u);
-      // The place's points met the ones the window carried along: merged.
-      EXPECT_GE(r.points_merged, 1);
+      // Whether the window carried a second point of the place along to meet
+      // (and merge) is down to detection and RANSAC draws, so merging is
+      // checked where the second points are made on purpose
+      // (PointsOfATrackBrokenByMissedMatchesMergeWhenAViewMatchesBoth).
       // The window matched view 5 only; the place is views 0-2.
       for (int v : r.loop_views) EXPECT_LE(v, 2);
     }
