@@ -8,6 +8,7 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <set>
 #include <vector>
 
 #include <opencv2/calib3d.hpp>
@@ -285,7 +286,20 @@ Result<ViewFeatures> DetectFeatures(const Image& given, const FeatureOptions& op
         const cv::KeyPoint& kb = keypoints[b];
         return ka.size != kb.size ? ka.size > kb.size : ka.response > kb.response;
       });
-      order.resize(options.max_features);
+      // The cap counts locations, as COLMAP's max_num_features does (it
+      // assigns orientations after choosing): SIFT gives one keypoint per
+      // dominant orientation, and a location's keypoints stay together.
+      // Counting keypoints kept 6700 locations of a Sceaux image, where
+      // COLMAP keeps 9300, and 20% fewer observations (docs/benchmarks.md).
+      std::set<std::pair<float, float>> locations;
+      std::vector<int> kept_order;
+      for (int i : order) {
+        const std::pair<float, float> at(keypoints[i].pt.x, keypoints[i].pt.y);
+        if (static_cast<int>(locations.size()) >= options.max_features && locations.count(at) == 0) continue;
+        locations.insert(at);
+        kept_order.push_back(i);
+      }
+      order.swap(kept_order);
       std::vector<cv::KeyPoint> kept;
       kept.reserve(order.size());
       descriptors.create(static_cast<int>(order.size()), all.cols, all.type());

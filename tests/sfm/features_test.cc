@@ -13,8 +13,11 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <memory>
+#include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -53,7 +56,11 @@ TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
     Result<ViewFeatures> f = DetectFeatures(View(0), o);
     ASSERT_TRUE(f.ok()) << f.status().message();
     EXPECT_GT(f->keypoints.size(), 100u) << FeatureTypeName(type);
-    EXPECT_LE(f->keypoints.size(), 400u) << FeatureTypeName(type);
+    // SIFT's cap counts locations (each with all of its orientations).
+    std::set<std::pair<double, double>> locations;
+    for (const Eigen::Vector2d& k : f->keypoints) locations.insert({k.x(), k.y()});
+    EXPECT_LE(locations.size(), 400u) << FeatureTypeName(type);
+    if (type != FeatureType::kSift) EXPECT_LE(f->keypoints.size(), 400u) << FeatureTypeName(type);
     EXPECT_EQ(f->descriptors.rows(), static_cast<int>(f->keypoints.size()));
     EXPECT_EQ(f->colors.size(), f->keypoints.size());
     EXPECT_EQ(*ParseFeatureType(FeatureTypeName(type)), type);
@@ -63,28 +70,44 @@ TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
 
 // SIFT's cap keeps the largest scales (what a view from farther away sees),
 // not the strongest responses, which on a large image are fine-scale ones.
-TEST_F(FeaturesTest, SiftCapKeepsTheLargestScales) {
+// It counts locations, as COLMAP does: a location keeps every orientation.
+TEST_F(FeaturesTest, SiftCapKeepsTheLargestScalesWithAllTheirOrientations) {
   cv::Mat grey;
   cv::cvtColor(ViewMat(0), grey, cv::COLOR_BGR2GRAY);
   std::vector<cv::KeyPoint> all;
   cv::SIFT::create()->detect(grey, all);
+  std::map<std::pair<float, float>, std::pair<float, int>> by_location;  // size, orientations.
+  for (const cv::KeyPoint& k : all) {
+    auto& [size, orientations] = by_location[{k.pt.x, k.pt.y}];
+    size = std::max(size, k.size);
+    ++orientations;
+  }
   FeatureOptions o;
   o.max_features = 300;
-  ASSERT_GT(all.size(), 2u * o.max_features);
+  ASSERT_GT(by_location.size(), 2u * o.max_features);
+  ASSERT_LT(by_location.size(), all.size()) << "no location with two orientations: the test does not cover them";
   Result<ViewFeatures> f = DetectFeatures(View(0), o);
   ASSERT_TRUE(f.ok()) << f.status().message();
-  ASSERT_EQ(f->keypoints.size(), 300u);
   std::vector<float> sizes;
-  for (const cv::KeyPoint& k : all) sizes.push_back(k.size);
+  for (const auto& [at, entry] : by_location) sizes.push_back(entry.first);
   std::sort(sizes.begin(), sizes.end(), std::greater<float>());
   const float smallest_kept = sizes[o.max_features - 1];
-  // Every kept keypoint is one of SIFT's with a size among the 300 largest.
-  for (const Eigen::Vector2d& kept : f->keypoints) {
-    float size = -1.0f;
-    for (const cv::KeyPoint& k : all) {
-      if (std::abs(k.pt.x - kept.x()) < 1e-3 && std::abs(k.pt.y - kept.y()) < 1e-3) size = std::max(size, k.size);
+  // Every kept location is one of SIFT's with a size among the 300 largest,
+  // with as many keypoints as SIFT gave it orientations.
+  std::map<std::pair<float, float>, int> kept;
+  for (const Eigen::Vector2d& k : f->keypoints) {
+    std::pair<float, float> at(-1.0f, -1.0f);
+    for (const auto& [location, entry] : by_location) {
+      if (std::abs(location.first - k.x()) < 1e-3 && std::abs(location.second - k.y()) < 1e-3) at = location;
     }
-    EXPECT_GE(size, smallest_kept) << kept.transpose();
+    ASSERT_GE(at.first, 0.0f) << "not one of SIFT's keypoints: " << k.transpose();
+    ++kept[at];
+  }
+  EXPECT_EQ(kept.size(), 300u);
+  EXPECT_GT(f->keypoints.size(), kept.size()) << "some kept location should hold two orientations";
+  for (const auto& [at, count] : kept) {
+    EXPECT_GE(by_location[at].first, smallest_kept) << at.first << " " << at.second;
+    EXPECT_EQ(count, by_location[at].second) << at.first << " " << at.second;
   }
 }
 

@@ -26,7 +26,10 @@ Result<FeatureType> ParseFeatureType(const std::string& name);
 
 struct FeatureOptions {
   FeatureType type = FeatureType::kSift;
-  int max_features = 8000;  // the strongest ones are kept.
+  // Kept per image: ORB's and AKAZE's strongest keypoints; SIFT's largest
+  // scales, counted in locations with all their orientations (COLMAP's
+  // max_num_features), so a SIFT view may hold more keypoints than this.
+  int max_features = 8000;
   // Detect on a copy resized so that max(width, height) <= max_dim (0: full size).
   int max_dim = 0;
   Status Validate() const;
