@@ -360,7 +360,9 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   cmd->add_option("INPUT", args->input, "folder of images (sorted by name) or a video file")->required();
   cmd->add_option("--calib", args->calib, "OpenCV calibration (YAML/XML: camera_matrix, distortion_coefficients)");
   cmd->add_option("--features", args->features, "sift | orb | akaze")->capture_default_str();
-  cmd->add_option("--max-features", args->max_features, "features kept per image (SIFT: the largest-scale locations, each with its orientations; ORB, AKAZE: the strongest)")
+  cmd->add_option("--max-features", args->max_features,
+                  "features kept per image (SIFT: the largest-scale locations, each with its orientations; "
+                  "ORB, AKAZE: the strongest)")
       ->check(CLI::Range(16, 1000000))
       ->capture_default_str();
   cmd->add_option("--every", args->every, "use every N-th image or frame")->check(CLI::Range(1, 1000000))->capture_default_str();

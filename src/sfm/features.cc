@@ -290,7 +290,7 @@ Result<ViewFeatures> DetectFeatures(const Image& given, const FeatureOptions& op
       // assigns orientations after choosing): SIFT gives one keypoint per
       // dominant orientation, and a location's keypoints stay together.
       // Counting keypoints kept 6700 locations of a Sceaux image, where
-      // COLMAP keeps 9300, and 20% fewer observations (docs/benchmarks.md).
+      // COLMAP keeps 9300, and a sixth fewer observations (docs/benchmarks.md).
       std::set<std::pair<float, float>> locations;
       std::vector<int> kept_order;
       for (int i : order) {
