@@ -382,7 +382,8 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
       ->check(CLI::Range(1e-9, 1.0))
       ->capture_default_str();
   cmd->add_option("--min-angle", args->min_angle,
-                  "degrees: a new point needs two of its rays this far apart, and leaves when an update brings them closer (COLMAP's tri_min_angle, filter_min_tri_angle)")
+                  "degrees: a new point needs two of its rays this far apart, and leaves when an update brings "
+                  "them closer (COLMAP's tri_min_angle, filter_min_tri_angle)")
       ->check(CLI::Range(0.0, 90.0))
       ->capture_default_str();
   cmd->add_option("--loss", args->loss, "none | huber | pseudo-huber | cauchy")

@@ -77,12 +77,13 @@ Manifold ParseManifold(const std::string& name) {
   throw py::value_error("manifold '" + name + "': expected euclidean, bal_camera or se3");
 }
 VariableRole ParseRole(const std::string& name) {
-  if (name == "camera") return VariableRole::kCamera;
-  if (name == "point") return VariableRole::kPoint;
-  if (name == "pose") return VariableRole::kPose;
-  if (name == "other") return VariableRole::kOther;
-  if (name == "intrinsics") return VariableRole::kIntrinsics;
-  throw py::value_error("role '" + name + "': expected camera, point, pose, other or intrinsics");
+  std::string names;
+  for (int r = 0; r < kNumVariableRoles; ++r) {
+    const VariableRole role = static_cast<VariableRole>(r);
+    if (name == VariableRoleName(role)) return role;
+    names += std::string(r == 0 ? "" : ", ") + VariableRoleName(role);
+  }
+  throw py::value_error("role '" + name + "': expected one of " + names);
 }
 
 Eigen::VectorXd Vector(const py::array_t<double, py::array::c_style | py::array::forcecast>& a, int size,

@@ -185,7 +185,7 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   const int m = problem_.num_factors();
   const std::vector<double>& estimate = problem_.parameters();
   const VariableThresholds& tau = options_.wildfire_threshold;
-  const bool wildfire = st.system->fluid() && (tau.point > 0.0 || tau.other > 0.0);
+  const bool wildfire = st.system->fluid() && (tau.point > 0.0 || tau.other > 0.0 || tau.intrinsics > 0.0);
   p->moved.assign(n_vars, 0);
   if (!wildfire) {
     // The estimate is x_lin [+] delta: a variable whose step equals delta

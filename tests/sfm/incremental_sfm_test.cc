@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -68,6 +69,16 @@ class IncrementalSfmTest : public testing::RenderedSequenceTest {
     c.image_width = sequence_->width;
     c.image_height = sequence_->height;
     return c;
+  }
+
+  // A calibrated run of one side of a comparison. OpenCV's RANSAC draws from
+  // a per-thread RNG that earlier runs in this process leave anywhere; seeded,
+  // both sides draw the same samples, so their difference is the option's.
+  static std::unique_ptr<IncrementalSfm> SeededRun(const SfmOptions& o) {
+    cv::setRNGSeed(12345);
+    auto sfm = std::make_unique<IncrementalSfm>(o);
+    sfm->SetCalibration(Calibration());
+    return sfm;
   }
 
   // Max rotation error (degrees) and camera-centre error (m) of the
@@ -348,15 +359,11 @@ TEST_F(IncrementalSfmTest, GuidedMatchingContinuesTracksPastTheWindow) {
   double track[2] = {0.0, 0.0};
   for (bool guided : {false, true}) {
     SCOPED_TRACE(guided ? "guided" : "window only");
-    // Both runs draw the same RANSAC samples (OpenCV's per-thread RNG, which
-    // earlier runs in this process leave anywhere): the difference between
-    // them is guided matching's, not the draw's.
-    cv::setRNGSeed(12345);
     SfmOptions o = TestOptions();
     o.window = 1;
     o.guided_matching = guided;
-    IncrementalSfm sfm(o);
-    sfm.SetCalibration(Calibration());
+    const std::unique_ptr<IncrementalSfm> run = SeededRun(o);
+    IncrementalSfm& sfm = *run;
     int found = 0;
     for (int i = 0; i < kShortRun; ++i) {
       const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
@@ -394,13 +401,12 @@ TEST_F(IncrementalSfmTest, PointsOfATrackBrokenByMissedMatchesMergeWhenAViewMatc
   int merged[2] = {0, 0};
   for (bool broken : {false, true}) {
     SCOPED_TRACE(broken ? "broken" : "whole");
-    cv::setRNGSeed(12345);
     SfmOptions o = TestOptions();
     o.window = 3;
     o.guided_matching = false;
     o.loop_candidates = 0;
-    IncrementalSfm sfm(o);
-    sfm.SetCalibration(Calibration());
+    const std::unique_ptr<IncrementalSfm> run = SeededRun(o);
+    IncrementalSfm& sfm = *run;
     int dropped = 0;
     if (broken) {
       internal::SfmTestHooks(&sfm).SetMatchFilter([&](int a, int b, FeatureMatches* matches) {
@@ -414,8 +420,11 @@ TEST_F(IncrementalSfmTest, PointsOfATrackBrokenByMissedMatchesMergeWhenAViewMatc
     for (int i = 0; i < 6; ++i) {
       const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
       ASSERT_TRUE(i == 0 || r.registered) << r.name << ": " << r.message;
-      if (i < 5) EXPECT_EQ(r.points_merged, 0) << r.name << ": nothing links the halves before view 5";
-      if (i == 5) merged[broken ? 1 : 0] = r.points_merged;
+      if (i < 5) {
+        EXPECT_EQ(r.points_merged, 0) << r.name << ": nothing links the halves before view 5";
+      } else {
+        merged[broken ? 1 : 0] = r.points_merged;
+      }
     }
     ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
     const SfmReconstruction rec = sfm.Reconstruction();
@@ -453,12 +462,11 @@ TEST_F(IncrementalSfmTest, AViewThatRevisitsTheStartIsMatchedWithTheViewsThatSaw
   int shared[2] = {0, 0};
   for (int candidates : {0, 2}) {
     SCOPED_TRACE("loop_candidates " + std::to_string(candidates));
-    cv::setRNGSeed(12345);
     SfmOptions o = TestOptions();
     o.window = 1;
     o.loop_candidates = candidates;
-    IncrementalSfm sfm(o);
-    sfm.SetCalibration(Calibration());
+    const std::unique_ptr<IncrementalSfm> run = SeededRun(o);
+    IncrementalSfm& sfm = *run;
     for (int i = 0; i < kRevisit; ++i) {
       const SfmViewReport r = sfm.AddView(sequence_->names[i], View(i));
       ASSERT_TRUE(i == 0 || r.registered) << r.name << ": " << r.message;

@@ -24,6 +24,7 @@ enum class Manifold {
 // its views, so that every observation of that camera depends on it.
 enum class VariableRole { kCamera, kPoint, kPose, kOther, kIntrinsics };
 inline constexpr int kNumVariableRoles = 5;
+static_assert(static_cast<int>(VariableRole::kIntrinsics) + 1 == kNumVariableRoles, "a role was added");
 // "camera" | "point" | "pose" | "other" | "intrinsics" (reports, Python).
 const char* VariableRoleName(VariableRole role);
 
