@@ -50,6 +50,8 @@ void SquareRootFactor::Grow(int count) {
   d_.conservativeResize(n + count);
   d_.tail(count).setZero();
   column_rows_.resize(n + count);
+  fill_rows_.resize(n + count);
+  dirty_.resize(n + count, 0);
   row_changed_.resize(n + count, 0);
   ratio_.resize(n + count, 0.0);
   for (int i = n; i < n + count; ++i) MarkChanged(i);
@@ -64,6 +66,10 @@ void SquareRootFactor::UpdateRatio(int i) {
 }
 
 void SquareRootFactor::MarkChanged(int row) {
+  if (!dirty_[row]) {
+    dirty_[row] = 1;
+    ++num_dirty_;
+  }
   if (all_changed_ || row_changed_[row]) return;
   row_changed_[row] = 1;
   changed_rows_.push_back(row);
@@ -81,6 +87,10 @@ void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<doubl
   rows_.assign(n, SparseRow());
   column_sq_.assign(n, 0.0);
   column_rows_.assign(n, {});
+  fill_rows_.resize(n);
+  dirty_.assign(n, 0);
+  num_dirty_ = 0;
+  snapshot_valid_ = false;
   row_changed_.assign(n, 0);
   changed_rows_.clear();
   all_changed_ = true;
@@ -128,7 +138,10 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
     if (row.cols.empty()) {
       // Column c had no information yet: the new row becomes row c as is.
       row = cur;
-      for (size_t k = 1; k < row.cols.size(); ++k) column_rows_[row.cols[k]].push_back(c);
+      for (size_t k = 1; k < row.cols.size(); ++k) {
+        column_rows_[row.cols[k]].push_back(c);
+        if (snapshot_valid_) fill_rows_[row.cols[k]].push_back(c);
+      }
       UpdateRatio(c);
       d_[c] = e;
       cur.cols.clear();
@@ -162,6 +175,7 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
         col = cur.cols[j];
         y = cur.values[j++];
         column_rows_[col].push_back(c);  // fill: row c reads column col from now on.
+        if (snapshot_valid_) fill_rows_[col].push_back(c);
       } else {
         col = row.cols[i];
         x = row.values[i++];
@@ -205,51 +219,119 @@ Eigen::VectorXd SquareRootFactor::Solve() const {
   return h;
 }
 
+void SquareRootFactor::TakeSnapshot() const {
+  const int n = size();
+  snap_start_.assign(static_cast<size_t>(n) + 1, 0);
+  snap_diagonal_.assign(n, 0.0);
+  for (int i = 0; i < n; ++i) {
+    const SparseRow& row = rows_[i];
+    for (size_t k = 1; k < row.cols.size(); ++k) ++snap_start_[row.cols[k] + 1];
+  }
+  for (int j = 0; j < n; ++j) snap_start_[j + 1] += snap_start_[j];
+  snap_rows_.resize(snap_start_[n]);
+  snap_values_.resize(snap_start_[n]);
+  std::vector<int> cursor(snap_start_.begin(), snap_start_.end() - 1);
+  for (int i = 0; i < n; ++i) {
+    const SparseRow& row = rows_[i];
+    if (row.cols.empty()) continue;
+    // values[0] is what Solve() divides by, whatever its column.
+    snap_diagonal_[i] = row.values[0];
+    for (size_t k = 1; k < row.cols.size(); ++k) {
+      const int at = cursor[row.cols[k]]++;
+      snap_rows_[at] = i;
+      snap_values_[at] = row.values[k];
+    }
+  }
+  dirty_.assign(n, 0);
+  num_dirty_ = 0;
+  fill_rows_.resize(n);
+  for (std::vector<int>& rows : fill_rows_) rows.clear();
+  snap_size_ = n;
+  snapshot_valid_ = true;
+}
+
 int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::VectorXd* h, Eigen::VectorXd* propagated,
                                    std::vector<int>* changed_columns) const {
   const int n = size();
   RISE_CHECK(tolerance.size() == n && h->size() == n && propagated->size() == n);
-  if (all_changed_) {
-    *h = Solve();
-    *propagated = *h;
+  last_rows_pushed_ = 0;
+  // A full solve when R was assigned, and when so many rows were rotated
+  // since the snapshot that pushing into the rest would save little: it
+  // also takes a fresh snapshot, against which h is then exact.
+  if (all_changed_ || !snapshot_valid_ || num_dirty_ > n / 4) {
+    Eigen::VectorXd fresh = Solve();
     if (changed_columns != nullptr) {
-      for (int i = 0; i < n; ++i) changed_columns->push_back(i);
+      for (int i = 0; i < n; ++i) {
+        if (all_changed_ || !(fresh[i] == (*h)[i])) changed_columns->push_back(i);
+      }
     }
+    *h = fresh;
+    *propagated = *h;
+    TakeSnapshot();
     return n;
   }
   queued_.resize(n, 0);
+  pending_.resize(n, 0.0);
+  resolve_.resize(n, 0);
   int top = -1;  // the highest queued row.
   for (int r : changed_rows_) {
     queued_[r] = 1;
     top = std::max(top, r);
   }
+  auto queue = [&](int r, int* next) {
+    queued_[r] = 1;
+    *next = std::max(*next, r);
+  };
   int solved = 0;
   // Rows are solved last first, so that each row is solved after every h_j
   // it reads; a row only queues rows above it, so a downward scan of the
   // marks meets every queued row once and in order (a pass over n bytes,
   // far cheaper than a heap of the thousands of rows queued).
+  //
+  // A clean row (not rotated since the snapshot) keeps h_i = (d_i - R_i p) /
+  // R_ii exactly for the propagated values p, since every change of p_j
+  // reaches it as a push; a dirty row is solved from its row, reading h.
   int next = top;
   while (next >= 0) {
     const int i = next;
     queued_[i] = 0;
     next = i - 1;
     while (next >= 0 && !queued_[next]) --next;
-    if (next >= 0) PrefetchRow(rows_[next]);
-    ++solved;
-    const SparseRow& row = rows_[i];
-    double hi = std::numeric_limits<double>::quiet_NaN();
-    if (!row.cols.empty()) {
-      hi = (d_[i] - RowDot(row, 1, h->data())) / row.values[0];
+    if (next >= 0) {
+      if (dirty_[next] || resolve_[next]) PrefetchRow(rows_[next]);
+      else __builtin_prefetch(snap_rows_.data() + snap_start_[next]);
     }
+    ++solved;
+    double hi;
+    if (dirty_[i] || resolve_[i]) {
+      const SparseRow& row = rows_[i];
+      hi = row.cols.empty() ? std::numeric_limits<double>::quiet_NaN()
+                            : (d_[i] - RowDot(row, 1, h->data())) / row.values[0];
+      resolve_[i] = 0;
+    } else {
+      hi = (*h)[i] - pending_[i] / snap_diagonal_[i];
+      ++last_rows_pushed_;
+    }
+    pending_[i] = 0.0;
     const double old = (*h)[i];
     (*h)[i] = hi;
     if (changed_columns != nullptr && !(hi == old)) changed_columns->push_back(i);
-    if (!(std::abs(hi - (*propagated)[i]) <= tolerance[i])) {
+    const double delta = hi - (*propagated)[i];
+    if (!(std::abs(delta) <= tolerance[i])) {
       (*propagated)[i] = hi;
-      for (int r : column_rows_[i]) {
-        queued_[r] = 1;
-        next = std::max(next, r);
+      // A non-finite change cannot be pushed (it would stay in the clean
+      // rows until the next snapshot): its readers are re-solved instead.
+      const bool finite = std::isfinite(delta);
+      if (i < snap_size_) {
+        for (int k = snap_start_[i]; k < snap_start_[i + 1]; ++k) {
+          const int r = snap_rows_[k];
+          queue(r, &next);
+          if (dirty_[r]) continue;
+          if (finite) pending_[r] += snap_values_[k] * delta;
+          else resolve_[r] = 1;
+        }
       }
+      for (int r : fill_rows_[i]) queue(r, &next);
     }
   }
   return solved;

@@ -29,6 +29,10 @@ class IncrementalInspector {
   const Eigen::VectorXd& last_step() const;   // unscaled, from the linearization point.
   const Eigen::VectorXd& last_scale() const;  // the trust-region metric s (h = s .* h~).
   double last_radius() const;                 // Delta the last step was computed for.
+  // The h_gn the last step blended, and (kRowSparse) the per-column tolerance
+  // of the partial back-substitution that gave it (empty otherwise).
+  const Eigen::VectorXd& last_gauss_newton_step() const;
+  const Eigen::VectorXd& last_back_substitution_tolerance() const;
   const Eigen::VectorXd& delta() const;       // accepted step: estimate = x_lin [+] delta.
 
  private:

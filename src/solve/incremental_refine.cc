@@ -95,6 +95,10 @@ Eigen::VectorXd IncrementalInspector::Damping() const { return solver_.state_->s
 const Eigen::VectorXd& IncrementalInspector::last_step() const { return solver_.state_->last_step; }
 const Eigen::VectorXd& IncrementalInspector::last_scale() const { return solver_.state_->scale; }
 double IncrementalInspector::last_radius() const { return solver_.state_->last_step_radius; }
+const Eigen::VectorXd& IncrementalInspector::last_gauss_newton_step() const { return solver_.state_->proposal.h_gn; }
+const Eigen::VectorXd& IncrementalInspector::last_back_substitution_tolerance() const {
+  return solver_.state_->proposal.tolerance;
+}
 const Eigen::VectorXd& IncrementalInspector::delta() const { return solver_.state_->delta; }
 
 }  // namespace internal

@@ -146,10 +146,9 @@ struct Feed {
   std::vector<std::vector<std::pair<SparseRow, double>>> batches;
 };
 
-Feed ChainFeed(unsigned seed) {
+Feed ChainFeed(unsigned seed, int n0 = 12) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> normal;
-  const int n0 = 12;
   Feed f;
   Eigen::MatrixXd J0 = Eigen::MatrixXd::Zero(n0, n0);
   for (int i = 0; i < n0; ++i) {
@@ -190,6 +189,8 @@ TEST(SquareRootFactorTest, ColumnIndexListsEveryEntryAboveTheDiagonal) {
   }
 }
 
+// Rows Givens did not rotate take a change of h_j as R_ij (h_j - h_j,old)
+// instead of a re-solve, so the two agree to rounding, not bit for bit.
 TEST(SquareRootFactorTest, PartialSolveAndProductWithZeroToleranceEqualFullOnes) {
   Feed f = ChainFeed(9);
   SquareRootFactor& R = f.factor;
@@ -220,7 +221,8 @@ TEST(SquareRootFactorTest, PartialSolveAndProductWithZeroToleranceEqualFullOnes)
     R.ClearChangedRows();
     fewer += solved < n ? 1 : 0;
     const Eigen::VectorXd exact = R.Solve();
-    for (int i = 0; i < n; ++i) ASSERT_EQ(h[i], exact[i]) << "row " << i << " of " << n;
+    const double scale = exact.cwiseAbs().maxCoeff();
+    for (int i = 0; i < n; ++i) ASSERT_LE(std::abs(h[i] - exact[i]), 1e-12 * scale) << "row " << i << " of " << n;
     // The pivot ratio kept row by row equals the one of the whole matrix.
     const Eigen::MatrixXd Rd = R.ToDense();
     double ratio = 1.0;
@@ -235,6 +237,36 @@ TEST(SquareRootFactorTest, PartialSolveAndProductWithZeroToleranceEqualFullOnes)
   }
   // Odometry rows touch the last columns only: those updates solve few rows.
   EXPECT_GT(fewer, 0);
+}
+
+TEST(SquareRootFactorTest, UnrotatedRowsTakePushedChangesAsIfResolved) {
+  // A long chain after a full solve: an update rotates the rows near its end
+  // (and a loop closure's path), and the many rows below them, untouched
+  // since the full solve, take the change of h as pushes from R's snapshot.
+  Feed f = ChainFeed(11, 200);
+  SquareRootFactor& R = f.factor;
+  Eigen::VectorXd h(R.size()), propagated(R.size());
+  R.SolveChanged(Eigen::VectorXd::Zero(R.size()), &h, &propagated, nullptr);
+  R.ClearChangedRows();
+  EXPECT_EQ(R.last_rows_pushed(), 0);  // a full solve.
+  int pushed = 0, most = 0;
+  for (const auto& batch : f.batches) {
+    const int n = R.size() + 1;
+    R.Grow(1);
+    for (Eigen::VectorXd* v : {&h, &propagated}) v->conservativeResize(n), (*v)[n - 1] = 0.0;
+    for (const auto& [w, rhs] : batch) R.AddRow(w, rhs);
+    const int solved = R.SolveChanged(Eigen::VectorXd::Zero(n), &h, &propagated, nullptr);
+    R.ClearChangedRows();
+    EXPECT_LE(R.last_rows_pushed(), solved);
+    pushed += R.last_rows_pushed();
+    most = std::max(most, R.last_rows_pushed());
+    const Eigen::VectorXd exact = R.Solve();
+    const double scale = exact.cwiseAbs().maxCoeff();
+    for (int i = 0; i < n; ++i) ASSERT_LE(std::abs(h[i] - exact[i]), 1e-12 * scale) << "row " << i << " of " << n;
+  }
+  // A loop closure to an early column reaches nearly every row below it.
+  EXPECT_GT(pushed, 0);
+  EXPECT_GT(most, 100);
 }
 
 TEST(SquareRootFactorTest, PartialSolveResidualIsBoundedByTheTolerance) {

@@ -22,6 +22,7 @@
 #include "rise/core/se3.h"
 #include "rise/core/so3.h"
 #include "rise/io/bal.h"
+#include "rise/linear/square_root_factor.h"
 #include "rise/model/bal_reprojection_factor.h"
 #include "rise/model/se3_factors.h"
 #include "rise/solve/batch_solvers.h"
@@ -46,6 +47,10 @@ constexpr double kStepTol = 1e-6;
 struct Worst {
   double hessian = 0.0, gradient = 0.0, rhs = 0.0, step = 0.0;
   int checks = 0;
+  // Partial back-substitutions checked against their bound, the worst
+  // residual / bound, and how many took pushed changes into unrotated rows.
+  int partial = 0, pushed = 0;
+  double partial_residual = 0.0;
 };
 
 // J and r of every factor the solver has taken in, at its linearization
@@ -120,7 +125,28 @@ void CheckInvariants(const IncrementalSolver& solver, Worst* worst) {
   if (solver.options().jacobian_scaling) s = (1.0 / (1.0 + H.diagonal().array().sqrt())).matrix();
   ASSERT_EQ(in.last_scale().size(), n);
   EXPECT_LE((in.last_scale() - s).cwiseQuotient(s).cwiseAbs().maxCoeff(), 1e-6);
-  const Eigen::VectorXd h_gn = H.llt().solve(-g);
+  Eigen::VectorXd h_gn = H.llt().solve(-g);
+  // A partial back-substitution (kRowSparse, a threshold above 0) solves
+  // R h = d only to its tolerance: each row's residual is at most
+  // 2 sum_j |R_ij| tol_j (SquareRootFactor::SolveChanged). The dog-leg built
+  // on that h_gn is then checked as tightly as an exact one.
+  const Eigen::VectorXd& tolerance = in.last_back_substitution_tolerance();
+  if (tolerance.size() == n && n > 0 && tolerance.maxCoeff() > 0.0) {
+    const Eigen::VectorXd& partial = in.last_gauss_newton_step();
+    ASSERT_EQ(partial.size(), n);
+    const Eigen::VectorXd residual = Rd * partial - R.d();
+    const Eigen::MatrixXd above = Rd.cwiseAbs().triangularView<Eigen::StrictlyUpper>();
+    const Eigen::VectorXd bound = 2.0 * above * tolerance;
+    const Eigen::VectorXd magnitude = R.d().cwiseAbs() + Rd.cwiseAbs() * partial.cwiseAbs();
+    for (int i = 0; i < n; ++i) {
+      EXPECT_LE(std::abs(residual[i]), bound[i] + 1e-10 * magnitude[i]) << "R h_gn - d, row " << i;
+      if (bound[i] > 0.0) worst->partial_residual = std::max(worst->partial_residual, std::abs(residual[i]) / bound[i]);
+    }
+    h_gn = partial;
+    ++worst->partial;
+    const auto* row_sparse = dynamic_cast<const SquareRootFactor*>(&R);
+    if (row_sparse != nullptr && row_sparse->last_rows_pushed() > 0) ++worst->pushed;
+  }
   Eigen::VectorXd h = h_gn;
   if (solver.options().method == IncrementalMethod::kRise) {
     const Eigen::VectorXd q = s.cwiseProduct(s).cwiseProduct(g);
@@ -542,13 +568,20 @@ TEST(IncrementalInvariantsTest, RowSparseFactorMatchesBatchAfterEveryPoseUpdate)
     Worst worst;
     FeedChain(30, 8, 5, &solver, &worst);
     EXPECT_EQ(solver.factorization(), IncrementalFactorization::kRowSparse);
-    std::printf("%s row-sparse: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e\n",
+    std::printf("%s row-sparse: %d checks, worst R^T R %.2e, g %.2e, R^T d %.2e, step %.2e; "
+                "%d partial back-substitutions (%d with pushes), worst residual %.2f of its bound\n",
                 IncrementalMethodName(method),
                 worst.checks,
                 worst.hessian,
                 worst.gradient,
                 worst.rhs,
-                worst.step);
+                worst.step,
+                worst.partial,
+                worst.pushed,
+                worst.partial_residual);
+    // The default threshold is partial, and unrotated rows take pushes.
+    EXPECT_GT(worst.partial, 0);
+    EXPECT_GT(worst.pushed, 0);
   }
 }
 

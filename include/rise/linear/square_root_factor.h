@@ -104,13 +104,18 @@ class SquareRootFactor final : public SquareRootInformation {
   // Partial back-substitution (ISAM2's wildfire on R's rows): h holds a
   // solution for an earlier R; rows in changed_rows() are solved again, and
   // so, from the last row up, is every row that reads an h_j whose value
-  // moved by more than tolerance[j] since the rows reading it were last
-  // solved (propagated[j] holds that value). tolerance 0 reproduces Solve()
-  // exactly. Columns whose h changed are appended to *changed_columns
-  // (unless null).
+  // moved by more than tolerance[j] since it was last propagated
+  // (propagated[j] holds that value). A row Givens has not rotated since the
+  // last full solve takes such a change as R_ij (h_j - propagated_j) from a
+  // by-column copy of R made then, instead of reading its whole row again.
+  // tolerance 0 reproduces Solve() to rounding. Columns whose h changed are
+  // appended to *changed_columns (unless null).
   // Returns the number of rows solved. h and propagated are of size().
   int SolveChanged(const Eigen::VectorXd& tolerance, Eigen::VectorXd* h, Eigen::VectorXd* propagated,
                    std::vector<int>* changed_columns) const;
+  // Of the rows the last SolveChanged solved, those updated from pushed
+  // changes rather than re-solved from their row.
+  int last_rows_pushed() const { return last_rows_pushed_; }
   // Rv kept up to date for v: rows in changed_rows() are multiplied again,
   // and each column j in changed_v (v_j != v_old_j) adds R_ij (v_j - v_old_j)
   // to the other rows reading it. Returns the number of rows visited.
@@ -135,6 +140,24 @@ class SquareRootFactor final : public SquareRootInformation {
   bool all_changed_ = true;
   // SolveChanged's scratch: a mark per row still to solve.
   mutable std::vector<char> queued_;
+  // R by columns at the last full solve (strictly upper entries) and its
+  // diagonal. A row not rotated since then (not dirty) still holds exactly
+  // these values, so a change of h_j reaches it as one multiply-add into
+  // pending_ rather than a re-read of the row, which on a late sphere2500
+  // update is 5.8k rows and 1M entries of the 1.1M read.
+  void TakeSnapshot() const;
+  mutable bool snapshot_valid_ = false;
+  mutable int snap_size_ = 0;  // columns (= rows) in the snapshot.
+  mutable std::vector<int> snap_start_, snap_rows_;
+  mutable std::vector<double> snap_values_, snap_diagonal_;
+  // Per row: rotated, set or appended since the snapshot.
+  mutable std::vector<char> dirty_;
+  mutable int num_dirty_ = 0;
+  // Per column: rows that gained an entry in it since the snapshot.
+  mutable std::vector<std::vector<int>> fill_rows_;
+  mutable std::vector<double> pending_;  // per clean row: sum_j R_ij (h_j - propagated_j) not yet applied.
+  mutable std::vector<char> resolve_;    // per row: re-solve in full (a non-finite change reached it).
+  mutable int last_rows_pushed_ = 0;
   mutable std::vector<char> visited_;  // MultiplyChanged's: the two may run side by side.
   SparseRow scratch_row_, scratch_w_, scratch_next_;  // reused by AddRow: no allocation per rotation.
 };
