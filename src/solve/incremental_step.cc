@@ -72,7 +72,7 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
       for (int i = col; i < col + problem_.dim(v); ++i) tolerance[i] = t / (1.0 + std::sqrt(column_sq[i]));
     }
     internal::StepVectors& sv = st.step_vectors;
-    const bool updated = st.system->UpdateStepVectors(q, tolerance, policy.dog_leg, options_.num_threads, &sv);
+    const bool updated = st.system->UpdateStepVectors(q, tolerance, policy.dog_leg, &sv);
     RISE_CHECK(updated);
     h_gn = sv.h_gn;
     if (policy.dog_leg) Rq = sv.Rq;

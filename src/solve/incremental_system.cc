@@ -270,7 +270,7 @@ class RowSparseSystem final : public IncrementalSystem {
     return ratio > 0.0 && rebuild_cost_ > 0.0 && excess_fold_work_ > ratio * rebuild_cost_;
   }
 
-  bool UpdateStepVectors(const Eigen::VectorXd& q, const Eigen::VectorXd& tolerance, bool with_Rq, int num_threads,
+  bool UpdateStepVectors(const Eigen::VectorXd& q, const Eigen::VectorXd& tolerance, bool with_Rq,
                          StepVectors* sv) override {
     const int n = R_.size();
     auto extend = [n](Eigen::VectorXd* v) {
@@ -288,13 +288,12 @@ class RowSparseSystem final : public IncrementalSystem {
         if (q[j] != sv->q[j]) changed_q.push_back(j);
       }
     }
-    // The two are independent: with two threads R q runs beside the solve.
-    ParallelFor(with_Rq ? 2 : 1, num_threads, [&](int begin, int end, int) {
-      for (int task = begin; task < end; ++task) {
-        if (task == 0) sv->rows_solved = R_.SolveChanged(tolerance, &sv->h_gn, &sv->propagated, nullptr);
-        else R_.MultiplyChanged(q, sv->q, changed_q, &sv->Rq);
-      }
-    });
+    // One after the other on this thread. Run beside the solve on a second
+    // thread, R q (0.2 ms late on sphere2500) saved less than it cost: the
+    // next update's Givens pass then took 1.4 ms instead of 0.9 (rows warm
+    // in the other core's cache), and RISE's total rose from 8.1 to 9.0 s.
+    sv->rows_solved = R_.SolveChanged(tolerance, &sv->h_gn, &sv->propagated, nullptr);
+    if (with_Rq) R_.MultiplyChanged(q, sv->q, changed_q, &sv->Rq);
     if (with_Rq) sv->q = q;
     R_.ClearChangedRows();
     return true;
@@ -423,6 +422,13 @@ class SchurSystem final : public IncrementalSystem {
 
 }  // namespace
 
+namespace {
+// Below this many factors a second thread costs more to wake than it saves:
+// a sphere2500 update linearizes two factors, and with two threads its
+// linearize phase took 0.14 ms against 0.09 ms on one.
+constexpr int kMinFactorsPerThread = 64;
+}  // namespace
+
 Status LinearizeFactors(const Problem& problem,
                         const std::vector<int>& ids,
                         const double* x,
@@ -455,7 +461,7 @@ Status LinearizeFactors(const Problem& problem,
   out->jacobians.resize(jac);
   out->objective.resize(n);
   std::vector<char> ok(n, 1);
-  ParallelFor(n, num_threads, [&](int begin, int end, int) {
+  ParallelFor(n, n < kMinFactorsPerThread ? 1 : num_threads, [&](int begin, int end, int) {
     std::vector<double*> ptrs;
     for (int i = begin; i < end; ++i) {
       const int f = ids[i];

@@ -58,7 +58,7 @@ struct SystemSettings {
 // in place of solving again (IncrementalSystem::UpdateStepVectors).
 struct StepVectors {
   Eigen::VectorXd h_gn;        // R^-1 d, up to the back-substitution tolerance.
-  Eigen::VectorXd propagated;  // per column: the h_gn its reading rows were last solved with.
+  Eigen::VectorXd propagated;  // per column: the h_gn last propagated to the rows reading it.
   Eigen::VectorXd q, Rq;       // the q that Rq holds R q for.
   int rows_solved = 0;         // rows back-substituted by the last call.
 };
@@ -105,11 +105,11 @@ class IncrementalSystem {
   }
   // Brings sv's h_gn (and, with_Rq, R q for the new q) up to date with R and
   // d from where they changed since the last call: partial back-substitution
-  // with a tolerance per column (0 everywhere: exactly R^-1 d). False when
+  // with a tolerance per column (0 everywhere: R^-1 d to rounding). False when
   // the system cannot; the caller then solves in full.
   virtual bool UpdateStepVectors(const Eigen::VectorXd& q, const Eigen::VectorXd& tolerance, bool with_Rq,
-                                 int num_threads, StepVectors* sv) {
-    (void)q, (void)tolerance, (void)with_Rq, (void)num_threads, (void)sv;
+                                 StepVectors* sv) {
+    (void)q, (void)tolerance, (void)with_Rq, (void)sv;
     return false;
   }
 };
