@@ -115,6 +115,10 @@ struct PoseGraphBenchSettings {
   double relinearize_model_error = -1.0;
   bool compare_exact = false;
   bool rise_only = false;
+  // RISE and iSAM alternate this many times and the fastest of each is
+  // reported: the first run in the process also pays for faulting in the
+  // heap's pages, which would otherwise count against RISE alone.
+  int repetitions = 1;
 
   // These settings on top of IncrementalOptions::PoseGraph().
   IncrementalOptions Incremental() const {
@@ -149,13 +153,21 @@ int PoseGraphBench(const std::string& path, const PoseGraphBenchSettings& b) {
   OnlineRun runs[2];
   const IncrementalMethod methods[2] = {IncrementalMethod::kRise, IncrementalMethod::kIsam};
   std::vector<std::array<double, 6>> rise_estimate;
-  for (int m = 0; m < (rise_only ? 1 : 2); ++m) {
-    OnlineRunOptions o = OnlineRunOptions::PoseGraph();
-    o.incremental = settings;
-    o.incremental.method = methods[m];
-    runs[m] = SolvePoseGraphOnline(*graph, o, m == 0 ? &rise_estimate : nullptr);
+  for (int rep = 0; rep < b.repetitions; ++rep) {
+    for (int m = 0; m < (rise_only ? 1 : 2); ++m) {
+      OnlineRunOptions o = OnlineRunOptions::PoseGraph();
+      o.incremental = settings;
+      o.incremental.method = methods[m];
+      OnlineRun run = SolvePoseGraphOnline(*graph, o, m == 0 && rep == 0 ? &rise_estimate : nullptr);
+      if (b.repetitions > 1) {
+        std::printf("%s, run %d of %d: %.2f s\n", m == 0 ? "rise" : "isam", rep + 1, b.repetitions,
+                    run.summary.total_time_s);
+      }
+      if (rep == 0 || run.summary.total_time_s < runs[m].summary.total_time_s) runs[m] = std::move(run);
+    }
   }
   std::printf("\n");
+  if (b.repetitions > 1) std::printf("fastest of %d runs each:\n", b.repetitions);
   PrintTotals("rise", runs[0]);
   if (!rise_only) {
     PrintTotals("isam", runs[1]);
@@ -422,6 +434,9 @@ int main(int argc, char** argv) {
                  "pose graph: relative error of the linear model's objective that triggers a relinearization "
                  "(default: IncrementalOptions::PoseGraph()'s)");
   app.add_flag("--rise-only", g.rise_only, "pose graph: RISE alone (no iSAM run, no batch re-solves)");
+  app.add_option("--repetitions", g.repetitions,
+                 "pose graph: RISE and iSAM alternate this many times; the fastest run of each is reported")
+      ->check(CLI::PositiveNumber);
   app.add_flag("--compare-exact", g.compare_exact,
                "pose graph: RISE again with every row back-substituted (the online objective's gap to it), and "
                "as in the paper (also ordering window 1)");
