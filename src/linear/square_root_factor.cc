@@ -322,14 +322,21 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
       // A non-finite change cannot be pushed (it would stay in the clean
       // rows until the next snapshot): its readers are re-solved instead.
       const bool finite = std::isfinite(delta);
-      if (i < snap_size_) {
-        for (int k = snap_start_[i]; k < snap_start_[i + 1]; ++k) {
-          const int r = snap_rows_[k];
-          queue(r, &next);
-          if (dirty_[r]) continue;
-          if (finite) pending_[r] += snap_values_[k] * delta;
-          else resolve_[r] = 1;
+      // A dirty row takes the push too and discards it when it is solved
+      // from its row, which keeps this loop free of a test per entry.
+      if (i < snap_size_ && snap_start_[i + 1] > snap_start_[i]) {
+        const int* rows = snap_rows_.data();
+        const double* values = snap_values_.data();
+        const int end = snap_start_[i + 1];
+        if (finite) {
+          for (int k = snap_start_[i]; k < end; ++k) {
+            queued_[rows[k]] = 1;
+            pending_[rows[k]] += values[k] * delta;
+          }
+        } else {
+          for (int k = snap_start_[i]; k < end; ++k) queued_[rows[k]] = resolve_[rows[k]] = 1;
         }
+        next = std::max(next, rows[end - 1]);  // a column's rows ascend.
       }
       for (int r : fill_rows_[i]) queue(r, &next);
     }

@@ -134,11 +134,13 @@ struct IncrementalOptions {
   VariableThresholds wildfire_threshold{0.1, 0.1};
   // Partial back-substitution (kRowSparse; ISAM2's wildfire on R's rows):
   // each update solves again only the rows Givens rotated, and the rows that
-  // read an h_j whose change since they were last solved moves its whitened
+  // read an h_j whose change since it was last propagated moves its whitened
   // residuals by more than this, |dh_j| (1 + |R e_j|). The rest keep their
   // step, so a Gauss-Newton step moves (and evaluates) only what changed; a
-  // full relinearization solves everything. 0: every row, exactly R^-1 d.
-  VariableThresholds back_substitution_threshold{0.1, 0.1};
+  // full relinearization solves everything. 0: every row, R^-1 d to rounding.
+  // 0.03 keeps sphere2500's online objective as close to the every-row
+  // solve's as 0.1 did when reached rows were re-read in full.
+  VariableThresholds back_substitution_threshold{0.03, 0.03};
   // Fluid relinearization that would touch more than this fraction of the
   // factors relinearizes everything instead.
   double full_relinearization_fraction = 0.5;
