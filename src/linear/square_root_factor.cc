@@ -50,7 +50,6 @@ void SquareRootFactor::Grow(int count) {
   d_.conservativeResize(n + count);
   d_.tail(count).setZero();
   column_rows_.resize(n + count);
-  fill_rows_.resize(n + count);
   dirty_.resize(n + count, 0);
   row_changed_.resize(n + count, 0);
   ratio_.resize(n + count, 0.0);
@@ -68,7 +67,7 @@ void SquareRootFactor::UpdateRatio(int i) {
 void SquareRootFactor::MarkChanged(int row) {
   if (!dirty_[row]) {
     dirty_[row] = 1;
-    ++num_dirty_;
+    dirty_rows_.push_back(row);
   }
   if (all_changed_ || row_changed_[row]) return;
   row_changed_[row] = 1;
@@ -87,9 +86,8 @@ void SquareRootFactor::AssignFromLowerTriangular(const Eigen::SparseMatrix<doubl
   rows_.assign(n, SparseRow());
   column_sq_.assign(n, 0.0);
   column_rows_.assign(n, {});
-  fill_rows_.resize(n);
   dirty_.assign(n, 0);
-  num_dirty_ = 0;
+  dirty_rows_.clear();
   snapshot_valid_ = false;
   row_changed_.assign(n, 0);
   changed_rows_.clear();
@@ -138,10 +136,7 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
     if (row.cols.empty()) {
       // Column c had no information yet: the new row becomes row c as is.
       row = cur;
-      for (size_t k = 1; k < row.cols.size(); ++k) {
-        column_rows_[row.cols[k]].push_back(c);
-        if (snapshot_valid_) fill_rows_[row.cols[k]].push_back(c);
-      }
+      for (size_t k = 1; k < row.cols.size(); ++k) column_rows_[row.cols[k]].push_back(c);
       UpdateRatio(c);
       d_[c] = e;
       cur.cols.clear();
@@ -175,7 +170,6 @@ int SquareRootFactor::AddRow(const SparseRow& w, double rhs) {
         col = cur.cols[j];
         y = cur.values[j++];
         column_rows_[col].push_back(c);  // fill: row c reads column col from now on.
-        if (snapshot_valid_) fill_rows_[col].push_back(c);
       } else {
         col = row.cols[i];
         x = row.values[i++];
@@ -243,9 +237,7 @@ void SquareRootFactor::TakeSnapshot() const {
     }
   }
   dirty_.assign(n, 0);
-  num_dirty_ = 0;
-  fill_rows_.resize(n);
-  for (std::vector<int>& rows : fill_rows_) rows.clear();
+  dirty_rows_.clear();
   snap_size_ = n;
   snapshot_valid_ = true;
 }
@@ -258,7 +250,7 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
   // A full solve when R was assigned, and when so many rows were rotated
   // since the snapshot that pushing into the rest would save little: it
   // also takes a fresh snapshot, against which h is then exact.
-  if (all_changed_ || !snapshot_valid_ || num_dirty_ > n / 4) {
+  if (all_changed_ || !snapshot_valid_ || static_cast<int>(dirty_rows_.size()) > n / 4) {
     Eigen::VectorXd fresh = Solve();
     if (changed_columns != nullptr) {
       for (int i = 0; i < n; ++i) {
@@ -273,15 +265,17 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
   queued_.resize(n, 0);
   pending_.resize(n, 0.0);
   resolve_.resize(n, 0);
+  // Every dirty row is solved: it holds the rows rotated this update, and
+  // those rotated since the snapshot lie on the same paths to the last
+  // column, which nearly every update's changes reach (838 of 845 on a
+  // late sphere2500 update). A fill entry only ever lands in a dirty row,
+  // so no column needs a list of them. Clean rows are queued by their
+  // pending pushes.
   int top = -1;  // the highest queued row.
-  for (int r : changed_rows_) {
+  for (int r : dirty_rows_) {
     queued_[r] = 1;
     top = std::max(top, r);
   }
-  auto queue = [&](int r, int* next) {
-    queued_[r] = 1;
-    *next = std::max(*next, r);
-  };
   int solved = 0;
   // Rows are solved last first, so that each row is solved after every h_j
   // it reads; a row only queues rows above it, so a downward scan of the
@@ -296,7 +290,7 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
     const int i = next;
     queued_[i] = 0;
     next = i - 1;
-    while (next >= 0 && !queued_[next]) --next;
+    while (next >= 0 && !queued_[next] && pending_[next] == 0.0) --next;
     if (next >= 0) {
       if (dirty_[next] || resolve_[next]) PrefetchRow(rows_[next]);
       else __builtin_prefetch(snap_rows_.data() + snap_start_[next]);
@@ -323,22 +317,19 @@ int SquareRootFactor::SolveChanged(const Eigen::VectorXd& tolerance, Eigen::Vect
       // rows until the next snapshot): its readers are re-solved instead.
       const bool finite = std::isfinite(delta);
       // A dirty row takes the push too and discards it when it is solved
-      // from its row, which keeps this loop free of a test per entry.
+      // from its row, which keeps this loop free of a test per entry. A
+      // push that sums to exactly zero leaves its row as it is.
       if (i < snap_size_ && snap_start_[i + 1] > snap_start_[i]) {
         const int* rows = snap_rows_.data();
         const double* values = snap_values_.data();
         const int end = snap_start_[i + 1];
         if (finite) {
-          for (int k = snap_start_[i]; k < end; ++k) {
-            queued_[rows[k]] = 1;
-            pending_[rows[k]] += values[k] * delta;
-          }
+          for (int k = snap_start_[i]; k < end; ++k) pending_[rows[k]] += values[k] * delta;
         } else {
           for (int k = snap_start_[i]; k < end; ++k) queued_[rows[k]] = resolve_[rows[k]] = 1;
         }
         next = std::max(next, rows[end - 1]);  // a column's rows ascend.
       }
-      for (int r : fill_rows_[i]) queue(r, &next);
     }
   }
   return solved;

@@ -102,12 +102,13 @@ class SquareRootFactor final : public SquareRootInformation {
   const std::vector<int>& rows_of_column(int j) const { return column_rows_[j]; }
 
   // Partial back-substitution (ISAM2's wildfire on R's rows): h holds a
-  // solution for an earlier R; rows in changed_rows() are solved again, and
-  // so, from the last row up, is every row that reads an h_j whose value
-  // moved by more than tolerance[j] since it was last propagated
-  // (propagated[j] holds that value). A row Givens has not rotated since the
-  // last full solve takes such a change as R_ij (h_j - propagated_j) from a
-  // by-column copy of R made then, instead of reading its whole row again.
+  // solution for an earlier R; rows rotated since the last full solve are
+  // solved again, and so, from the last row up, is every row that reads an
+  // h_j whose value moved by more than tolerance[j] since it was last
+  // propagated (propagated[j] holds that value). A row Givens has not
+  // rotated since the last full solve takes such a change as
+  // R_ij (h_j - propagated_j) from a by-column copy of R made then, instead
+  // of reading its whole row again.
   // tolerance 0 reproduces Solve() to rounding. Columns whose h changed are
   // appended to *changed_columns (unless null).
   // Returns the number of rows solved. h and propagated are of size().
@@ -150,12 +151,12 @@ class SquareRootFactor final : public SquareRootInformation {
   mutable int snap_size_ = 0;  // columns (= rows) in the snapshot.
   mutable std::vector<int> snap_start_, snap_rows_;
   mutable std::vector<double> snap_values_, snap_diagonal_;
-  // Per row: rotated, set or appended since the snapshot.
+  // Per row: rotated, set or appended since the snapshot; and those rows.
   mutable std::vector<char> dirty_;
-  mutable int num_dirty_ = 0;
-  // Per column: rows that gained an entry in it since the snapshot.
-  mutable std::vector<std::vector<int>> fill_rows_;
-  mutable std::vector<double> pending_;  // per clean row: sum_j R_ij (h_j - propagated_j) not yet applied.
+  mutable std::vector<int> dirty_rows_;
+  // Per clean row: sum_j R_ij (h_j - propagated_j) not yet applied; nonzero
+  // also marks the row for SolveChanged's scan.
+  mutable std::vector<double> pending_;
   mutable std::vector<char> resolve_;    // per row: re-solve in full (a non-finite change reached it).
   mutable int last_rows_pushed_ = 0;
   mutable std::vector<char> visited_;  // MultiplyChanged's: the two may run side by side.
