@@ -420,13 +420,11 @@ class SchurSystem final : public IncrementalSystem {
   std::vector<int> variable_of_;  // per R_ variable: the problem's.
 };
 
-}  // namespace
-
-namespace {
 // Below this many factors a second thread costs more to wake than it saves:
 // a sphere2500 update linearizes two factors, and with two threads its
 // linearize phase took 0.14 ms against 0.09 ms on one.
 constexpr int kMinFactorsPerThread = 64;
+
 }  // namespace
 
 Status LinearizeFactors(const Problem& problem,
