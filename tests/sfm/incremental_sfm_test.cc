@@ -39,6 +39,10 @@ Eigen::Vector3d Centre(const Vector6d& pose) { return -Rotation(pose).transpose(
 // The registration-path tests run on the first views only (the sanitizer
 // pass pays for every view).
 constexpr int kShortRun = 5;
+// The clean run's bounds on the rendered ring, which the perturbed runs must
+// keep too: under 0.5 degrees, and under 1% of the scene (cameras 4 m from the box).
+constexpr double kMaxRotationDeg = 0.5;
+constexpr double kMaxCentreM = 0.01 * 4.0;
 
 class IncrementalSfmTest : public testing::RenderedSequenceTest {
  protected:
@@ -191,9 +195,8 @@ TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
   Compare(rec, &rotation_deg, &centre_m);
   RecordProperty("rotation_error_deg", std::to_string(rotation_deg));
   RecordProperty("centre_error_m", std::to_string(centre_m));
-  // The bounds: < 0.5 degrees, < 1% of the scene (cameras 4 m from the box).
-  EXPECT_LT(rotation_deg, 0.5);
-  EXPECT_LT(centre_m, 0.01 * 4.0);
+  EXPECT_LT(rotation_deg, kMaxRotationDeg);
+  EXPECT_LT(centre_m, kMaxCentreM);
   // The gauge: the first pair (views 0 and 1, 6 degrees apart) keeps view 0
   // at the origin and a unit baseline.
   EXPECT_EQ(rec.views[0].cam_from_world, Vector6d::Zero());
@@ -242,8 +245,8 @@ TEST_F(IncrementalSfmTest, TenPercentWrongMatchesKeepThePosesWithinTheCleanBound
   std::printf("10%% wrong matches (%d of %d): rotation %.3f deg, centres %.4f m, %zu points\n", replaced, total,
               rotation_deg, centre_m, rec.points.size());
   // The clean run's bounds (RegistersEveryViewOnlineAndMatchesTheGroundTruth).
-  EXPECT_LT(rotation_deg, 0.5);
-  EXPECT_LT(centre_m, 0.01 * 4.0);
+  EXPECT_LT(rotation_deg, kMaxRotationDeg);
+  EXPECT_LT(centre_m, kMaxCentreM);
 }
 
 // Observations that reproject above max_error_px after an update leave the
@@ -277,8 +280,8 @@ TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
   Compare(rec, &rotation_deg, &centre_m);
   std::printf("%d removed, %zu points, rotation %.3f deg, centres %.4f m\n", removed, rec.points.size(),
               rotation_deg, centre_m);
-  EXPECT_LT(rotation_deg, 0.5);
-  EXPECT_LT(centre_m, 0.01 * 4.0);
+  EXPECT_LT(rotation_deg, kMaxRotationDeg);
+  EXPECT_LT(centre_m, kMaxCentreM);
   for (const SfmReconstruction::Point& p : rec.points) EXPECT_GE(p.observations.size(), 2u);
 }
 
@@ -345,8 +348,8 @@ TEST_F(IncrementalSfmTest, IgnoredTwoViewTracksLeaveTheModelAtFinish) {
     Compare(rec, &rotation_deg, &centre_m);
     std::printf("%s: %d two-view points, %zu points in the model, rotation %.3f deg, centres %.4f m\n",
                 ignore ? "ignored" : "kept", before, rec.points.size(), rotation_deg, centre_m);
-    EXPECT_LT(rotation_deg, 0.5);
-    EXPECT_LT(centre_m, 0.01 * 4.0);
+    EXPECT_LT(rotation_deg, kMaxRotationDeg);
+    EXPECT_LT(centre_m, kMaxCentreM);
   }
   EXPECT_LT(points[1], points[0]);
 }
@@ -384,8 +387,8 @@ TEST_F(IncrementalSfmTest, GuidedMatchingContinuesTracksPastTheWindow) {
     Compare(rec, &rotation_deg, &centre_m);
     std::printf("%s: %d guided observations, %.3f per point, rotation %.3f deg, centres %.4f m\n",
                 guided ? "guided" : "window only", found, track[guided ? 1 : 0], rotation_deg, centre_m);
-    EXPECT_LT(rotation_deg, 0.5);
-    EXPECT_LT(centre_m, 0.01 * 4.0);
+    EXPECT_LT(rotation_deg, kMaxRotationDeg);
+    EXPECT_LT(centre_m, kMaxCentreM);
   }
   EXPECT_GT(track[1], track[0]);
 }
@@ -438,8 +441,8 @@ TEST_F(IncrementalSfmTest, PointsOfATrackBrokenByMissedMatchesMergeWhenAViewMatc
     Compare(rec, &rotation_deg, &centre_m);
     std::printf("%s: %d matches dropped, %d points merged at view 5, rotation %.3f deg, centres %.4f m\n",
                 broken ? "broken" : "whole", dropped, merged[broken ? 1 : 0], rotation_deg, centre_m);
-    EXPECT_LT(rotation_deg, 0.5);
-    EXPECT_LT(centre_m, 0.01 * 4.0);
+    EXPECT_LT(rotation_deg, kMaxRotationDeg);
+    EXPECT_LT(centre_m, kMaxCentreM);
   }
   EXPECT_GT(merged[1], 20) << "the broken tracks' second points should merge back";
   EXPECT_GT(merged[1], 4 * merged[0] + 10);
@@ -531,8 +534,8 @@ TEST_F(IncrementalSfmTest, RegistersByRelativePoseWhenPnpCannot) {
   EXPECT_TRUE(sfm.Finish().IsSolutionUsable());
   double rotation_deg = 0.0, centre_m = 0.0;
   Compare(sfm.Reconstruction(), &rotation_deg, &centre_m);
-  EXPECT_LT(rotation_deg, 0.5);
-  EXPECT_LT(centre_m, 0.01 * 4.0);
+  EXPECT_LT(rotation_deg, kMaxRotationDeg);
+  EXPECT_LT(centre_m, kMaxCentreM);
 }
 
 // Off, the same views stay unregistered: nothing else registers them.
