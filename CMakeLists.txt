@@ -44,6 +44,7 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d videoio)
 find_package(PkgConfig REQUIRED)
+include(FindRiseVLFeat)               # VLFeat::VLFeat (SIFT as COLMAP extracts it)
 pkg_check_modules(LIBEXIF REQUIRED IMPORTED_TARGET libexif)  # EXIF focal lengths (rise sfm's first guess).
 
 # Before any target: rise_add_library's INSTALL_INTERFACE and install() read these.
@@ -89,4 +90,5 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/riseConfigVersion.c
 install(FILES ${CMAKE_CURRENT_BINARY_DIR}/riseConfig.cmake
               ${CMAKE_CURRENT_BINARY_DIR}/riseConfigVersion.cmake
               cmake/FindRiseSuiteSparse.cmake
+              cmake/FindRiseVLFeat.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/rise)

@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # Installs only what is missing (a no-op on a machine that ran command one).
 need=0
-for p in cmake g++ pkg-config libeigen3-dev libsuitesparse-dev libceres-dev libopencv-dev libexif-dev libbz2-dev libcli11-dev \
+for p in cmake g++ pkg-config libeigen3-dev libsuitesparse-dev libceres-dev libopencv-dev libvlfeat-dev libexif-dev libbz2-dev libcli11-dev \
          nlohmann-json3-dev libgtest-dev libgmock-dev libbenchmark-dev python3-dev python3-numpy python3-pytest python3-matplotlib \
          pybind11-dev; do
   dpkg -s "$p" >/dev/null 2>&1 || need=1

@@ -39,12 +39,12 @@ rise_add_library(online
 # re-triangulation, batch polish). OpenCV is private: the public headers use
 # rise's own Image and DescriptorMatrix.
 rise_add_library(sfm
-  SRCS sfm/image.cc sfm/opencv_views.cc sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc
+  SRCS sfm/image.cc sfm/opencv_views.cc sfm/calibration.cc sfm/synthetic_sequence.cc sfm/tracks.cc sfm/features.cc sfm/vlfeat_sift.cc
        sfm/frame_source.cc sfm/cameras.cc sfm/scene.cc sfm/two_view.cc sfm/registration.cc sfm/retriangulation.cc
        sfm/batch_polish.cc sfm/incremental_sfm.cc sfm/export.cc sfm/loop_detection.cc
   DEPS rise::model rise::io rise::solve rise::online
   PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio opencv_flann opencv_features2d opencv_calib3d
-               PkgConfig::LIBEXIF)
+               PkgConfig::LIBEXIF VLFeat::VLFeat)
 
 add_library(rise INTERFACE)
 add_library(rise::rise ALIAS rise)

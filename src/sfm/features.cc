@@ -19,6 +19,7 @@
 
 #include "rise/core/check.h"
 #include "sfm/opencv_views.h"
+#include "sfm/vlfeat_sift.h"
 
 namespace rise {
 namespace {
@@ -163,15 +164,16 @@ const char* FeatureTypeName(FeatureType type) {
     case FeatureType::kSift: return "sift";
     case FeatureType::kOrb: return "orb";
     case FeatureType::kAkaze: return "akaze";
+    case FeatureType::kOpenCvSift: return "opencv-sift";
   }
   return "?";
 }
 
 Result<FeatureType> ParseFeatureType(const std::string& name) {
-  for (FeatureType t : {FeatureType::kSift, FeatureType::kOrb, FeatureType::kAkaze}) {
+  for (FeatureType t : {FeatureType::kSift, FeatureType::kOrb, FeatureType::kAkaze, FeatureType::kOpenCvSift}) {
     if (name == FeatureTypeName(t)) return t;
   }
-  return Status::InvalidArgument("features '" + name + "': expected sift, orb or akaze");
+  return Status::InvalidArgument("features '" + name + "': expected sift, orb, akaze or opencv-sift");
 }
 
 Status FeatureOptions::Validate() const {
@@ -263,12 +265,18 @@ Result<ViewFeatures> DetectFeatures(const Image& given, const FeatureOptions& op
   std::vector<cv::KeyPoint> keypoints;
   cv::Ptr<cv::Feature2D> detector;
   switch (options.type) {
-    case FeatureType::kSift: detector = cv::SIFT::create(); break;
+    case FeatureType::kSift: break;
+    case FeatureType::kOpenCvSift: detector = cv::SIFT::create(); break;
     case FeatureType::kOrb: detector = cv::ORB::create(options.max_features); break;
     case FeatureType::kAkaze: detector = cv::AKAZE::create(); break;
   }
   cv::Mat descriptors;
   if (options.type == FeatureType::kSift) {
+    if (!internal::DetectSiftVlfeat(grey, options.max_features, &keypoints, &descriptors)) {
+      return Status::InvalidArgument("image of " + std::to_string(w) + " x " + std::to_string(h) +
+                                     " pixels: no memory for SIFT's pyramid (detect on a smaller copy: max_dim)");
+    }
+  } else if (options.type == FeatureType::kOpenCvSift) {
     // One pass: SIFT's compute() builds the Gaussian pyramid again, which
     // cost more than describing every keypoint (Sceaux, 2832 x 2128: 3.6 s
     // against 5.9 s for detect + compute of 8000, the same descriptors).

@@ -19,3 +19,6 @@ rise_add_test(NAME sfm/loop_detection_test SRCS loop_detection_test.cc DEPS rise
 rise_add_test(NAME sfm/forward_motion_test SRCS forward_motion_test.cc DEPS rise::core rise::sfm)
 # 16 rendered views: minutes under the sanitizers (see tests/solve/CMakeLists.txt).
 set_tests_properties(sfm/forward_motion_test PROPERTIES LABELS "heavy")
+# Links VLFeat to run its own pyramid beside rise's.
+rise_add_test(NAME sfm/vlfeat_sift_test SRCS vlfeat_sift_test.cc
+  DEPS rise::sfm rise_testing_sfm opencv_core opencv_imgproc VLFeat::VLFeat INTERNAL)

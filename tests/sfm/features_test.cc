@@ -49,7 +49,7 @@ class FeaturesTest : public testing::RenderedSequenceTest {
 };
 
 TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
-  for (FeatureType type : {FeatureType::kSift, FeatureType::kOrb, FeatureType::kAkaze}) {
+  for (FeatureType type : {FeatureType::kSift, FeatureType::kOrb, FeatureType::kAkaze, FeatureType::kOpenCvSift}) {
     FeatureOptions o;
     o.type = type;
     o.max_features = 400;
@@ -60,7 +60,9 @@ TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
     std::set<std::pair<double, double>> locations;
     for (const Eigen::Vector2d& k : f->keypoints) locations.insert({k.x(), k.y()});
     EXPECT_LE(locations.size(), 400u) << FeatureTypeName(type);
-    if (type != FeatureType::kSift) EXPECT_LE(f->keypoints.size(), 400u) << FeatureTypeName(type);
+    if (type == FeatureType::kOrb || type == FeatureType::kAkaze) {
+      EXPECT_LE(f->keypoints.size(), 400u) << FeatureTypeName(type);
+    }
     EXPECT_EQ(f->descriptors.rows(), static_cast<int>(f->keypoints.size()));
     EXPECT_EQ(f->colors.size(), f->keypoints.size());
     EXPECT_EQ(*ParseFeatureType(FeatureTypeName(type)), type);
@@ -68,10 +70,11 @@ TEST_F(FeaturesTest, EveryDetectorFindsFeaturesWithinTheCap) {
   EXPECT_FALSE(ParseFeatureType("surf").ok());
 }
 
-// SIFT's cap keeps the largest scales (what a view from farther away sees),
-// not the strongest responses, which on a large image are fine-scale ones.
-// It counts locations, as COLMAP does: a location keeps every orientation.
-TEST_F(FeaturesTest, SiftCapKeepsTheLargestScalesWithAllTheirOrientations) {
+// OpenCV SIFT's cap keeps the largest scales (what a view from farther away
+// sees), not the strongest responses, which on a large image are fine-scale
+// ones. It counts locations, as COLMAP does: a location keeps every
+// orientation. (VLFeat's cap: vlfeat_sift_test.)
+TEST_F(FeaturesTest, OpenCvSiftCapKeepsTheLargestScalesWithAllTheirOrientations) {
   cv::Mat grey;
   cv::cvtColor(ViewMat(0), grey, cv::COLOR_BGR2GRAY);
   std::vector<cv::KeyPoint> all;
@@ -83,6 +86,7 @@ TEST_F(FeaturesTest, SiftCapKeepsTheLargestScalesWithAllTheirOrientations) {
     ++orientations;
   }
   FeatureOptions o;
+  o.type = FeatureType::kOpenCvSift;
   o.max_features = 300;
   ASSERT_GT(by_location.size(), 2u * o.max_features);
   ASSERT_LT(by_location.size(), all.size()) << "no location with two orientations: the test does not cover them";

@@ -19,9 +19,12 @@
 
 namespace rise {
 
-enum class FeatureType { kSift, kOrb, kAkaze };
+// kSift: VLFeat's SIFT with COLMAP's extraction defaults (more repeatable
+// keypoints than OpenCV's, docs/benchmarks.md); kOpenCvSift: OpenCV's SIFT
+// with its defaults. Both give float descriptors on OpenCV's scale.
+enum class FeatureType { kSift, kOrb, kAkaze, kOpenCvSift };
 const char* FeatureTypeName(FeatureType type);
-// "sift" | "orb" | "akaze"; InvalidArgument naming the value otherwise.
+// "sift" | "orb" | "akaze" | "opencv-sift"; InvalidArgument naming the value otherwise.
 Result<FeatureType> ParseFeatureType(const std::string& name);
 
 struct FeatureOptions {
