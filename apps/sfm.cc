@@ -44,7 +44,7 @@ struct SfmArgs {
   bool final_batch = false;
   bool keep_outliers = false;
   bool no_guided_matching = false;
-  bool ignore_two_view_tracks = false;
+  bool ignore_two_view_tracks = SfmOptions().ignore_two_view_tracks;
   std::string output;
   std::string report;
   std::string plot;
@@ -359,7 +359,7 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   CLI::App* cmd = app->add_subcommand("sfm", "Incremental structure from motion from images or a video, refined online by RISE");
   cmd->add_option("INPUT", args->input, "folder of images (sorted by name) or a video file")->required();
   cmd->add_option("--calib", args->calib, "OpenCV calibration (YAML/XML: camera_matrix, distortion_coefficients)");
-  cmd->add_option("--features", args->features, "sift | orb | akaze")->capture_default_str();
+  cmd->add_option("--features", args->features, "sift (VLFeat, COLMAP's defaults) | orb | akaze | opencv-sift")->capture_default_str();
   cmd->add_option("--max-features", args->max_features,
                   "features kept per image (SIFT: the largest-scale locations, each with its orientations; "
                   "ORB, AKAZE: the strongest)")
@@ -400,8 +400,10 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
                 "keep observations above 4 px in the solver (they are still filtered from the outputs)");
   cmd->add_flag("--no-guided-matching", args->no_guided_matching,
                 "do not project map points into a registered view to continue their tracks");
-  cmd->add_flag("--ignore-two-view-tracks", args->ignore_two_view_tracks,
-                "before the final rounds, drop points whose tracks span two images only (COLMAP's default)");
+  cmd->add_flag("--ignore-two-view-tracks,!--keep-two-view-tracks", args->ignore_two_view_tracks,
+                "before the final rounds, drop points whose tracks span two images only (COLMAP's default, on; "
+                "--keep-two-view-tracks keeps them)")
+      ->capture_default_str();
   cmd->add_option("--threads", args->threads,
                   "threads for feature detection and matching (OpenCV) and RISE (results are deterministic per count)")
       ->check(CLI::Range(1, 1024))

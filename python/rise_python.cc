@@ -754,7 +754,7 @@ PYBIND11_MODULE(_rise, m) {
       py::arg("progress") = nullptr, py::arg("ignore_two_view_tracks") = SfmOptions().ignore_two_view_tracks,
       "Incremental SfM as rise sfm runs it on a folder (or a list of image paths): RISE refines after every view. "
       "Returns views (the per-view reports), registered, cameras, images (cam_from_world (w, t)), points (N, 3), "
-      "colors, track_lengths, points_two_view_removed (ignore_two_view_tracks: COLMAP's default, off here) and the "
+      "colors, track_lengths, points_two_view_removed (ignore_two_view_tracks: COLMAP's default, on) and the "
       "summary; progress(view_report) after each view");
 
   py::class_<UpdateSummary>(m, "UpdateSummary", "One incremental update")

@@ -225,11 +225,12 @@ def test_sfm_on_a_staged_sequence_matches_the_command(tmp_path):
     assert expected["points"] == len(result["points"])
     with pytest.raises(ValueError, match="min_angle_deg"):
         rise.sfm(folder, min_angle=float("nan"))
-    assert result["points_two_view_removed"] == 0
-    pruned = rise.sfm(folder, threads=1, ignore_two_view_tracks=True)
-    assert pruned["registered"] == 9
-    assert pruned["points_two_view_removed"] > 0
-    assert len(pruned["points"]) < len(result["points"])
+    # COLMAP's default: points whose tracks span two images leave the model.
+    assert result["points_two_view_removed"] > 0
+    kept = rise.sfm(folder, threads=1, ignore_two_view_tracks=False)
+    assert kept["registered"] == 9
+    assert kept["points_two_view_removed"] == 0
+    assert len(kept["points"]) > len(result["points"])
 
 
 def test_the_command_level_solves_take_any_method_online_ones_too():

@@ -85,11 +85,10 @@ struct SfmOptions {
   bool guided_matching = true;
   // At Finish, points whose tracks and observations span two images leave
   // the solver before the final rounds (COLMAP's tri_ignore_two_view_tracks,
-  // on there by default). Online they stay: the next views register and
-  // continue tracks on them. Off by default: on the staged sequences it
-  // lifts observations per point to COLMAP's level but moves the camera
-  // centres slightly away from the references (docs/benchmarks.md).
-  bool ignore_two_view_tracks = false;
+  // on there by default: the model keeps the tracks more than one pair of
+  // views confirms). Online they stay: the next views register and continue
+  // tracks on them.
+  bool ignore_two_view_tracks = true;
   // RISE with online BA's defaults: the Schur-structured factor, fluid
   // relinearization, IRLS, Jacobian-scaled trust region from 1e4, regularization 1e-4.
   IncrementalOptions incremental;
