@@ -33,7 +33,7 @@ struct SfmArgs {
   std::string features = "sift";
   int max_features = 8000;
   int every = 1;
-  int max_dim = 0;
+  int max_dim = FeatureOptions().max_dim;
   int window = 8;
   int loop_candidates = SfmOptions().loop_candidates;
   double loop_min_shared = SfmOptions().loop_min_shared;
@@ -366,7 +366,9 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
       ->check(CLI::Range(16, 1000000))
       ->capture_default_str();
   cmd->add_option("--every", args->every, "use every N-th image or frame")->check(CLI::Range(1, 1000000))->capture_default_str();
-  cmd->add_option("--max-dim", args->max_dim, "detect on images downscaled to at most this many pixels a side (0: full size)")
+  cmd->add_option("--max-dim", args->max_dim,
+                  "detect on images downscaled to at most this many pixels a side (0: full size; COLMAP's "
+                  "max_image_size)")
       ->check(CLI::Range(0, 1000000))
       ->capture_default_str();
   cmd->add_option("--window", args->window, "match each view against this many previous views")

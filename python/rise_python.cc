@@ -748,7 +748,7 @@ PYBIND11_MODULE(_rise, m) {
         return out;
       },
       py::arg("images"), py::arg("calibration") = py::none(), py::arg("features") = "sift",
-      py::arg("max_features") = 8000, py::arg("max_dim") = 0, py::arg("window") = SfmOptions().window,
+      py::arg("max_features") = 8000, py::arg("max_dim") = FeatureOptions().max_dim, py::arg("window") = SfmOptions().window,
       py::arg("loop_candidates") = SfmOptions().loop_candidates, py::arg("min_angle") = SfmOptions().min_angle_deg,
       py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
       py::arg("progress") = nullptr, py::arg("ignore_two_view_tracks") = SfmOptions().ignore_two_view_tracks,

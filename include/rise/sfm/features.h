@@ -33,8 +33,10 @@ struct FeatureOptions {
   // scales, counted in locations with all their orientations (COLMAP's
   // max_num_features), so a SIFT view may hold more keypoints than this.
   int max_features = 8000;
-  // Detect on a copy resized so that max(width, height) <= max_dim (0: full size).
-  int max_dim = 0;
+  // Detect on a copy resized so that max(width, height) <= max_dim (0: full
+  // size). COLMAP's max_image_size: SIFT's pyramid takes about 360 bytes per
+  // detected pixel, so a 24-megapixel photo at full size would need 9 GB.
+  int max_dim = 3200;
   Status Validate() const;
 };
 
