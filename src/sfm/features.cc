@@ -341,10 +341,16 @@ Result<ViewFeatures> DetectFeatures(const Image& given, const FeatureOptions& op
 }
 
 struct FeatureIndex::Matcher {
+  // Binary descriptors: a brute-force Hamming matcher.
   cv::Ptr<cv::DescriptorMatcher> matcher;
-  // The brute-force matcher searches the matrices it was given, not a copy,
-  // so binary descriptors are kept here (FLANN builds its own copy).
+  // The descriptors searched: neither the brute-force matcher nor FLANN's
+  // index copies the matrix it is given, and `features` may go away.
   cv::Mat train;
+  // Float descriptors: FLANN's index itself rather than FlannBasedMatcher,
+  // whose knnMatch searches on one thread: knnSearch is const, so blocks
+  // of queries are searched in parallel (the same trees, the same results).
+  std::unique_ptr<cv::flann::Index> flann;
+  int indexed = 0;  // rows in the index.
 };
 
 FeatureIndex::FeatureIndex(const ViewFeatures& features)
@@ -361,15 +367,14 @@ FeatureIndex::FeatureIndex(const ViewFeatures& features)
     // staged sequence for no registration and no accuracy (KITTI's centres
     // were 0.049% / 0.095% of the path at 64, 0.047% / 0.089% at 32); 16
     // lost a Lund view (docs/benchmarks.md).
-    matcher_->matcher = cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4),
-                                                           cv::makePtr<cv::flann::SearchParams>(32));
-    matcher_->train = internal::CvView(features.descriptors);
+    matcher_->train = internal::CvView(features.descriptors).clone();
+    matcher_->indexed = matcher_->train.rows;
+    matcher_->flann =
+        std::make_unique<cv::flann::Index>(matcher_->train, cv::flann::KDTreeIndexParams(4), cvflann::FLANN_DIST_L2);
+    return;
   }
   matcher_->matcher->add(std::vector<cv::Mat>{matcher_->train});
   matcher_->matcher->train();
-  // FLANN searches its merged copy from now on; drop the header over
-  // `features`, which may go away.
-  if (features.descriptors.type() == DescriptorMatrix::Type::kFloat32) matcher_->train = cv::Mat();
 }
 
 FeatureIndex::~FeatureIndex() = default;
@@ -381,6 +386,31 @@ void FeatureIndex::Knn(const DescriptorMatrix& queries,
                        std::vector<std::vector<DescriptorMatch>>* out) const {
   out->clear();
   if (matcher_ == nullptr || queries.empty() || k < 1 || queries.type() != type_ || queries.cols() != cols_) return;
+  if (matcher_->flann != nullptr) {
+    const cv::Mat q = internal::CvView(queries);
+    const int rows = q.rows, kk = std::min(k, matcher_->indexed);
+    cv::Mat indices(rows, kk, CV_32S), dists(rows, kk, CV_32F);
+    // Blocks of 256 queries: enough work per task, and the same split
+    // whatever the thread count.
+    constexpr int kBlock = 256;
+    cv::parallel_for_(cv::Range(0, (rows + kBlock - 1) / kBlock), [&](const cv::Range& r) {
+      for (int b = r.start; b < r.end; ++b) {
+        const int begin = b * kBlock, end = std::min(rows, begin + kBlock);
+        cv::Mat block_indices = indices.rowRange(begin, end), block_dists = dists.rowRange(begin, end);
+        matcher_->flann->knnSearch(q.rowRange(begin, end), block_indices, block_dists, kk, cv::flann::SearchParams(32));
+      }
+    });
+    out->resize(rows);
+    for (int i = 0; i < rows; ++i) {
+      (*out)[i].reserve(kk);
+      for (int j = 0; j < kk; ++j) {
+        const int train = indices.at<int>(i, j);
+        // FLANN reports squared L2 distances; FlannBasedMatcher took their roots.
+        if (train >= 0) (*out)[i].push_back({i, train, std::sqrt(dists.at<float>(i, j))});
+      }
+    }
+    return;
+  }
   std::vector<std::vector<cv::DMatch>> knn;
   matcher_->matcher->knnMatch(internal::CvView(queries), knn, k);
   out->resize(knn.size());
