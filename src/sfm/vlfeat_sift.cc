@@ -7,7 +7,6 @@
 #include <memory>
 #include <mutex>
 #include <vector>
-#include <numeric>
 
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -214,7 +213,7 @@ bool DetectSiftVlfeat(const cv::Mat& grey, int max_locations, std::vector<cv::Ke
   // Octave -1 in one filter and octaves 0-2 in another, so that octave -1's
   // pyramid is still there when the coarser octaves are done: its keypoints
   // have the smallest scales, and only as many of them as the cap leaves
-  // room for are described (a 8-megapixel image detects about 60000
+  // room for are described (an 8-megapixel image detects about 60000
   // locations and keeps 8000).
   SiftPtr fine = TakeFilter(image.cols, image.rows, 1, kFirstOctave);
   SiftPtr coarse = TakeFilter(image.cols, image.rows, kNumOctaves - 1, 0);
@@ -230,8 +229,8 @@ bool DetectSiftVlfeat(const cv::Mat& grey, int max_locations, std::vector<cv::Ke
     Detect(coarse.get(), &kept);
     Describe(coarse.get(), &kept, first, kept.size());
   }
-  auto located = [](const Described& d) { return d.num_angles == 0; };
-  kept.erase(std::remove_if(kept.begin(), kept.end(), located), kept.end());
+  auto unoriented = [](const Described& d) { return d.num_angles == 0; };
+  kept.erase(std::remove_if(kept.begin(), kept.end(), unoriented), kept.end());
   // The largest scales, counted in locations (COLMAP's max_num_features):
   // the coarser octaves first, then octave -1's by scale while room is left.
   if (static_cast<int>(kept.size()) >= max_locations) {
