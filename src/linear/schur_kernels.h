@@ -9,6 +9,13 @@
 
 namespace rise::internal {
 
+// A = L L^T in place (lower triangle; false when A is not positive
+// definite), right-looking by panels of 96 columns, the panel below the
+// diagonal and the trailing update split over `threads`: Eigen's LLT runs on
+// one thread, and BA's dense root reaches 657 columns (ladybug-73). Only the
+// lower triangle is read and written. Not for use inside ParallelFor.
+bool ParallelLowerCholesky(Eigen::Ref<Eigen::MatrixXd> A, int threads);
+
 // A pivot this small against its column's norm counts as singular, as
 // IncrementalOptions::singular_tolerance does for the whole factor: rounding
 // in a rank-deficient block leaves pivots near 1e-16 of its scale.
