@@ -13,6 +13,7 @@
 #include "rise/core/timer.h"
 #include "rise/sfm/calibration.h"
 #include "sfm/opencv_views.h"
+#include "sfm/vlfeat_sift.h"
 
 namespace rise {
 
@@ -104,7 +105,10 @@ Status FrameSourceOptions::Validate() const {
 FrameSource::FrameSource(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) { impl_->Prefetch(); }
 FrameSource::FrameSource(FrameSource&&) noexcept = default;
 FrameSource& FrameSource::operator=(FrameSource&&) noexcept = default;
-FrameSource::~FrameSource() = default;
+FrameSource::~FrameSource() {
+  impl_.reset();  // waits for the frame in flight.
+  internal::ReleaseKeptSiftFilters();
+}
 
 Result<FrameSource> FrameSource::Files(std::vector<std::filesystem::path> files, const FrameSourceOptions& options) {
   if (Status s = options.Validate(); !s.ok()) return s;

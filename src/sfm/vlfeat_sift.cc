@@ -122,9 +122,9 @@ bool NextOctave(VlSiftFilt* from, VlSiftFilt* to, int o) {
 // Filters are kept for the next image: a sequence's images share a size,
 // and touching the buffers' fresh pages (about 360 bytes per pixel of the
 // image, most of it octave -1's) cost more than the pyramid itself on
-// 8-megapixel images. At most kKeptFilters are kept: the two of each of
-// two detection threads.
-constexpr size_t kKeptFilters = 4;
+// 8-megapixel images. At most kKeptFilters are kept: the two of the one
+// image a FrameSource detects at a time.
+constexpr size_t kKeptFilters = 2;
 std::mutex filters_mutex;
 std::vector<SiftPtr>& KeptFilters() {
   static std::vector<SiftPtr>* kept = new std::vector<SiftPtr>();  // never destroyed: no order problem at exit.
@@ -204,6 +204,14 @@ void Detect(VlSiftFilt* f, std::vector<Described>* out) {
 bool BySigma(const Described& a, const Described& b) { return a.key.sigma > b.key.sigma; }
 
 }  // namespace
+
+void ReleaseKeptSiftFilters() {
+  std::vector<SiftPtr> released;
+  {
+    std::lock_guard<std::mutex> lock(filters_mutex);
+    released.swap(KeptFilters());
+  }
+}
 
 bool DetectSiftVlfeat(const cv::Mat& grey, int max_locations, std::vector<cv::KeyPoint>* keypoints,
                       cv::Mat* descriptors) {

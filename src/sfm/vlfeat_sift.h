@@ -21,6 +21,10 @@ namespace rise::internal {
 bool DetectSiftVlfeat(const cv::Mat& grey, int max_locations, std::vector<cv::KeyPoint>* keypoints,
                       cv::Mat* descriptors);
 
+// Frees the filters kept for the next image (gigabytes for large images);
+// FrameSource calls it when it goes away. Filters in use are not affected.
+void ReleaseKeptSiftFilters();
+
 }  // namespace rise::internal
 
 #endif  // RISE_SRC_SFM_VLFEAT_SIFT_H_

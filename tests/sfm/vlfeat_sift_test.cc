@@ -1,8 +1,9 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // SIFT as COLMAP extracts it: rise builds VLFeat's Gaussian pyramid with
 // OpenCV's filters, so its keypoints and descriptors are checked against
-// VLFeat's own pipeline on a rendered view; and the cap keeps the coarsest
-// locations with all of their orientations.
+// VLFeat's own pipeline on a rendered view; filters kept for the next image
+// give what fresh ones give; and the cap keeps the coarsest locations with
+// all of their orientations.
 #include "sfm/vlfeat_sift.h"
 
 #include <algorithm>
@@ -131,6 +132,25 @@ TEST_F(VlfeatSiftTest, MatchesVlfeatsOwnPyramid) {
     EXPECT_GE(found, 0.99 * d.size()) << name << ": " << found << " of " << d.size() << " found";
     EXPECT_GE(close, 0.99 * d.size()) << name << ": " << close << " of " << d.size() << " close";
   }
+}
+
+// A filter kept from the last image of the same size gives what a fresh one
+// gives, with another image between them.
+TEST_F(VlfeatSiftTest, KeptFiltersGiveWhatFreshOnesGive) {
+  const cv::Mat grey = Grey();
+  internal::ReleaseKeptSiftFilters();
+  const std::vector<Feature> fresh = Rise(grey, kAll);
+  cv::Mat other;
+  cv::flip(grey, other, 1);
+  Rise(other, kAll);
+  const std::vector<Feature> kept = Rise(grey, kAll);
+  ASSERT_EQ(kept.size(), fresh.size());
+  for (size_t i = 0; i < kept.size(); ++i) {
+    EXPECT_EQ(kept[i].x, fresh[i].x);
+    EXPECT_EQ(kept[i].y, fresh[i].y);
+    EXPECT_EQ(Distance(kept[i].descriptor, fresh[i].descriptor), 0.0) << i;
+  }
+  internal::ReleaseKeptSiftFilters();
 }
 
 // The cap counts locations and keeps the coarsest: octaves 0-2 first, by
