@@ -359,7 +359,8 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   CLI::App* cmd = app->add_subcommand("sfm", "Incremental structure from motion from images or a video, refined online by RISE");
   cmd->add_option("INPUT", args->input, "folder of images (sorted by name) or a video file")->required();
   cmd->add_option("--calib", args->calib, "OpenCV calibration (YAML/XML: camera_matrix, distortion_coefficients)");
-  cmd->add_option("--features", args->features, "sift (VLFeat, COLMAP's defaults) | orb | akaze | opencv-sift")->capture_default_str();
+  cmd->add_option("--features", args->features, "sift (VLFeat, COLMAP's defaults) | orb | akaze | opencv-sift")
+      ->capture_default_str();
   cmd->add_option("--max-features", args->max_features,
                   "features kept per image (SIFT: the largest-scale locations, each with its orientations; "
                   "ORB, AKAZE: the strongest)")

@@ -86,7 +86,6 @@ constexpr int kMinParallelRoot = 256;
 
 }  // namespace
 
-
 SchurSquareRootFactor::SchurSquareRootFactor(const SchurFactorOptions& options) : options_(options) {}
 
 int SchurSquareRootFactor::AddVariable(int dim, bool eliminated) {
