@@ -183,6 +183,9 @@ TEST_F(VlfeatSiftTest, CapKeepsTheCoarsestLocationsWithAllTheirOrientations) {
         EXPECT_EQ(Distance(kept[rows[r]].descriptor, all[same[r]].descriptor), 0.0);
       }
       const bool fine = kept_k[rows[0]].octave < 0;
+      if (cap <= coarse) {
+        EXPECT_FALSE(fine) << "octave -1 is kept only when the coarse octaves leave room";
+      }
       if (fine == (cap > coarse)) smallest_kept = std::min<double>(smallest_kept, kept_k[rows[0]].size);
     }
     for (const auto& [at, rows] : all_at) {
