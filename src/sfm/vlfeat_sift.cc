@@ -48,10 +48,10 @@ void Smooth(const float* in, float* out, int w, int h, double sigma) {
 // the last sample repeated, in both directions (so out's pixel 2x is in's x).
 void Upsample(const cv::Mat& in, float* out) {
   const int w = in.cols, h = in.rows, ow = 2 * w;
-  cv::Mat rows(h, ow, CV_32F);
+  // The even rows first, doubled along x; then each odd row between them.
   for (int y = 0; y < h; ++y) {
     const float* a = in.ptr<float>(y);
-    float* r = rows.ptr<float>(y);
+    float* r = out + static_cast<size_t>(2 * y) * ow;
     for (int x = 0; x + 1 < w; ++x) {
       r[2 * x] = a[x];
       r[2 * x + 1] = 0.5f * (a[x] + a[x + 1]);
@@ -59,14 +59,10 @@ void Upsample(const cv::Mat& in, float* out) {
     r[ow - 2] = r[ow - 1] = a[w - 1];
   }
   for (int y = 0; y < h; ++y) {
-    const float* a = rows.ptr<float>(y);
-    const float* b = rows.ptr<float>(std::min(y + 1, h - 1));
-    float* even = out + static_cast<size_t>(2 * y) * ow;
-    float* odd = even + ow;
-    for (int x = 0; x < ow; ++x) {
-      even[x] = a[x];
-      odd[x] = y + 1 < h ? 0.5f * (a[x] + b[x]) : a[x];
-    }
+    const float* a = out + static_cast<size_t>(2 * y) * ow;
+    const float* b = y + 1 < h ? a + 2 * ow : a;
+    float* odd = out + static_cast<size_t>(2 * y + 1) * ow;
+    for (int x = 0; x < ow; ++x) odd[x] = y + 1 < h ? 0.5f * (a[x] + b[x]) : a[x];
   }
 }
 
@@ -103,15 +99,16 @@ bool NextOctave(VlSiftFilt* from, VlSiftFilt* to, int o) {
   if (w < kMinOctaveSide || h < kMinOctaveSide) return false;
   const int s_best = std::min(from->s_min + from->S, from->s_max);
   const float* src = Level(from, s_best);
-  cv::Mat half(h, w, CV_32F);
-  for (int y = 0; y < h; ++y) {
-    float* r = half.ptr<float>(y);
-    const float* row = src + static_cast<size_t>(2 * y) * pw;
-    for (int x = 0; x < w; ++x) r[x] = row[2 * x];
-  }
   to->octave_width = w;
   to->octave_height = h;
-  std::copy_n(half.ptr<float>(), static_cast<size_t>(w) * h, Level(to, to->s_min));
+  // Also when from == to: the new level s_min (a quarter of the old level's
+  // size, at the buffer's start) ends before the old level s_best begins.
+  float* dst = Level(to, to->s_min);
+  for (int y = 0; y < h; ++y) {
+    const float* row = src + static_cast<size_t>(2 * y) * pw;
+    float* r = dst + static_cast<size_t>(y) * w;
+    for (int x = 0; x < w; ++x) r[x] = row[2 * x];
+  }
   const double sa = to->sigma0 * std::pow(to->sigmak, to->s_min);
   const double sb = to->sigma0 * std::pow(to->sigmak, s_best - to->S);
   if (sa > sb) Smooth(Level(to, to->s_min), Level(to, to->s_min), w, h, std::sqrt(sa * sa - sb * sb));
@@ -168,19 +165,23 @@ struct Described {
   VlSiftKeypoint key;
   int num_angles = 0;
   double angles[4] = {};
-  std::array<std::array<float, 128>, kMaxOrientations> descriptors;
 };
+// A key's descriptors, one per orientation: kept apart from the keys, since
+// most of octave -1's keys are never described.
+using Descriptors = std::array<std::array<float, 128>, kMaxOrientations>;
 
-// Orientations and descriptors of keys[begin, end) in f's current octave.
-// The first key inside the octave's bounds fills VLFeat's gradient cache;
-// after it orientations and descriptors only read the filter, so the rest
-// run in parallel.
-void Describe(VlSiftFilt* f, std::vector<Described>* keys, size_t begin, size_t end) {
+// Orientations and descriptors of keys[begin, end) in f's current octave,
+// into descriptors[begin, end). The first key inside the octave's bounds
+// fills VLFeat's gradient cache; after it orientations and descriptors only
+// read the filter, so the rest run in parallel.
+void Describe(VlSiftFilt* f, std::vector<Described>* keys, std::vector<Descriptors>* descriptors, size_t begin,
+              size_t end) {
+  if (descriptors->size() < end) descriptors->resize(end);
   auto describe = [&](size_t i) {
     Described& d = (*keys)[i];
     d.num_angles = std::min(kMaxOrientations, vl_sift_calc_keypoint_orientations(f, d.angles, &d.key));
     for (int a = 0; a < d.num_angles; ++a) {
-      float* out = d.descriptors[a].data();
+      float* out = (*descriptors)[i][a].data();
       vl_sift_calc_keypoint_descriptor(f, out, &d.key, d.angles[a]);
       for (int c = 0; c < 128; ++c) out[c] = std::min(255.0f, 512.0f * out[c]);
     }
@@ -226,52 +227,64 @@ bool DetectSiftVlfeat(const cv::Mat& grey, int max_locations, std::vector<cv::Ke
   SiftPtr fine = TakeFilter(image.cols, image.rows, 1, kFirstOctave);
   SiftPtr coarse = TakeFilter(image.cols, image.rows, kNumOctaves - 1, 0);
   if (fine == nullptr || coarse == nullptr) return false;
-  std::vector<Described> fine_keys, kept;
+  std::vector<Described> fine_keys, coarse_keys;
+  std::vector<Descriptors> fine_descriptors, coarse_descriptors;
   FirstOctave(fine.get(), image);
   Detect(fine.get(), &fine_keys);
   VlSiftFilt* from = fine.get();
   for (int o = 0; o < kNumOctaves + kFirstOctave; ++o) {
     if (!NextOctave(from, coarse.get(), o)) break;
     from = coarse.get();
-    const size_t first = kept.size();
-    Detect(coarse.get(), &kept);
-    Describe(coarse.get(), &kept, first, kept.size());
+    const size_t first = coarse_keys.size();
+    Detect(coarse.get(), &coarse_keys);
+    Describe(coarse.get(), &coarse_keys, &coarse_descriptors, first, coarse_keys.size());
   }
-  auto unoriented = [](const Described& d) { return d.num_angles == 0; };
-  kept.erase(std::remove_if(kept.begin(), kept.end(), unoriented), kept.end());
   // The largest scales, counted in locations (COLMAP's max_num_features):
   // the coarser octaves first, then octave -1's by scale while room is left.
+  struct Kept {
+    const Described* key;
+    const Descriptors* descriptors;
+  };
+  std::vector<Kept> kept;
+  for (size_t i = 0; i < coarse_keys.size(); ++i) {
+    if (coarse_keys[i].num_angles > 0) kept.push_back({&coarse_keys[i], &coarse_descriptors[i]});
+  }
   if (static_cast<int>(kept.size()) >= max_locations) {
-    std::stable_sort(kept.begin(), kept.end(), BySigma);
+    std::stable_sort(kept.begin(), kept.end(), [](const Kept& a, const Kept& b) { return BySigma(*a.key, *b.key); });
     kept.resize(max_locations);
   } else {
     std::stable_sort(fine_keys.begin(), fine_keys.end(), BySigma);
+    // Batches of a little more than the room (a few keys have no
+    // orientation) until enough of them are oriented.
     size_t next = 0;
-    while (static_cast<int>(kept.size()) < max_locations && next < fine_keys.size()) {
-      const size_t room = static_cast<size_t>(max_locations) - kept.size();
-      // A few of them have no orientation: a little more than the room.
-      const size_t end = std::min(fine_keys.size(), next + room + room / 8 + 16);
-      Describe(fine.get(), &fine_keys, next, end);
-      for (size_t i = next; i < end && static_cast<int>(kept.size()) < max_locations; ++i) {
-        if (fine_keys[i].num_angles > 0) kept.push_back(fine_keys[i]);
-      }
+    for (size_t oriented = kept.size(); static_cast<int>(oriented) < max_locations && next < fine_keys.size();) {
+      const size_t left = static_cast<size_t>(max_locations) - oriented;
+      const size_t end = std::min(fine_keys.size(), next + left + left / 8 + 16);
+      Describe(fine.get(), &fine_keys, &fine_descriptors, next, end);
+      for (size_t i = next; i < end; ++i) oriented += fine_keys[i].num_angles > 0 ? 1 : 0;
       next = end;
+    }
+    // Taken in scale order once fine_descriptors no longer grows, so that
+    // the pointers stay valid.
+    for (size_t i = 0; i < next && static_cast<int>(kept.size()) < max_locations; ++i) {
+      if (fine_keys[i].num_angles > 0) kept.push_back({&fine_keys[i], &fine_descriptors[i]});
+    }
+  }
+  int rows = 0;
+  for (const Kept& k : kept) rows += k.key->num_angles;
+  descriptors->create(rows, 128, CV_32F);
+  keypoints->reserve(rows);
+  for (const Kept& k : kept) {
+    const Described& d = *k.key;
+    for (int a = 0; a < d.num_angles; ++a) {
+      const float angle = static_cast<float>(d.angles[a] * 180.0 / CV_PI);
+      keypoints->emplace_back(d.key.x, d.key.y, 2.0f * d.key.sigma, angle, 0.0f, d.key.o);
+      std::copy((*k.descriptors)[a].begin(), (*k.descriptors)[a].end(),
+                descriptors->ptr<float>(static_cast<int>(keypoints->size()) - 1));
     }
   }
   GiveBack(std::move(fine));
   GiveBack(std::move(coarse));
-  int rows = 0;
-  for (const Described& d : kept) rows += d.num_angles;
-  descriptors->create(rows, 128, CV_32F);
-  keypoints->reserve(rows);
-  for (const Described& d : kept) {
-    for (int a = 0; a < d.num_angles; ++a) {
-      const float angle = static_cast<float>(d.angles[a] * 180.0 / CV_PI);
-      keypoints->emplace_back(d.key.x, d.key.y, 2.0f * d.key.sigma, angle, 0.0f, d.key.o);
-      std::copy(d.descriptors[a].begin(), d.descriptors[a].end(),
-                descriptors->ptr<float>(static_cast<int>(keypoints->size()) - 1));
-    }
-  }
   return true;
 }
 
