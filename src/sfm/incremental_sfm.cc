@@ -6,6 +6,7 @@
 #include "rise/sfm/incremental_sfm.h"
 
 #include <algorithm>
+#include <cmath>
 #include <functional>
 #include <optional>
 #include <utility>
@@ -56,6 +57,10 @@ Status SfmOptions::Validate() const {
     return Status::InvalidArgument("ratio " + std::to_string(matching.ratio) + ": must be in (0, 1]");
   }
   if (!(max_error_px > 0.0)) return Status::InvalidArgument("max_error_px: must be > 0");
+  if (!(admit_max_error_px > 0.0 && std::isfinite(admit_max_error_px))) {
+    return Status::InvalidArgument("admit_max_error_px " + std::to_string(admit_max_error_px) +
+                                   ": must be finite and > 0");
+  }
   for (const auto& [name, deg] : {std::pair<const char*, double>{"min_angle_deg", min_angle_deg},
                                    {"relative_min_angle_deg", relative_min_angle_deg},
                                    {"init_min_angle_deg", init_min_angle_deg}}) {

@@ -175,7 +175,7 @@ PnpRegistration RegisterByPnp(int view, const std::vector<ViewPair>& pairs, cons
                             tvec,
                             false,
                             1000,
-                            static_cast<float>(o.max_error_px),
+                            static_cast<float>(scene->AdmitErrorPx()),
                             0.9999,
                             inliers,
                             cv::SOLVEPNP_EPNP);

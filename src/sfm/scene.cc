@@ -180,7 +180,7 @@ void Scene::ObservePoints(int view, const std::vector<std::pair<int, int>>& corr
   for (const auto& [k, point] : corr) {
     if (Sees(point, view) || views[view].point_of[k] >= 0) continue;
     const double e = ErrorIn(view, PointOf(point), k);
-    if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, view, k);
+    if (e >= 0.0 && e <= AdmitErrorPx()) AddObservation(point, view, k);
   }
 }
 
@@ -189,7 +189,7 @@ int Scene::ContinueTracks(int view) {
   if (!o.guided_matching || !v.index || v.index->empty() || v.features.descriptors.empty()) return 0;
   const double* pose = PoseOf(view);
   const PinholeIntrinsics K = IntrinsicsOf(view);
-  const double radius = o.max_error_px;
+  const double radius = AdmitErrorPx();
   // Points the view does not observe that project into its image, with the
   // descriptor of their last observation as the query.
   std::vector<int> candidates;
@@ -311,7 +311,7 @@ void Scene::ExtendTracks() {
       for (const FeatureRef& f : track.features) {
         if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0 || Sees(point, f.image)) continue;
         const double e = ErrorIn(f.image, X, f.feature);
-        if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, f.image, f.feature);
+        if (e >= 0.0 && e <= AdmitErrorPx()) AddObservation(point, f.image, f.feature);
       }
       if (split >= 0) CompleteFrom(point, tracks.split_components[split]);
       continue;

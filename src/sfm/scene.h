@@ -2,6 +2,7 @@
 #ifndef RISE_SRC_SFM_SCENE_H_
 #define RISE_SRC_SFM_SCENE_H_
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <functional>
@@ -63,7 +64,7 @@ struct Scene {
   explicit Scene(const SfmOptions& options)
       : o(options), solver(options.incremental), cameras(options.refine_intrinsics) {}
 
-  const SfmOptions& o;  // max_error_px, min_angle_deg, kernel (the owner keeps it alive).
+  const SfmOptions& o;  // max_error_px, admit_max_error_px, min_angle_deg, kernel (the owner keeps it alive).
   IncrementalSolver solver;
   CameraRegistry cameras;
   std::vector<View> views;
@@ -97,6 +98,12 @@ struct Scene {
   double ErrorAt(const double* pose, int view, const Eigen::Vector3d& X, int keypoint) const;
   double ErrorIn(int view, const Eigen::Vector3d& X, int keypoint) const {
     return ErrorAt(PoseOf(view), view, X, keypoint);
+  }
+  // How far an observation may be from its projection to join a point that
+  // exists: the update decides, and the outlier filter is strict. Only
+  // max_error_px when nothing takes observations out of the solver.
+  double AdmitErrorPx() const {
+    return o.remove_outliers ? std::max(o.admit_max_error_px, o.max_error_px) : o.max_error_px;
   }
   // A point has at most one observation per image.
   bool Sees(int point, int image) const;

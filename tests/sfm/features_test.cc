@@ -136,6 +136,65 @@ TEST_F(FeaturesTest, DownscaledDetectionReportsKeypointsInTheGivenImage) {
   EXPECT_GT(close, static_cast<int>(b->keypoints.size()) / 2);
 }
 
+// A minimal sample's essential matrix fits its own noise; refitted to all
+// of its inliers (LO-RANSAC, as COLMAP verifies) it keeps nearly every
+// match the true geometry explains at the threshold, and no gross outlier.
+TEST(VerifyMatchesTest, KeepsTheMatchesTheTrueGeometryExplains) {
+  const double f = 1000.0, w = 1280.0, h = 960.0, sigma = 1.2;
+  CameraCalibration k;
+  k.intrinsics << f, f, 0.5 * (w - 1), 0.5 * (h - 1), 0, 0, 0, 0, 0;
+  const Eigen::Matrix3d R = AngleAxisToRotationMatrix(Eigen::Vector3d(0.02, -0.15, 0.01));
+  const Eigen::Vector3d t(1.0, 0.05, 0.1);  // b_from_a: X_b = R X_a + t.
+  cv::RNG rng(7);
+  ViewFeatures a, b;
+  a.width = b.width = static_cast<int>(w);
+  a.height = b.height = static_cast<int>(h);
+  auto project = [&](const Eigen::Vector3d& X) {
+    return Eigen::Vector2d(f * X.x() / X.z() + k.intrinsics[2], f * X.y() / X.z() + k.intrinsics[3]);
+  };
+  FeatureMatches m;
+  std::vector<bool> wrong;
+  while (a.keypoints.size() < 800) {
+    const Eigen::Vector3d X(rng.uniform(-4.0, 4.0), rng.uniform(-3.0, 3.0), rng.uniform(6.0, 14.0));
+    const Eigen::Vector2d pa = project(X), pb = project(R * X + t);
+    auto inside = [&](const Eigen::Vector2d& p) { return p.x() >= 0 && p.x() <= w && p.y() >= 0 && p.y() <= h; };
+    if (!inside(pa) || !inside(pb)) continue;
+    const bool outlier = a.keypoints.size() % 5 == 0;  // a fifth of the matches are wrong.
+    a.keypoints.push_back(pa + Eigen::Vector2d(rng.gaussian(sigma), rng.gaussian(sigma)));
+    b.keypoints.push_back(outlier ? Eigen::Vector2d(rng.uniform(0.0, w), rng.uniform(0.0, h))
+                                  : Eigen::Vector2d(pb + Eigen::Vector2d(rng.gaussian(sigma), rng.gaussian(sigma))));
+    m.emplace_back(static_cast<int>(a.keypoints.size()) - 1, static_cast<int>(b.keypoints.size()) - 1);
+    wrong.push_back(outlier);
+  }
+  // Sampson distance in pixels under the true E = [t]x R.
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  const Eigen::Matrix3d E = tx * R;
+  auto true_error = [&](int i) {
+    auto ray = [&](const Eigen::Vector2d& p) {
+      return Eigen::Vector3d((p.x() - k.intrinsics[2]) / f, (p.y() - k.intrinsics[3]) / f, 1.0);
+    };
+    const Eigen::Vector3d xa = ray(a.keypoints[i]), xb = ray(b.keypoints[i]);
+    const Eigen::Vector3d Ea = E * xa, Etb = E.transpose() * xb;
+    return f * std::abs(xb.dot(Ea)) / std::sqrt(Ea.head<2>().squaredNorm() + Etb.head<2>().squaredNorm());
+  };
+  const VerifyOptions options;
+  const TwoViewGeometry g = VerifyMatches(a, b, m, &k, &k, options);
+  ASSERT_EQ(g.model, TwoViewGeometry::Model::kEssential);
+  std::set<int> kept;
+  for (const auto& [i, j] : g.inliers) kept.insert(i);
+  int explained = 0, explained_kept = 0;
+  for (size_t i = 0; i < m.size(); ++i) {
+    const int q = static_cast<int>(i);
+    if (true_error(q) <= options.max_error_px) ++explained, explained_kept += kept.count(q) ? 1 : 0;
+    if (kept.count(q)) {
+      EXPECT_LT(true_error(q), 1.5 * options.max_error_px) << "match " << q << (wrong[i] ? " (wrong)" : "");
+    }
+  }
+  EXPECT_GE(explained_kept, 0.98 * explained) << explained_kept << " of " << explained;
+  EXPECT_LT(RotationMatrixToAngleAxis(g.R.transpose() * R).norm() * 180.0 / M_PI, 0.1);
+}
+
 TEST_F(FeaturesTest, EssentialMatrixRecoversTheRelativePose) {
   FeatureOptions o;
   o.max_features = 2000;

@@ -152,6 +152,9 @@ TEST(IncrementalSfmOptionsTest, InvalidOptionsAreReportedInsteadOfAborting) {
   o = SfmOptions();
   o.init_min_angle_deg = -1.0;
   EXPECT_NE(o.Validate().message().find("init_min_angle_deg"), std::string::npos);
+  o = SfmOptions();
+  o.admit_max_error_px = std::numeric_limits<double>::infinity();
+  EXPECT_NE(o.Validate().message().find("admit_max_error_px"), std::string::npos);
 }
 
 TEST_F(IncrementalSfmTest, RegistersEveryViewOnlineAndMatchesTheGroundTruth) {
@@ -250,9 +253,9 @@ TEST_F(IncrementalSfmTest, TenPercentWrongMatchesKeepThePosesWithinTheCleanBound
 }
 
 // Observations that reproject above max_error_px after an update leave the
-// solver (IncrementalSolver::RemoveFactor). At 0.3 px (PnP and
-// triangulation admit only that much, and the updates move them) some do
-// (33 here); the counts add up (every reprojection factor is in the solver
+// solver (IncrementalSolver::RemoveFactor). At 0.3 px (triangulation admits
+// only that much, PnP and track extension up to admit_max_error_px, and the
+// updates move them) many do (1115 here); the counts add up (every reprojection factor is in the solver
 // or removed, beside the first pair's scale factor) and the map keeps the
 // clean run's bounds.
 TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {

@@ -71,7 +71,14 @@ struct SfmOptions {
   // tri_min_angle and filter_min_tri_angle; 1.5 rather than 1 cut KITTI's
   // centre error by a tenth (docs/benchmarks.md).
   double min_angle_deg = 1.5;
-  double max_error_px = 4.0;         // PnP / triangulation inlier threshold; larger errors are filtered.
+  double max_error_px = 4.0;         // triangulation inlier threshold; larger errors are filtered.
+  // PnP's RANSAC threshold, and how far from its projection a keypoint may
+  // be to join a point that exists (PnP inliers, tracks extended, guided
+  // matching's radius): the update then moves the view, and what still
+  // reprojects above max_error_px leaves (with remove_outliers; without it,
+  // or when below, max_error_px). COLMAP's abs_pose_max_error: admit
+  // loosely, filter strictly.
+  double admit_max_error_px = 12.0;
   // After each update, observations of what it moved that reproject worse
   // than max_error_px (or behind their camera) leave the solver
   // (IncrementalSolver::RemoveFactor); a point left with one, or with rays
@@ -79,7 +86,7 @@ struct SfmOptions {
   // when they reproject well again.
   bool remove_outliers = true;
   // After a view registers, map points it does not observe yet are projected
-  // into it and take the keypoint within max_error_px whose descriptor is
+  // into it and take the keypoint within admit_max_error_px whose descriptor is
   // their last observation's nearest neighbour in the view (Lowe's ratio),
   // so tracks continue past the matching window (COLMAP's track completion).
   bool guided_matching = true;
