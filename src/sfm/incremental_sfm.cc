@@ -269,7 +269,9 @@ Summary IncrementalSfm::Finish() {
   }
   if (!st.initialized || solver.failed()) return solver.summary();
   // Rounds of batch dog-leg iterations (Schur, the batch stopping rules),
-  // re-triangulating between rounds until that moves nothing.
+  // re-triangulating and taking out what now reprojects above max_error_px
+  // between rounds (COLMAP refines its global BA again after filtering)
+  // until that changes nothing.
   DogLegOptions final_options;
   final_options.settings.num_threads = st.o.incremental.num_threads;
   final_options.settings.stop.max_iterations = st.o.final_relinearizations;
@@ -277,11 +279,17 @@ Summary IncrementalSfm::Finish() {
   final_options.settings.regularization = st.o.final_regularization;
   if (st.o.ignore_two_view_tracks) st.two_view_points_removed = st.scene.RemoveTwoViewPoints();
   if (st.o.retriangulate) st.Retriangulate();
+  std::function<int()> between_rounds;
+  if (st.o.retriangulate || st.o.remove_outliers) {
+    between_rounds = [&st] {
+      int changed = st.o.retriangulate ? st.Retriangulate() : 0;
+      // A batch round moves every variable: every point is looked at.
+      if (st.o.remove_outliers) changed += st.scene.RemoveOutliers(/*since=*/-1);
+      return changed;
+    };
+  }
   const RefinementRounds rounds =
-      RefineInRounds(&solver,
-                     final_options,
-                     st.o.final_round_iterations,
-                     st.o.retriangulate ? std::function<int()>([&st] { return st.Retriangulate(); }) : nullptr);
+      RefineInRounds(&solver, final_options, st.o.final_round_iterations, between_rounds);
   Summary summary = solver.summary();
   if (rounds.converged) summary.termination = TerminationType::kConverged;
   if (st.o.final_batch) {

@@ -255,9 +255,11 @@ TEST_F(IncrementalSfmTest, TenPercentWrongMatchesKeepThePosesWithinTheCleanBound
 // Observations that reproject above max_error_px after an update leave the
 // solver (IncrementalSolver::RemoveFactor). At 0.3 px (triangulation admits
 // only that much, PnP and track extension up to admit_max_error_px, and the
-// updates move them) many do (1115 here); the counts add up (every reprojection factor is in the solver
-// or removed, beside the first pair's scale factor) and the map keeps the
-// clean run's bounds.
+// updates move them) many do (1115 here); the counts add up (every
+// reprojection factor is in the solver or removed, beside the first pair's
+// scale factor) and the map keeps the clean run's bounds. The final rounds
+// take out what they move above the threshold and refine again, so once
+// they converge the solver holds exactly the model's observations.
 TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
   SfmOptions o = TestOptions();
   o.max_error_px = 0.3;
@@ -277,7 +279,8 @@ TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
   }
   ASSERT_EQ(sfm.num_registered(), kShortRun);
   EXPECT_GT(removed, 0) << "no observation left the solver: the test does not cover removal";
-  ASSERT_TRUE(sfm.Finish().IsSolutionUsable());
+  const Summary finished = sfm.Finish();
+  ASSERT_EQ(finished.termination, TerminationType::kConverged) << finished.message;
   const SfmReconstruction rec = sfm.Reconstruction();
   double rotation_deg = 0.0, centre_m = 0.0;
   Compare(rec, &rotation_deg, &centre_m);
@@ -285,7 +288,13 @@ TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
               rotation_deg, centre_m);
   EXPECT_LT(rotation_deg, kMaxRotationDeg);
   EXPECT_LT(centre_m, kMaxCentreM);
-  for (const SfmReconstruction::Point& p : rec.points) EXPECT_GE(p.observations.size(), 2u);
+  size_t in_model = 0;
+  for (const SfmReconstruction::Point& p : rec.points) {
+    EXPECT_GE(p.observations.size(), 2u);
+    in_model += p.observations.size();
+  }
+  const Problem& problem = sfm.solver().problem();
+  EXPECT_EQ(static_cast<size_t>(problem.num_factors() - problem.num_removed_factors() - 1), in_model);
 }
 
 // Rays that an update brings under min_angle_deg apart take their point out
