@@ -255,7 +255,7 @@ TEST_F(IncrementalSfmTest, TenPercentWrongMatchesKeepThePosesWithinTheCleanBound
 // Observations that reproject above max_error_px after an update leave the
 // solver (IncrementalSolver::RemoveFactor). At 0.3 px (triangulation admits
 // only that much, PnP and track extension up to admit_max_error_px, and the
-// updates move them) many do (1115 here); the counts add up (every
+// updates move them) many do (about 1100 here); the counts add up (every
 // reprojection factor is in the solver or removed, beside the first pair's
 // scale factor) and the map keeps the clean run's bounds. The final rounds
 // take out what they move above the threshold and refine again, so once
