@@ -8,12 +8,12 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
-#include <limits>
 #include <set>
 #include <vector>
 
 #include <Eigen/SVD>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/flann.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -104,14 +104,15 @@ void Normalize(const cv::Mat& eight, cv::Mat* grey, cv::Mat* bgr) {
   }
 }
 
-// Squared Sampson distance of a correspondence to E (rays, so in units of
-// the focal length squared).
-double SampsonSq(const Eigen::Matrix3d& E, const cv::Point2d& a, const cv::Point2d& b) {
+// x_b' E x_a of a correspondence and the Sampson denominator (the squared
+// gradient of that residual in the four image coordinates), on rays.
+struct Epipolar {
+  double residual, denominator;
+};
+Epipolar EpipolarOf(const Eigen::Matrix3d& E, const cv::Point2d& a, const cv::Point2d& b) {
   const Eigen::Vector3d xa(a.x, a.y, 1.0), xb(b.x, b.y, 1.0);
   const Eigen::Vector3d Ea = E * xa, Etb = E.transpose() * xb;
-  const double r = xb.dot(Ea);
-  const double d = Ea.head<2>().squaredNorm() + Etb.head<2>().squaredNorm();
-  return d > 0.0 ? r * r / d : std::numeric_limits<double>::infinity();
+  return {xb.dot(Ea), Ea.head<2>().squaredNorm() + Etb.head<2>().squaredNorm()};
 }
 
 // LO-RANSAC's local optimization, as COLMAP's estimator has it: a minimal
@@ -123,13 +124,12 @@ double SampsonSq(const Eigen::Matrix3d& E, const cv::Point2d& a, const cv::Point
 int RefitEssential(const std::vector<cv::Point2d>& ra, const std::vector<cv::Point2d>& rb, double max_sq,
                    cv::Mat* E_cv, cv::Mat* mask) {
   Eigen::Matrix3d E;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) E(r, c) = E_cv->at<double>(r, c);
-  }
+  cv::cv2eigen(*E_cv, E);
   auto inliers_of = [&](const Eigen::Matrix3d& model, std::vector<int>* in) {
     in->clear();
     for (size_t k = 0; k < ra.size(); ++k) {
-      if (SampsonSq(model, ra[k], rb[k]) <= max_sq) in->push_back(static_cast<int>(k));
+      const Epipolar e = EpipolarOf(model, ra[k], rb[k]);
+      if (e.denominator > 0.0 && e.residual * e.residual / e.denominator <= max_sq) in->push_back(static_cast<int>(k));
     }
   };
   std::vector<int> best;
@@ -142,8 +142,7 @@ int RefitEssential(const std::vector<cv::Point2d>& ra, const std::vector<cv::Poi
         const cv::Point2d& a = ra[best[i]];
         const cv::Point2d& b = rb[best[i]];
         const Eigen::Vector3d xa(a.x, a.y, 1.0), xb(b.x, b.y, 1.0);
-        const Eigen::Vector3d Ea = model * xa, Etb = model.transpose() * xb;
-        const double d = Ea.head<2>().squaredNorm() + Etb.head<2>().squaredNorm();
+        const double d = EpipolarOf(model, a, b).denominator;
         const double w = d > 0.0 ? 1.0 / std::sqrt(d) : 1.0;
         for (int r = 0; r < 3; ++r) {
           for (int c = 0; c < 3; ++c) A(static_cast<Eigen::Index>(i), 3 * r + c) = w * xb[r] * xa[c];
@@ -154,8 +153,7 @@ int RefitEssential(const std::vector<cv::Point2d>& ra, const std::vector<cv::Poi
       Eigen::Matrix3d F;
       F << e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8];
       const Eigen::JacobiSVD<Eigen::Matrix3d> p(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
-      const double s = 0.5 * (p.singularValues()[0] + p.singularValues()[1]);
-      if (!(s > 0.0)) break;
+      if (!(p.singularValues()[0] > 0.0)) break;
       model = p.matrixU() * Eigen::Vector3d(1.0, 1.0, 0.0).asDiagonal() * p.matrixV().transpose();
     }
     std::vector<int> in;
@@ -166,9 +164,7 @@ int RefitEssential(const std::vector<cv::Point2d>& ra, const std::vector<cv::Poi
   }
   *mask = cv::Mat::zeros(static_cast<int>(ra.size()), 1, CV_8U);
   for (int k : best) mask->at<std::uint8_t>(k) = 1;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) E_cv->at<double>(r, c) = E(r, c);
-  }
+  cv::eigen2cv(E, *E_cv);
   return static_cast<int>(best.size());
 }
 
