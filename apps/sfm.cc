@@ -43,6 +43,8 @@ struct SfmArgs {
   std::string refine_intrinsics = "auto";
   bool final_batch = false;
   bool keep_outliers = false;
+  double admit_max_error = SfmOptions().admit_max_error_px;
+  bool final_least_squares = SfmOptions().final_least_squares;
   bool no_guided_matching = false;
   bool ignore_two_view_tracks = SfmOptions().ignore_two_view_tracks;
   std::string output;
@@ -122,6 +124,8 @@ int RunSfm(const SfmArgs& args) {
   options.kernel.scale = args.loss_scale;
   options.final_batch = args.final_batch;
   options.remove_outliers = !args.keep_outliers;
+  options.admit_max_error_px = args.admit_max_error;
+  options.final_least_squares = args.final_least_squares;
   options.guided_matching = !args.no_guided_matching;
   options.ignore_two_view_tracks = args.ignore_two_view_tracks;
   // RISE's evaluation and re-triangulation, and OpenCV's detection and matching.
@@ -311,6 +315,8 @@ int RunSfm(const SfmArgs& args) {
                    {"loop_min_shared", args.loop_min_shared}, {"min_angle_deg", args.min_angle}, {"loss", args.loss},
                    {"loss_scale", args.loss_scale}, {"refine_intrinsics", IntrinsicsRefinementName(options.refine_intrinsics)},
                    {"final_batch", args.final_batch}, {"keep_outliers", args.keep_outliers},
+                   {"admit_max_error_px", options.admit_max_error_px},
+                   {"final_least_squares", args.final_least_squares},
                    {"guided_matching", !args.no_guided_matching},
                    {"ignore_two_view_tracks", args.ignore_two_view_tracks},
                    {"calibration", args.calib}, {"threads", args.threads}};
@@ -401,6 +407,15 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   cmd->add_flag("--final-batch", args->final_batch, "polish with batch dog-leg after the last view");
   cmd->add_flag("--keep-outliers", args->keep_outliers,
                 "keep observations above 4 px in the solver (they are still filtered from the outputs)");
+  cmd->add_option("--admit-max-error", args->admit_max_error,
+                  "pixels: PnP's RANSAC threshold, and how far a keypoint of the view just registered may reproject "
+                  "to join a map point; the update and the 4 px filter decide what stays (COLMAP's abs_pose_max_error)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_flag("--final-least-squares,!--no-final-least-squares", args->final_least_squares,
+                "after the robust final rounds, refine the inliers in least squares as COLMAP's global BA does (on; "
+                "--no-final-least-squares ends with the robust fit)")
+      ->capture_default_str();
   cmd->add_flag("--no-guided-matching", args->no_guided_matching,
                 "do not project map points into a registered view to continue their tracks");
   cmd->add_flag("--ignore-two-view-tracks,!--keep-two-view-tracks", args->ignore_two_view_tracks,

@@ -643,9 +643,12 @@ PYBIND11_MODULE(_rise, m) {
       [](const py::object& images, const std::optional<std::filesystem::path>& calibration,
          const std::string& features, int max_features, int max_dim, int window, int loop_candidates,
          double min_angle, const std::string& refine_intrinsics, bool final_batch, int threads,
-         const std::function<void(py::dict)>& progress, bool ignore_two_view_tracks) {
+         const std::function<void(py::dict)>& progress, bool ignore_two_view_tracks, double admit_max_error,
+         bool final_least_squares) {
         SfmOptions o;
         o.ignore_two_view_tracks = ignore_two_view_tracks;
+        o.admit_max_error_px = admit_max_error;
+        o.final_least_squares = final_least_squares;
         o.features.type = Take(ParseFeatureType(features));
         o.features.max_features = max_features;
         o.features.max_dim = max_dim;
@@ -752,10 +755,13 @@ PYBIND11_MODULE(_rise, m) {
       py::arg("loop_candidates") = SfmOptions().loop_candidates, py::arg("min_angle") = SfmOptions().min_angle_deg,
       py::arg("refine_intrinsics") = "auto", py::arg("final_batch") = false, py::arg("threads") = 1,
       py::arg("progress") = nullptr, py::arg("ignore_two_view_tracks") = SfmOptions().ignore_two_view_tracks,
+      py::arg("admit_max_error") = SfmOptions().admit_max_error_px,
+      py::arg("final_least_squares") = SfmOptions().final_least_squares,
       "Incremental SfM as rise sfm runs it on a folder (or a list of image paths): RISE refines after every view. "
       "Returns views (the per-view reports), registered, cameras, images (cam_from_world (w, t)), points (N, 3), "
       "colors, track_lengths, points_two_view_removed (ignore_two_view_tracks: COLMAP's default, on) and the "
-      "summary; progress(view_report) after each view");
+      "summary; progress(view_report) after each view. admit_max_error: PnP's threshold in pixels (COLMAP's "
+      "abs_pose_max_error); final_least_squares: end with the inliers' least-squares fit (COLMAP's global BA)");
 
   py::class_<UpdateSummary>(m, "UpdateSummary", "One incremental update")
       .def_readonly("update", &UpdateSummary::update)

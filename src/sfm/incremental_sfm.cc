@@ -9,6 +9,7 @@
 #include <cmath>
 #include <functional>
 #include <optional>
+#include <set>
 #include <utility>
 
 #include <Eigen/Core>
@@ -269,9 +270,10 @@ Summary IncrementalSfm::Finish() {
   }
   if (!st.initialized || solver.failed()) return solver.summary();
   // Rounds of batch dog-leg iterations (Schur, the batch stopping rules),
-  // re-triangulating and taking out what now reprojects above max_error_px
-  // between rounds (COLMAP refines its global BA again after filtering)
-  // until that changes nothing.
+  // re-triangulating, taking out what now reprojects above max_error_px and
+  // completing tracks where their free keypoints now reproject within it
+  // between rounds (COLMAP's global BA: filter, complete and merge, refine
+  // again) until that changes nothing.
   DogLegOptions final_options;
   final_options.settings.num_threads = st.o.incremental.num_threads;
   final_options.settings.stop.max_iterations = st.o.final_relinearizations;
@@ -279,19 +281,47 @@ Summary IncrementalSfm::Finish() {
   final_options.settings.regularization = st.o.final_regularization;
   if (st.o.ignore_two_view_tracks) st.two_view_points_removed = st.scene.RemoveTwoViewPoints();
   if (st.o.retriangulate) st.Retriangulate();
-  std::function<int()> between_rounds;
-  if (st.o.retriangulate || st.o.remove_outliers) {
-    between_rounds = [&st] {
-      int changed = st.o.retriangulate ? st.Retriangulate() : 0;
-      // A batch round moves every variable: every point is looked at.
-      if (st.o.remove_outliers) changed += st.scene.RemoveOutliers(/*since=*/-1);
-      return changed;
-    };
-  }
+  const std::function<int()> between_rounds = [&st] {
+    int changed = st.o.retriangulate ? st.Retriangulate() : 0;
+    // A batch round moves every variable: every point is looked at.
+    if (st.o.remove_outliers) changed += st.scene.RemoveOutliers(/*since=*/-1);
+    // Completion only: a track left without a point here is one the filter
+    // or ignore_two_view_tracks took out.
+    changed += st.scene.ExtendTracks(/*new_view=*/-1, /*create_points=*/false);
+    return changed;
+  };
   const RefinementRounds rounds =
       RefineInRounds(&solver, final_options, st.o.final_round_iterations, between_rounds);
+  bool converged = rounds.converged;
+  int least_squares_iterations = 0;
+  if (st.o.final_least_squares && st.o.kernel.type != LossType::kNone && !solver.failed()) {
+    // The observations are inliers now: their least-squares fit, which is
+    // what the model's RMS measures (a robust kernel leaves its 2-4 px
+    // observations where they are), filtered and completed between rounds
+    // as above.
+    size_t least_squares_from = 0;
+    auto to_least_squares = [&st, &solver, &least_squares_from] {
+      for (; least_squares_from < st.scene.observations.size(); ++least_squares_from) {
+        const internal::Observation& ob = st.scene.observations[least_squares_from];
+        if (!ob.removed) solver.mutable_problem()->set_kernel(ob.factor, RobustKernel());
+      }
+    };
+    to_least_squares();
+    const std::function<int()> filter = [&st, &to_least_squares] {
+      int changed = st.o.remove_outliers ? st.scene.RemoveOutliers(/*since=*/-1) : 0;
+      changed += st.scene.ExtendTracks(/*new_view=*/-1, /*create_points=*/false);
+      to_least_squares();
+      return changed;
+    };
+    const RefinementRounds polish = RefineInRounds(&solver, final_options, st.o.final_round_iterations, filter);
+    least_squares_iterations = polish.iterations;
+    converged = converged && polish.converged;
+  }
   Summary summary = solver.summary();
-  if (rounds.converged) summary.termination = TerminationType::kConverged;
+  if (converged) summary.termination = TerminationType::kConverged;
+  if (least_squares_iterations > 0) {
+    summary.message += "; least squares over the inliers: " + std::to_string(least_squares_iterations) + " iterations";
+  }
   if (st.o.final_batch) {
     SfmReconstruction rec = Reconstruction();
     const Summary batch = internal::PolishReconstruction(st.o.kernel, &rec);
@@ -368,6 +398,36 @@ int SfmInspector::two_view_points() const {
   int n = 0;
   for (int p = 0; p < static_cast<int>(scene.points.size()); ++p) n += scene.IsTwoViewPoint(p) ? 1 : 0;
   return n;
+}
+
+int SfmInspector::completable_observations() const {
+  const Scene& scene = sfm_.state_->scene;
+  const double max_error = sfm_.state_->o.max_error_px;
+  std::set<std::pair<int, int>> completable;  // (image, keypoint): a split component may repeat its track's.
+  auto count = [&](int point, const Track& track) {
+    const Eigen::Vector3d X = scene.PointOf(point);
+    for (const FeatureRef& f : track.features) {
+      const View& v = scene.views[f.image];
+      if (!v.registered || v.point_of[f.feature] >= 0 || scene.Sees(point, f.image)) continue;
+      const double e = scene.ErrorIn(f.image, X, f.feature);
+      if (e >= 0.0 && e <= max_error) completable.emplace(f.image, f.feature);
+    }
+  };
+  for (size_t t = 0; t < scene.tracks.tracks.size(); ++t) {
+    const Track& track = scene.tracks.tracks[t];
+    int point = -1;
+    bool conflict = false;
+    for (const FeatureRef& f : track.features) {
+      const int p = scene.views[f.image].point_of[f.feature];
+      conflict = conflict || (p >= 0 && point >= 0 && p != point);
+      if (p >= 0) point = p;
+    }
+    if (point < 0 || conflict) continue;
+    count(point, track);
+    const int split = scene.tracks.component[t];
+    if (split >= 0) count(point, scene.tracks.split_components[split]);
+  }
+  return static_cast<int>(completable.size());
 }
 
 void SfmTestHooks::SetMatchFilter(std::function<void(int, int, FeatureMatches*)> filter) {

@@ -26,6 +26,10 @@ class SfmInspector {
   const RelativeRegistration* last_relative(int view) const;
   // Points in the solver whose observations and tracks span two images only.
   int two_view_points() const;
+  // Free keypoints of registered views on a point's track (or on the split
+  // component it came from) that reproject within max_error_px of the point:
+  // what track completion would add now.
+  int completable_observations() const;
 
  private:
   const IncrementalSfm& sfm_;

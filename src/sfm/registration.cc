@@ -97,7 +97,7 @@ PartnerFailure RegisterRelativeTo(
   scene->AddPose(view, pose_at(scale), /*gauge=*/false);
   scene->ObservePoints(view, corr);
   scene->ContinueTracks(view);
-  scene->ExtendTracks();
+  scene->ExtendTracks(view, /*create_points=*/true);
   result->partner = partner;
   result->baseline = baseline;
   result->support = support;
@@ -130,7 +130,7 @@ InitialPair InitializeFromBestPair(const std::vector<ViewPair>& pairs, const Sfm
     // The scale: the pair's unit baseline, held (the first view is constant).
     scene->solver.AddFactor(
         std::make_unique<CentreDistanceFactor>(scene->views[pair->b].pose_var, Eigen::Vector3d::Zero(), 1.0, 100.0));
-    scene->ExtendTracks();
+    scene->ExtendTracks(/*new_view=*/-1, /*create_points=*/true);
     InitialPair found;
     found.found = true;
     found.a = pair->a;
@@ -202,7 +202,7 @@ PnpRegistration RegisterByPnp(int view, const std::vector<ViewPair>& pairs, cons
   for (int i : inliers) kept.push_back(corr[i]);
   scene->ObservePoints(view, kept);
   scene->ContinueTracks(view);
-  scene->ExtendTracks();
+  scene->ExtendTracks(view, /*create_points=*/true);
   return result;
 }
 

@@ -277,7 +277,8 @@ bool Scene::MergePoints(int keep, int gone) {
   return true;
 }
 
-void Scene::ExtendTracks() {
+int Scene::ExtendTracks(int new_view, bool create_points) {
+  const size_t before = observations.size();
   for (size_t t = 0; t < tracks.tracks.size(); ++t) {
     const Track& track = tracks.tracks[t];
     const int split = tracks.component[t];
@@ -311,11 +312,13 @@ void Scene::ExtendTracks() {
       for (const FeatureRef& f : track.features) {
         if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0 || Sees(point, f.image)) continue;
         const double e = ErrorIn(f.image, X, f.feature);
-        if (e >= 0.0 && e <= AdmitErrorPx()) AddObservation(point, f.image, f.feature);
+        const double admit = f.image == new_view ? AdmitErrorPx() : o.max_error_px;
+        if (e >= 0.0 && e <= admit) AddObservation(point, f.image, f.feature);
       }
       if (split >= 0) CompleteFrom(point, tracks.split_components[split]);
       continue;
     }
+    if (!create_points) continue;
     std::vector<FeatureRef> obs;
     std::vector<const double*> poses;
     std::vector<Eigen::Vector2d> rays;
@@ -342,6 +345,8 @@ void Scene::ExtendTracks() {
     for (const FeatureRef& f : good) AddObservation(static_cast<int>(points.size()) - 1, f.image, f.feature);
     if (split >= 0) CompleteFrom(static_cast<int>(points.size()) - 1, tracks.split_components[split]);
   }
+  // Merges add their moved observations again; the count is what changed.
+  return static_cast<int>(observations.size() - before);
 }
 
 double Scene::RmsError() const {

@@ -124,10 +124,14 @@ struct Scene {
   // descriptor (ratio 0.8 to the second). Returns the observations added.
   int ContinueTracks(int view);
   int guided_observations = 0;  // added by ContinueTracks since the last report.
-  // New points from tracks with two or more registered views, and new
-  // observations of existing points in registered views; a track that meets
-  // two points merges them (MergePoints).
-  void ExtendTracks();
+  // New observations of existing points from their tracks' free keypoints
+  // in registered views: one of `new_view` (the view just registered; -1
+  // for none) within AdmitErrorPx, any other within max_error_px (COLMAP's
+  // abs_pose_max_error and complete_max_reproj_error). A track that meets
+  // two points merges them (MergePoints). With `create_points`, tracks of
+  // two or more registered views without a point make one. Returns the
+  // observations added.
+  int ExtendTracks(int new_view, bool create_points);
   // Observations of `point` in registered views from the free features of
   // the split component its track came from, where they reproject within
   // max_error_px (COLMAP's CompleteTracks follows correspondences the same way).

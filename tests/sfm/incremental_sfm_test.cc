@@ -26,6 +26,7 @@
 #include "rise/sfm/export.h"
 #include "rise/sfm/synthetic_sequence.h"
 
+#include "sfm/batch_polish.h"
 #include "sfm/incremental_sfm_inspector.h"
 #include "sfm/registration.h"
 #include "testing/rendered_sequence.h"
@@ -295,6 +296,55 @@ TEST_F(IncrementalSfmTest, ObservationsAboveTheThresholdLeaveTheSolver) {
   }
   const Problem& problem = sfm.solver().problem();
   EXPECT_EQ(static_cast<size_t>(problem.num_factors() - problem.num_removed_factors() - 1), in_model);
+}
+
+// Between Finish's rounds, free keypoints on a point's track that now
+// reproject within max_error_px join it (COLMAP completes and merges tracks
+// after its global BA). Online, a keypoint of an earlier view joins only at
+// the poses of its time; with a threshold inside the noise, as in the
+// removal test above, many that left come back within it later.
+TEST_F(IncrementalSfmTest, FinishCompletesTracksWhereTheyNowReproject) {
+  SfmOptions o = TestOptions();
+  o.max_error_px = 0.3;
+  auto sfm = SeededRun(o);
+  AddShortRun(sfm.get());
+  const internal::SfmInspector inspect(*sfm);
+  const int before = inspect.completable_observations();
+  EXPECT_GT(before, 0) << "nothing to complete after the last view: the test does not cover completion";
+  const Summary finished = sfm->Finish();
+  ASSERT_EQ(finished.termination, TerminationType::kConverged) << finished.message;
+  std::printf("%d completable observations after the last view\n", before);
+  EXPECT_EQ(inspect.completable_observations(), 0);
+}
+
+// Finish ends with the least-squares fit of the observations it keeps
+// (COLMAP's global BA has no loss), so a least-squares batch solve from the
+// reconstruction has nothing left to gain. From the robust estimate alone
+// (final_least_squares off) it has: the test tells the two apart.
+TEST_F(IncrementalSfmTest, FinishEndsAtTheLeastSquaresFitOfItsObservations) {
+  double gain[2] = {0.0, 0.0};
+  for (bool least_squares : {false, true}) {
+    SCOPED_TRACE(least_squares ? "least squares" : "robust only");
+    SfmOptions o = TestOptions();
+    o.final_least_squares = least_squares;
+    ASSERT_NE(o.kernel.type, LossType::kNone);
+    auto sfm = SeededRun(o);
+    AddShortRun(sfm.get());
+    const Summary finished = sfm->Finish();
+    ASSERT_EQ(finished.termination, TerminationType::kConverged) << finished.message;
+    SfmReconstruction rec = sfm->Reconstruction();
+    double rotation_deg = 0.0, centre_m = 0.0;
+    Compare(rec, &rotation_deg, &centre_m);
+    EXPECT_LT(rotation_deg, kMaxRotationDeg);
+    EXPECT_LT(centre_m, kMaxCentreM);
+    const Summary polish = internal::PolishReconstruction(RobustKernel(), &rec);
+    ASSERT_TRUE(polish.IsSolutionUsable()) << polish.message;
+    gain[least_squares ? 1 : 0] = (polish.initial_cost - polish.final_cost) / polish.initial_cost;
+    std::printf("%s: a least-squares solve from the model lowers its cost by %.3g (relative)\n",
+                least_squares ? "least squares" : "robust only", gain[least_squares ? 1 : 0]);
+  }
+  EXPECT_LT(gain[1], 1e-6);
+  EXPECT_GT(gain[0], 100.0 * gain[1]);
 }
 
 // Rays that an update brings under min_angle_deg apart take their point out

@@ -72,12 +72,13 @@ struct SfmOptions {
   // centre error by a tenth (docs/benchmarks.md).
   double min_angle_deg = 1.5;
   double max_error_px = 4.0;         // triangulation inlier threshold; larger errors are filtered.
-  // PnP's RANSAC threshold, and how far from its projection a keypoint may
-  // be to join a point that exists (PnP inliers, tracks extended, guided
-  // matching's radius): the update then moves the view, and what still
-  // reprojects above max_error_px leaves (with remove_outliers; without it,
-  // or when below, max_error_px). COLMAP's abs_pose_max_error: admit
-  // loosely, filter strictly.
+  // PnP's RANSAC threshold, and how far from its projection a keypoint of
+  // the view just registered may be to join a point that exists (PnP
+  // inliers, tracks extended into it, guided matching's radius): the update
+  // then moves the view, and what still reprojects above max_error_px leaves
+  // (with remove_outliers; without it, or when below, max_error_px).
+  // COLMAP's abs_pose_max_error: admit loosely, filter strictly. Keypoints
+  // of other views join within max_error_px (complete_max_reproj_error).
   double admit_max_error_px = 12.0;
   // After each update, observations of what it moved that reproject worse
   // than max_error_px (or behind their camera) leave the solver
@@ -107,6 +108,10 @@ struct SfmOptions {
   int final_round_iterations = OnlineRunOptions().final_round_iterations;
   double final_tolerance = OnlineRunOptions().final_tolerance;
   double final_regularization = OnlineRunOptions().final_regularization;
+  // Then, with a robust kernel, the same rounds in least squares over the
+  // observations kept (COLMAP's global BA has no loss): the fit the model's
+  // RMS measures.
+  bool final_least_squares = true;
   bool final_batch = false;          // then a batch dog-leg polish over the filtered observations.
   // Before every update, as SolveBalOnline does (rise/online/feeds.h): a point
   // moves only where that lowers its objective by retriangulate_min_gain, and
