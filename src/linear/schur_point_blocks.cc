@@ -225,22 +225,19 @@ bool SchurSquareRootFactor::FoldPointRows(int p, Elimination* e) const {
   return true;
 }
 
-void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e, int part, int parts) {
+void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
   const int ld = static_cast<int>(S_.rows());
   const int lw = e.width + 1;
   const int n = static_cast<int>(e.roots.size());
   for (int ia = 0; ia < n; ++ia) {
     const RootRef& a = e.roots[ia];
-    if (a.root % parts == part) {
-      for (int x = 0; x < a.dim; ++x) {
-        double s = 0.0;
-        for (int t = 0; t < e.leftover_rows; ++t) s += e.L[t * lw + a.offset + x] * e.L[t * lw + e.width];
-        w_[a.root_col + x] -= s;
-      }
+    for (int x = 0; x < a.dim; ++x) {
+      double s = 0.0;
+      for (int t = 0; t < e.leftover_rows; ++t) s += e.L[t * lw + a.offset + x] * e.L[t * lw + e.width];
+      w_[a.root_col + x] -= s;
     }
     for (int ib = 0; ib <= ia; ++ib) {
       const RootRef& b = e.roots[ib];
-      if (b.root % parts != part) continue;
       AddOuterBlock(S_.data(),
                     ld,
                     a.root_col,
@@ -265,17 +262,15 @@ void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e, int part,
       if (sa == f.point_slot) continue;
       const Variable& va = vars_[f.vars[sa]];
       const double* Ja = f.data + f.block[sa];
-      if (va.root % parts == part) {
-        for (int x = 0; x < va.dim; ++x) {
-          double s = 0.0;
-          for (int t = 0; t < f.k; ++t) s += Ja[t * va.dim + x] * r[t];
-          w_[va.root_col + x] -= s;
-        }
+      for (int x = 0; x < va.dim; ++x) {
+        double s = 0.0;
+        for (int t = 0; t < f.k; ++t) s += Ja[t * va.dim + x] * r[t];
+        w_[va.root_col + x] -= s;
       }
       for (int sb = 0; sb < slots; ++sb) {
         if (sb == f.point_slot) continue;
         const Variable& vb = vars_[f.vars[sb]];
-        if (vb.root_col > va.root_col || vb.root % parts != part) continue;
+        if (vb.root_col > va.root_col) continue;
         AddOuterBlock(S_.data(),
                       ld,
                       va.root_col,
@@ -299,24 +294,19 @@ void SchurSquareRootFactor::ScatterPoint(const RootRef* roots,
                                          int dim,
                                          const double* R,
                                          const double* d,
-                                         double sign,
-                                         int part,
-                                         int parts) {
+                                         double sign) {
   const int stride = dim + width;
   const int ld = static_cast<int>(S_.rows());
   const double* Rc = R + dim;
   for (int ia = 0; ia < num_roots; ++ia) {
     const RootRef& a = roots[ia];
-    if (a.root % parts == part) {
-      for (int x = 0; x < a.dim; ++x) {
-        double s = 0.0;
-        for (int i = 0; i < dim; ++i) s += Rc[i * stride + a.offset + x] * d[i];
-        w_[a.root_col + x] += sign * s;
-      }
+    for (int x = 0; x < a.dim; ++x) {
+      double s = 0.0;
+      for (int i = 0; i < dim; ++i) s += Rc[i * stride + a.offset + x] * d[i];
+      w_[a.root_col + x] += sign * s;
     }
     for (int ib = 0; ib <= ia; ++ib) {
       const RootRef& b = roots[ib];
-      if (b.root % parts != part) continue;
       AddOuterBlock(S_.data(),
                     ld,
                     a.root_col,

@@ -344,24 +344,23 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
       for (int a = 0; a < P.num_roots; ++a) root_dirty_from_ = std::min(root_dirty_from_, RefsOf(P)[a].root_col);
     }
   }
-  ParallelFor(parts, parts, [&](int begin, int end, int) {
-    for (int part = begin; part < end; ++part) {
-      for (int i = 0; i < np; ++i) {
-        const Point& P = points_[dirty_points_[i]];
-        const Elimination& e = fresh[i];
-        if (e.givens) {
-          ScatterFolded(dirty_points_[i], e, part, parts);
-          continue;
-        }
-        if (P.in_root) {
-          const double* B = BlockOf(P);
-          ScatterPoint(RefsOf(P), P.num_roots, P.width, P.dim, B, B + P.dim * (P.dim + P.width), -1.0, part, parts);
-        }
-        ScatterPoint(
-            e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0, part, parts);
-      }
+  // On one thread: split by root columns, every thread read every point's
+  // rows for a few blocks each, and BA's online feeds were 5% slower with a
+  // second thread (ladybug-73 0.87-0.91 s, on one 0.83-0.86 s;
+  // docs/benchmarks.md).
+  for (int i = 0; i < np; ++i) {
+    const Point& P = points_[dirty_points_[i]];
+    const Elimination& e = fresh[i];
+    if (e.givens) {
+      ScatterFolded(dirty_points_[i], e);
+      continue;
     }
-  });
+    if (P.in_root) {
+      const double* B = BlockOf(P);
+      ScatterPoint(RefsOf(P), P.num_roots, P.width, P.dim, B, B + P.dim * (P.dim + P.width), -1.0);
+    }
+    ScatterPoint(e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0);
+  }
   int damped_points = 0;
   for (int i = 0; i < np; ++i) {
     Point& P = points_[dirty_points_[i]];

@@ -255,19 +255,17 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // not safely positive definite (the caller eliminates it in full).
   bool FoldPointRows(int p, Elimination* e) const;
   // S += L^T L - J_c^T J_c (the new factors' own root part, which
-  // FoldRootRows added), w_ += -J_c^T r - L^T e, owned pairs only.
-  void ScatterFolded(int p, const Elimination& e, int part, int parts);
+  // FoldRootRows added), w_ += -J_c^T r - L^T e.
+  void ScatterFolded(int p, const Elimination& e);
   // Adds sign * (-R_pc^T R_pc) to S and sign * R_pc^T d to w_ for one block
-  // (+1: a new block enters, -1: an old one leaves), owned pairs only.
+  // (+1: a new block enters, -1: an old one leaves).
   void ScatterPoint(const RootRef* roots,
                     int num_roots,
                     int width,
                     int dim,
                     const double* R,
                     const double* d,
-                    double sign,
-                    int part,
-                    int parts);
+                    double sign);
   const double* BlockOf(const Point& P) const { return P.block; }
   const RootRef* RefsOf(const Point& P) const { return P.refs; }
   // Writes a point's new block into the arenas (in place when it fits).
