@@ -2,6 +2,7 @@
 #ifndef RISE_APPS_COMMANDS_H_
 #define RISE_APPS_COMMANDS_H_
 
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <utility>
@@ -28,6 +29,23 @@ void RegisterGenerateBal(CLI::App* app, int* exit_code);
 void RegisterSpheres(CLI::App* app, int* exit_code);
 void RegisterPoseGraph(CLI::App* app, int* exit_code);
 void RegisterSfm(CLI::App* app, int* exit_code);
+
+// Real-valued checks that name what they expect; CLI11's PositiveNumber
+// and NonNegativeNumber print a double's range as 309 digits.
+inline CLI::Validator RealAbove(double bound, bool inclusive) {
+  const std::string expected = std::string("a finite number ") + (inclusive ? ">= " : "> ") + CLI::detail::to_string(bound);
+  return CLI::Validator(
+      [bound, inclusive, expected](std::string& text) -> std::string {
+        double v = 0.0;
+        if (!CLI::detail::lexical_cast(text, v) || !std::isfinite(v) || (inclusive ? v < bound : v <= bound)) {
+          return "expected " + expected + ", got " + text;
+        }
+        return std::string();
+      },
+      inclusive ? "NONNEGATIVE" : "POSITIVE");
+}
+inline CLI::Validator PositiveReal() { return RealAbove(0.0, false); }
+inline CLI::Validator NonNegativeReal() { return RealAbove(0.0, true); }
 
 // JSON for a Summary (stable field names, documented in README.md).
 nlohmann::json SummaryToJson(const Summary& summary);

@@ -325,12 +325,12 @@ void RegisterPoseGraph(CLI::App* app, int* exit_code) {
   cmd->add_option("--relinearize-model-error", args->relinearize_model_error,
                   "rise, no --loss: also relinearize once the linear model's objective at the estimate is off the "
                   "true one by this fraction (0: the period only)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(NonNegativeReal())
       ->capture_default_str();
   cmd->add_option("--reorder-work-ratio", args->reorder_work_ratio,
                   "incremental: also relinearize (and reorder) once the Givens work the aging ordering added passes "
                   "this many times the last relinearization's (0: the period only)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(NonNegativeReal())
       ->capture_default_str();
   cmd->add_option("--parametrization",
                   args->parametrization,

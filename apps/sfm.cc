@@ -399,7 +399,7 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
       ->check(CLI::IsMember({"none", "huber", "pseudo-huber", "cauchy"}))
       ->capture_default_str();
   cmd->add_option("--loss-scale", args->loss_scale, "robust kernel scale, pixels")
-      ->check(CLI::PositiveNumber)
+      ->check(PositiveReal())
       ->capture_default_str();
   cmd->add_option("--refine-intrinsics", args->refine_intrinsics,
                   "auto (radial without --calib, none with it) | none | focal | radial (f and k1)")
@@ -410,7 +410,7 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
   cmd->add_option("--admit-max-error", args->admit_max_error,
                   "pixels: PnP's RANSAC threshold, and how far a keypoint of the view just registered may reproject "
                   "to join a map point; the update and the 4 px filter decide what stays (COLMAP's abs_pose_max_error)")
-      ->check(CLI::PositiveNumber)
+      ->check(PositiveReal())
       ->capture_default_str();
   cmd->add_flag("--final-least-squares,!--no-final-least-squares", args->final_least_squares,
                 "after the robust final rounds, refine the inliers in least squares as COLMAP's global BA does (on; "
