@@ -1091,10 +1091,18 @@ TEST_F(CliTest, SfmBadInputIsAClearErrorAndWritesNothing) {
                                              {"sfm", empty.string(), "--loss-scale", "0"},
                                              {"sfm", empty.string(), "--min-angle", "90"},
                                              {"sfm", empty.string(), "--min-angle", "nan"},
+                                             {"sfm", empty.string(), "--admit-max-error", "0"},
+                                             {"sfm", empty.string(), "--admit-max-error", "nan"},
+                                             {"sfm", empty.string(), "--admit-max-error", "inf"},
+                                             {"sfm", empty.string(), "--admit-max-error", "-1"},
                                              {"sfm"}}) {
     const CliResult u = Run(args);
     EXPECT_EQ(u.exit_code, 2) << Describe(u);
   }
+  // A bad real names its option and what it expected, in one line.
+  const CliResult scale = Run({"sfm", empty.string(), "--loss-scale", "-1"});
+  EXPECT_TRUE(Contains(scale.err, "--loss-scale: expected a finite number > 0, got -1")) << scale.err;
+  EXPECT_LT(scale.err.size(), 200u) << scale.err;
 }
 
 TEST_F(CliTest, SfmOutputThatIsAFileIsRefusedAndKept) {
