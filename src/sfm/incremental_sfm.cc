@@ -294,7 +294,8 @@ Summary IncrementalSfm::Finish() {
       RefineInRounds(&solver, final_options, st.o.final_round_iterations, between_rounds);
   bool converged = rounds.converged;
   int least_squares_iterations = 0;
-  if (st.o.final_least_squares && st.o.kernel.type != LossType::kNone && !solver.failed()) {
+  const bool least_squares = st.o.final_least_squares && st.o.kernel.type != LossType::kNone && !solver.failed();
+  if (least_squares) {
     // The observations are inliers now: their least-squares fit, which is
     // what the model's RMS measures (a robust kernel leaves its 2-4 px
     // observations where they are), filtered and completed between rounds
@@ -319,12 +320,13 @@ Summary IncrementalSfm::Finish() {
   }
   Summary summary = solver.summary();
   if (converged) summary.termination = TerminationType::kConverged;
-  if (least_squares_iterations > 0) {
+  if (least_squares) {
     summary.message += "; least squares over the inliers: " + std::to_string(least_squares_iterations) + " iterations";
   }
   if (st.o.final_batch) {
     SfmReconstruction rec = Reconstruction();
-    const Summary batch = internal::PolishReconstruction(st.o.kernel, &rec);
+    // The loss the final rounds ended with.
+    const Summary batch = internal::PolishReconstruction(least_squares ? RobustKernel() : st.o.kernel, &rec);
     if (batch.IsSolutionUsable()) {
       st.polished_result = std::move(rec);
       st.polished = true;

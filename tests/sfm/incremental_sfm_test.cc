@@ -345,6 +345,18 @@ TEST_F(IncrementalSfmTest, FinishEndsAtTheLeastSquaresFitOfItsObservations) {
   }
   EXPECT_LT(gain[1], 1e-6);
   EXPECT_GT(gain[0], 100.0 * gain[1]);
+  // --final-batch polishes with the loss the rounds ended with.
+  SfmOptions o = TestOptions();
+  o.final_batch = true;
+  auto sfm = SeededRun(o);
+  AddShortRun(sfm.get());
+  const Summary finished = sfm->Finish();
+  ASSERT_EQ(finished.termination, TerminationType::kConverged) << finished.message;
+  EXPECT_NE(finished.message.find("batch dog-leg polish"), std::string::npos) << finished.message;
+  SfmReconstruction rec = sfm->Reconstruction();
+  const Summary polish = internal::PolishReconstruction(RobustKernel(), &rec);
+  ASSERT_TRUE(polish.IsSolutionUsable()) << polish.message;
+  EXPECT_LT((polish.initial_cost - polish.final_cost) / polish.initial_cost, 1e-6);
 }
 
 // Rays that an update brings under min_angle_deg apart take their point out
