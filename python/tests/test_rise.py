@@ -225,6 +225,8 @@ def test_sfm_on_a_staged_sequence_matches_the_command(tmp_path):
     assert expected["points"] == len(result["points"])
     with pytest.raises(ValueError, match="min_angle_deg"):
         rise.sfm(folder, min_angle=float("nan"))
+    with pytest.raises(ValueError, match="admit_max_error_px"):
+        rise.sfm(folder, admit_max_error=0.0)
     # COLMAP's default: points whose tracks span two images leave the model.
     assert result["points_two_view_removed"] > 0
     kept = rise.sfm(folder, threads=1, ignore_two_view_tracks=False)
