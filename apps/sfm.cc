@@ -413,8 +413,8 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
       ->check(PositiveReal())
       ->capture_default_str();
   cmd->add_flag("--final-least-squares,!--no-final-least-squares", args->final_least_squares,
-                "after the robust final rounds, refine the inliers in least squares as COLMAP's global BA does (on; "
-                "--no-final-least-squares ends with the robust fit)")
+                "after the robust final rounds, refine the inliers in least squares as COLMAP's global BA does (on, "
+                "unless --keep-outliers; --no-final-least-squares ends with the robust fit)")
       ->capture_default_str();
   cmd->add_flag("--no-guided-matching", args->no_guided_matching,
                 "do not project map points into a registered view to continue their tracks");

@@ -294,7 +294,10 @@ Summary IncrementalSfm::Finish() {
       RefineInRounds(&solver, final_options, st.o.final_round_iterations, between_rounds);
   bool converged = rounds.converged;
   int least_squares_iterations = 0;
-  const bool least_squares = st.o.final_least_squares && st.o.kernel.type != LossType::kNone && !solver.failed();
+  // Only where the filter keeps the solver's observations inliers: with
+  // keep_outliers, least squares would let them pull the fit.
+  const bool least_squares = st.o.final_least_squares && st.o.remove_outliers &&
+                             st.o.kernel.type != LossType::kNone && !solver.failed();
   if (least_squares) {
     // The observations are inliers now: their least-squares fit, which is
     // what the model's RMS measures (a robust kernel leaves its 2-4 px
@@ -309,7 +312,7 @@ Summary IncrementalSfm::Finish() {
     };
     to_least_squares();
     const std::function<int()> filter = [&st, &to_least_squares] {
-      int changed = st.o.remove_outliers ? st.scene.RemoveOutliers(/*since=*/-1) : 0;
+      int changed = st.scene.RemoveOutliers(/*since=*/-1);
       changed += st.scene.ExtendTracks(/*new_view=*/-1, /*create_points=*/false);
       to_least_squares();
       return changed;

@@ -108,9 +108,9 @@ struct SfmOptions {
   int final_round_iterations = OnlineRunOptions().final_round_iterations;
   double final_tolerance = OnlineRunOptions().final_tolerance;
   double final_regularization = OnlineRunOptions().final_regularization;
-  // Then, with a robust kernel, the same rounds in least squares over the
-  // observations kept (COLMAP's global BA has no loss): the fit the model's
-  // RMS measures.
+  // Then, with a robust kernel and remove_outliers, the same rounds in
+  // least squares over the observations kept (COLMAP's global BA has no
+  // loss): the fit the model's RMS measures.
   bool final_least_squares = true;
   bool final_batch = false;          // then a batch dog-leg polish over the filtered observations.
   // Before every update, as SolveBalOnline does (rise/online/feeds.h): a point
