@@ -10,6 +10,7 @@ rise_add_test(NAME sfm/incremental_sfm_test SRCS incremental_sfm_test.cc DEPS ri
 rise_add_test(NAME sfm/features_test SRCS features_test.cc
   DEPS rise::core rise::sfm rise_testing_sfm opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d)
 rise_add_test(NAME sfm/registration_test SRCS registration_test.cc DEPS rise::sfm INTERNAL)
+rise_add_test(NAME sfm/scene_test SRCS scene_test.cc DEPS rise::core rise::sfm INTERNAL)
 # Links OpenCV to write the images and the video it reads back.
 rise_add_test(NAME sfm/frame_source_test SRCS frame_source_test.cc
   DEPS rise::sfm opencv_core opencv_imgcodecs opencv_videoio)
