@@ -407,26 +407,14 @@ int SfmInspector::two_view_points() const {
 
 int SfmInspector::completable_observations() const {
   const Scene& scene = sfm_.state_->scene;
-  const double max_error = sfm_.state_->o.max_error_px;
   std::set<std::pair<int, int>> completable;  // (image, keypoint): a split component may repeat its track's.
   auto count = [&](int point, const Track& track) {
-    const Eigen::Vector3d X = scene.PointOf(point);
-    for (const FeatureRef& f : track.features) {
-      const View& v = scene.views[f.image];
-      if (!v.registered || v.point_of[f.feature] >= 0 || scene.Sees(point, f.image)) continue;
-      const double e = scene.ErrorIn(f.image, X, f.feature);
-      if (e >= 0.0 && e <= max_error) completable.emplace(f.image, f.feature);
-    }
+    for (const FeatureRef& f : scene.Completions(point, track, /*new_view=*/-1)) completable.emplace(f.image, f.feature);
   };
   for (size_t t = 0; t < scene.tracks.tracks.size(); ++t) {
     const Track& track = scene.tracks.tracks[t];
-    int point = -1;
     bool conflict = false;
-    for (const FeatureRef& f : track.features) {
-      const int p = scene.views[f.image].point_of[f.feature];
-      conflict = conflict || (p >= 0 && point >= 0 && p != point);
-      if (p >= 0) point = p;
-    }
+    const int point = scene.PointOfTrack(track, &conflict);
     if (point < 0 || conflict) continue;
     count(point, track);
     const int split = scene.tracks.component[t];

@@ -242,13 +242,33 @@ int Scene::ContinueTracks(int view) {
   return added;
 }
 
-void Scene::CompleteFrom(int point, const Track& component) {
+std::vector<FeatureRef> Scene::Completions(int point, const Track& track, int new_view) const {
   const Eigen::Vector3d X = PointOf(point);
-  for (const FeatureRef& f : component.features) {
+  std::vector<FeatureRef> out;
+  for (const FeatureRef& f : track.features) {
     if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0 || Sees(point, f.image)) continue;
+    // One keypoint per image: a split component may hold two of one image.
+    if (std::any_of(out.begin(), out.end(), [&](const FeatureRef& g) { return g.image == f.image; })) continue;
     const double e = ErrorIn(f.image, X, f.feature);
-    if (e >= 0.0 && e <= o.max_error_px) AddObservation(point, f.image, f.feature);
+    const double admit = f.image == new_view ? AdmitErrorPx() : o.max_error_px;
+    if (e >= 0.0 && e <= admit) out.push_back(f);
   }
+  return out;
+}
+
+int Scene::PointOfTrack(const Track& track, bool* conflict) const {
+  int point = -1;
+  *conflict = false;
+  for (const FeatureRef& f : track.features) {
+    const int p = views[f.image].point_of[f.feature];
+    if (p >= 0 && point >= 0 && p != point) *conflict = true;
+    if (p >= 0) point = p;
+  }
+  return point;
+}
+
+void Scene::CompleteFrom(int point, const Track& component) {
+  for (const FeatureRef& f : Completions(point, component, /*new_view=*/-1)) AddObservation(point, f.image, f.feature);
 }
 
 bool Scene::MergePoints(int keep, int gone) {
@@ -282,13 +302,8 @@ int Scene::ExtendTracks(int new_view, bool create_points) {
   for (size_t t = 0; t < tracks.tracks.size(); ++t) {
     const Track& track = tracks.tracks[t];
     const int split = tracks.component[t];
-    int point = -1;
     bool conflict = false;
-    for (const FeatureRef& f : track.features) {
-      const int p = views[f.image].point_of[f.feature];
-      if (p >= 0 && point >= 0 && p != point) conflict = true;
-      if (p >= 0) point = p;
-    }
+    int point = PointOfTrack(track, &conflict);
     if (conflict) {
       // Two points on one track (a loop closed, or a track that broke and
       // met itself again): the one seen more often takes the other's
@@ -308,13 +323,7 @@ int Scene::ExtendTracks(int new_view, bool create_points) {
       point = distinct[0];
     }
     if (point >= 0) {
-      const Eigen::Vector3d X = PointOf(point);
-      for (const FeatureRef& f : track.features) {
-        if (!views[f.image].registered || views[f.image].point_of[f.feature] >= 0 || Sees(point, f.image)) continue;
-        const double e = ErrorIn(f.image, X, f.feature);
-        const double admit = f.image == new_view ? AdmitErrorPx() : o.max_error_px;
-        if (e >= 0.0 && e <= admit) AddObservation(point, f.image, f.feature);
-      }
+      for (const FeatureRef& f : Completions(point, track, new_view)) AddObservation(point, f.image, f.feature);
       if (split >= 0) CompleteFrom(point, tracks.split_components[split]);
       continue;
     }

@@ -132,6 +132,13 @@ struct Scene {
   // two or more registered views without a point make one. Returns the
   // observations added.
   int ExtendTracks(int new_view, bool create_points);
+  // The free keypoints of `track` in registered views that would join
+  // `point` (at most one per image, none of an image it has): within
+  // AdmitErrorPx in `new_view`, within max_error_px elsewhere.
+  std::vector<FeatureRef> Completions(int point, const Track& track, int new_view) const;
+  // The point a track's keypoints observe (-1: none); *conflict when they
+  // observe two or more.
+  int PointOfTrack(const Track& track, bool* conflict) const;
   // Observations of `point` in registered views from the free features of
   // the split component its track came from, where they reproject within
   // max_error_px (COLMAP's CompleteTracks follows correspondences the same way).
