@@ -31,6 +31,7 @@ void SchurSquareRootFactor::SolveAndMultiply(const Eigen::VectorXd& v, Eigen::Ve
 void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd* h, Eigen::VectorXd* Rv) const {
   // The root first: h_c = L^-T d_c, (R v)_c = L^T v_c; then every point's
   // rows in one parallel pass (its block is read once for both).
+  RISE_CHECK(root_current_) << "the root is not factored (Factorize(stats, false) left it for later)";
   Eigen::VectorXd hc, vc;
   if (h != nullptr) {
     h->resize(n_cols_);
@@ -122,6 +123,45 @@ void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd*
   });
 }
 
+Eigen::VectorXd SchurSquareRootFactor::MultiplyTransposed(const Eigen::VectorXd& y) const {
+  RISE_CHECK(root_current_) << "the root is not factored (Factorize(stats, false) left it for later)";
+  RISE_CHECK(y.size() == point_rows_ + n_root_) << "R^T y needs y of " << point_rows_ + n_root_;
+  Eigen::VectorXd out = Eigen::VectorXd::Zero(n_cols_);
+  // (R^T y)_c = L y_c + sum_p R_pc^T y_p: each thread sums its points' part
+  // of the root into its own vector.
+  std::vector<Eigen::VectorXd> root_part(std::max(1, NumChunks(num_points(), options_.num_threads)),
+                                         Eigen::VectorXd::Zero(n_root_));
+  ParallelFor(num_points(), options_.num_threads, [&](int begin, int end, int thread) {
+    Eigen::VectorXd& rc = root_part[thread];
+    for (int p = begin; p < end; ++p) {
+      const Point& P = points_[p];
+      if (!P.in_root) continue;
+      const int dim = P.dim;
+      const int stride = dim + P.width;
+      const double* B = BlockOf(P);
+      const RootRef* refs = RefsOf(P);
+      const double* yp = y.data() + P.row;
+      double* o = out.data() + vars_[P.var].col;
+      for (int i = 0; i < dim; ++i) {
+        const double* row = B + i * stride;
+        for (int j = i; j < dim; ++j) o[j] += row[j] * yp[i];
+        for (int a = 0; a < P.num_roots; ++a) {
+          const double* r = row + dim + refs[a].offset;
+          double* t = rc.data() + refs[a].root_col;
+          for (int x = 0; x < refs[a].dim; ++x) t[x] += r[x] * yp[i];
+        }
+      }
+    }
+  });
+  Eigen::VectorXd rc = L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>() * y.tail(n_root_);
+  for (const Eigen::VectorXd& part : root_part) rc += part;
+  for (int var : root_vars_) {
+    const Variable& rv = vars_[var];
+    out.segment(rv.col, rv.dim) = rc.segment(rv.root_col, rv.dim);
+  }
+  return out;
+}
+
 Eigen::VectorXd SchurSquareRootFactor::Multiply(const Eigen::VectorXd& v) const {
   Eigen::VectorXd out;
   PointPass(&v, nullptr, &out);
@@ -129,7 +169,7 @@ Eigen::VectorXd SchurSquareRootFactor::Multiply(const Eigen::VectorXd& v) const 
 }
 
 double SchurSquareRootFactor::DiagonalRatio() const {
-  if (!factored_) return n_cols_ == 0 ? 1.0 : 0.0;
+  if (!root_factored()) return n_cols_ == 0 ? 1.0 : 0.0;
   double ratio = 1.0;
   for (const Point& P : points_) {
     const int col = vars_[P.var].col;
@@ -164,7 +204,7 @@ int SchurSquareRootFactor::FirstZeroDiagonal() const {
   for (int var : root_vars_) {
     const Variable& rv = vars_[var];
     for (int x = 0; x < rv.dim; ++x) {
-      if (!factored_ || L_(rv.root_col + x, rv.root_col + x) == 0.0) note(rv.col + x);
+      if (!root_factored() || L_(rv.root_col + x, rv.root_col + x) == 0.0) note(rv.col + x);
     }
   }
   return first;

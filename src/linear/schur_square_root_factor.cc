@@ -260,7 +260,7 @@ void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int part
   }
 }
 
-Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
+Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats, bool factor_root) {
   SchurFactorizeStats local;
   SchurFactorizeStats& st = stats != nullptr ? *stats : local;
   st = SchurFactorizeStats();
@@ -389,6 +389,20 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
   }
   st.eliminate_time_s = t_eliminate.ElapsedSeconds();
 
+  st.root_size = n_root_;
+  if (!factor_root) {
+    // The columns' norms need no factor: |R e_j|^2 = (J^T J + D)_jj.
+    for (int var : root_vars_) {
+      const Variable& rv = vars_[var];
+      for (int x = 0; x < rv.dim; ++x) {
+        colsq_[rv.col + x] = diag_[rv.col + x] * (1.0 + options_.regularization) + root_damping_;
+      }
+    }
+    factored_ = true;
+    root_current_ = false;
+    rebuild_ = false;
+    return Status::Ok();
+  }
   Timer t_root;
   Status status = FactorRoot(&st);
   st.root_time_s = t_root.ElapsedSeconds();
@@ -398,8 +412,8 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats) {
     return status;
   }
   ComputeD();
-  st.root_size = n_root_;
   factored_ = true;
+  root_current_ = true;
   rebuild_ = false;
   root_dirty_from_ = n_root_;
   return Status::Ok();

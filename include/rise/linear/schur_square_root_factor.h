@@ -108,8 +108,40 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // its Cholesky factor from the first changed column. Fails (kNumerical,
   // naming the variable) on a block that is not positive definite when
   // damping is off or exhausted; the factor is then unusable until rebuilt.
-  Status Factorize(SchurFactorizeStats* stats = nullptr);
+  // factor_root false leaves the root's Cholesky factor and d to a later
+  // Factorize (a local step reads S itself, BuildLocalModel); until then
+  // only the point blocks, S, w, g and the column norms are current.
+  Status Factorize(SchurFactorizeStats* stats = nullptr, bool factor_root = true);
   int failed_variable() const { return failed_variable_; }  // after a failed Factorize.
+  // Solve, Multiply, d and the diagonal diagnostics read the root's factor.
+  bool root_factored() const { return factored_ && root_current_; }
+
+  // The model of a step s on some variables from h0, every other column held
+  // at h0: |e - R s|^2 with e = d - R h0 (the conditional model, whose
+  // information on the free columns is J^T J's block there, not a marginal).
+  // Local vectors hold the root variables' columns first, then the points'.
+  struct LocalModel {
+    std::vector<int> variables;  // root variables, then eliminated ones (this factor's indices).
+    std::vector<int> offset;     // per variable: its first entry in the local vectors.
+    int num_roots = 0;           // root variables (the first of `variables`).
+    int root_size = 0;           // local entries of the root variables.
+    Eigen::VectorXd b;           // R^T e: the model's steepest descent at h0 (half its negative gradient).
+    Eigen::VectorXd h_gn;        // the s that minimizes |e - R s|^2.
+    Eigen::MatrixXd root;        // S + D on the local root columns, lower triangle.
+    Eigen::VectorXd e_points;    // e on the local points' rows, in local order.
+    std::vector<int> local_of_root_col;  // per root column: its local entry, or -1.
+  };
+  // Builds m for root variables `roots` and eliminated variables `points`;
+  // `points` must hold every point with a factor on one of `roots` (their
+  // rows are the only ones, besides the root's, that s changes). Works with
+  // the root factored or not. Fails when S + D is not positive definite on
+  // the local root columns.
+  Status BuildLocalModel(const std::vector<int>& roots,
+                         const std::vector<int>& points,
+                         const Eigen::VectorXd& h0,
+                         LocalModel* m) const;
+  // |R s|^2 for a local vector s (zero on every other column).
+  double LocalSquaredNorm(const LocalModel& m, const Eigen::VectorXd& s) const;
 
   // J^T r at the stored rows (= -R^T d), in column order.
   const Eigen::VectorXd& gradient() const { return g_; }
@@ -121,6 +153,9 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   Eigen::VectorXd Multiply(const Eigen::VectorXd& v) const override;
   // One pass over the points for both.
   void SolveAndMultiply(const Eigen::VectorXd& v, Eigen::VectorXd* h, Eigen::VectorXd* Rv) const override;
+  // R^T y for y over R's rows (the gradient of a model at a point other than
+  // its linearization point: R^T (d - R h)), in one pass over the points.
+  Eigen::VectorXd MultiplyTransposed(const Eigen::VectorXd& y) const;
   const Eigen::VectorXd& d() const override { return d_; }
   double DiagonalRatio() const override;
   int FirstZeroDiagonal() const override;
@@ -300,6 +335,7 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   std::vector<double> colsq_;
   double root_damping_ = 0.0;
   bool factored_ = false;
+  bool root_current_ = false;  // L_ and d_ match S (false after Factorize(stats, false)).
   int failed_variable_ = -1;
 };
 
