@@ -168,8 +168,13 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
 
   EnsureSystem();
   AddNewColumns(&u);
+  // With local steps on, every step starts from the estimate (a global one
+  // too: a dog-leg from x_lin would measure Delta from where local steps left).
+  const bool local_planned = PlanLocalStep();
   std::vector<int> relinearize_variables, relinearize_factors;
   u.relinearized = PlanRelinearization(force_relinearize, &relinearize_variables, &relinearize_factors);
+  const bool local = local_planned && !u.relinearized;
+  if (local && !st.local_all) st.system->DeferRoot();
   const Status linear = u.relinearized ? RelinearizeAll(&u)
                                        : FoldAndRelinearize(relinearize_variables, relinearize_factors, &u);
   if (!linear.ok()) return fail(linear.message());
@@ -178,7 +183,24 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
 
   Proposal& p = st.proposal;
   p.finite = true;
-  if (Status s = ComputeStep(&p, &u); !s.ok()) return fail(s.message());
+  p.local = false;
+  p.from_estimate = false;
+  bool stepped_locally = false;
+  if (local && !st.local_all) {
+    if (Status s = ComputeLocalStep(&p, &u, &stepped_locally); !s.ok()) return fail(s.message());
+  }
+  if (!stepped_locally) {
+    // A local model that could not be built (singular on its cameras) gives
+    // way to a global step, from the estimate as every step is then.
+    const bool from_estimate = local;
+    if (!from_estimate) {
+      st.local_roots.clear();
+      st.local_points.clear();
+    }
+    if (Status s = st.system->EnsureFactored(&u); !s.ok()) return fail(s.message());
+    Status s = from_estimate ? ComputeStepFromEstimate(&p, &u) : ComputeStep(&p, &u);
+    if (!s.ok()) return fail(s.message());
+  }
   EvaluateProposal(&p, &u);
   if (Status s = Conclude(&p, &u); !s.ok()) return fail(s.message());
   u.time_s = total.ElapsedSeconds();
@@ -237,6 +259,93 @@ void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
   }
   st.known_factors = m;
   (void)u;
+}
+
+// Policy: the new root variables (cameras), the local_cameras older ones
+// sharing the most points with the new factors' points (ties: the newer),
+// and every point that any of them, or a new factor, touches. Global when
+// that would free every root variable anyway, or nothing is new.
+// Above this fraction of the map's points in the local set, the step is global.
+constexpr double kMaxLocalPointFraction = 0.5;
+
+bool IncrementalSolver::PlanLocalStep() {
+  State& st = *state_;
+  st.local_roots.clear();
+  st.local_points.clear();
+  const internal::IncrementalSystem& sys = *st.system;
+  const SchurSquareRootFactor* F = sys.schur();
+  if (options_.local_cameras <= 0 || F == nullptr) return false;
+  const int m = problem_.num_factors();
+  const int n_vars = problem_.num_variables();
+  auto eliminated = [&](int v) { return sys.schur_index(v) >= 0 && F->eliminated(sys.schur_index(v)); };
+  auto root = [&](int v) { return sys.schur_index(v) >= 0 && !F->eliminated(sys.schur_index(v)); };
+  for (int v = st.first_new_variable; v < n_vars; ++v) {
+    if (root(v)) st.local_roots.push_back(v);
+  }
+  st.shared.resize(n_vars, 0);
+  st.variable_stamp.resize(n_vars, 0);
+  std::vector<int> candidates;
+  ++st.stamp_value;
+  bool any_new = false;
+  for (int f = st.first_new_factor; f < m; ++f) {
+    if (problem_.IsRemoved(f)) continue;
+    any_new = true;
+    for (int v : problem_.factor(f).variables()) {
+      if (root(v) && v < st.first_new_variable) {
+        if (st.shared[v]++ == 0) candidates.push_back(v);
+      }
+      if (!eliminated(v) || st.variable_stamp[v] == st.stamp_value) continue;
+      st.variable_stamp[v] = st.stamp_value;
+      st.local_points.push_back(v);
+      for (int g : problem_.factors_of(v)) {
+        if (g >= st.first_new_factor || problem_.IsRemoved(g)) continue;
+        for (int c : problem_.factor(g).variables()) {
+          if (root(c) && c < st.first_new_variable && st.shared[c]++ == 0) candidates.push_back(c);
+        }
+      }
+    }
+  }
+  const int keep = std::min<int>(options_.local_cameras, static_cast<int>(candidates.size()));
+  std::partial_sort(candidates.begin(), candidates.begin() + keep, candidates.end(), [&](int a, int b) {
+    return st.shared[a] != st.shared[b] ? st.shared[a] > st.shared[b] : a > b;
+  });
+  for (int c : candidates) st.shared[c] = 0;
+  st.local_roots.insert(st.local_roots.end(), candidates.begin(), candidates.begin() + keep);
+  const int roots_total = F->num_variables() - F->num_points();
+  const bool global = st.updates % options_.global_step_every == 0;
+  // Every point a freed root variable sees: its rows change with the step.
+  for (int c : st.local_roots) {
+    for (int f : problem_.factors_of(c)) {
+      if (problem_.IsRemoved(f)) continue;
+      for (int v : problem_.factor(f).variables()) {
+        if (eliminated(v) && st.variable_stamp[v] != st.stamp_value) {
+          st.variable_stamp[v] = st.stamp_value;
+          st.local_points.push_back(v);
+        }
+      }
+    }
+  }
+  // A local step over a good part of the map costs what a global one does
+  // (its passes are over the same points, and more of them): dubrovnik-16's
+  // cameras each see thousands of its points.
+  const bool large = static_cast<double>(st.local_points.size()) > kMaxLocalPointFraction * F->num_points();
+  if (global || large || !any_new || st.local_roots.empty() || static_cast<int>(st.local_roots.size()) >= roots_total) {
+    // Every variable, from the estimate.
+    st.local_roots.clear();
+    st.local_points.clear();
+    for (int v = 0; v < n_vars; ++v) {
+      if (root(v))
+        st.local_roots.push_back(v);
+      else if (eliminated(v))
+        st.local_points.push_back(v);
+    }
+    st.local_all = true;
+    // From the estimate only once a local step left delta where Delta no
+    // longer measures from x_lin.
+    return !st.local_roots.empty() && st.stepped_locally;
+  }
+  st.local_all = false;
+  return true;
 }
 
 // Policy: a full relinearization when forced, periodic, after a caller moved
@@ -301,6 +410,7 @@ Status IncrementalSolver::RelinearizeAll(UpdateSummary* u) {
   const int m = problem_.num_factors();
   st.x_lin = problem_.parameters();
   st.delta.setZero();
+  st.stepped_locally = false;
   std::fill(st.marked.begin(), st.marked.end(), 0);
   std::vector<int>& ids = st.ids;
   ids.resize(m);

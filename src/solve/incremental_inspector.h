@@ -19,6 +19,7 @@ class IncrementalInspector {
  public:
   explicit IncrementalInspector(const IncrementalSolver& solver) : solver_(solver) {}
 
+  // Factors the root first if a local step left it for later.
   const SquareRootInformation& factor() const;
   const Eigen::VectorXd& gradient() const;  // J^T r at the linearization point.
   const std::vector<double>& linearization_point() const;
@@ -34,6 +35,18 @@ class IncrementalInspector {
   const Eigen::VectorXd& last_gauss_newton_step() const;
   const Eigen::VectorXd& last_back_substitution_tolerance() const;
   const Eigen::VectorXd& delta() const;       // accepted step: estimate = x_lin [+] delta.
+  // The last update's local step (IncrementalOptions::local_cameras): the
+  // root variables and points it freed; both empty after a global step.
+  // Its last_step() is from x_lin like any other, delta() before it is
+  // last_step() off the local columns.
+  const std::vector<int>& last_local_roots() const;
+  const std::vector<int>& last_local_points() const;
+  // The delta the last local step started from (off its columns, its step).
+  Eigen::VectorXd last_step_origin() const;
+  // The step the last proposal took (after wildfire) and its model reduction
+  // (from x_lin, or from last_step_origin() for a step from the estimate).
+  const Eigen::VectorXd& last_step_taken() const;
+  double last_predicted_reduction() const;
 
  private:
   const IncrementalSolver& solver_;

@@ -49,6 +49,10 @@ Status IncrementalOptions::Validate() const {
     os << "IncrementalOptions::relinearize_model_error = " << relinearize_model_error << ": must be finite and >= 0";
   } else if (!(reorder_work_ratio >= 0.0) || !std::isfinite(reorder_work_ratio)) {
     os << "IncrementalOptions::reorder_work_ratio = " << reorder_work_ratio << ": must be finite and >= 0";
+  } else if (local_cameras < 0) {
+    os << "IncrementalOptions::local_cameras = " << local_cameras << ": must be >= 0";
+  } else if (global_step_every < 1) {
+    os << "IncrementalOptions::global_step_every = " << global_step_every << ": must be >= 1";
   } else if (ordering_window < 1) {
     os << "IncrementalOptions::ordering_window = " << ordering_window << ": must be >= 1";
   } else if (!(singular_tolerance >= 0.0 && singular_tolerance < 1.0)) {

@@ -7,6 +7,7 @@
 #include <functional>
 
 #include "incremental_inspector.h"
+#include "rise/core/check.h"
 #include "incremental_state.h"
 #include "rise/core/parallel.h"
 #include "rise/solve/trust_region.h"
@@ -87,7 +88,23 @@ Summary IncrementalSolver::RefineInBatch(const DogLegOptions& options,
 
 namespace internal {
 
-const SquareRootInformation& IncrementalInspector::factor() const { return solver_.state_->system->factor(); }
+const SquareRootInformation& IncrementalInspector::factor() const {
+  const Status s = solver_.state_->system->EnsureFactored(nullptr);
+  RISE_CHECK(s.ok()) << s.message();
+  return solver_.state_->system->factor();
+}
+const std::vector<int>& IncrementalInspector::last_local_roots() const { return solver_.state_->local_roots; }
+const std::vector<int>& IncrementalInspector::last_local_points() const { return solver_.state_->local_points; }
+const Eigen::VectorXd& IncrementalInspector::last_step_taken() const { return solver_.state_->proposal.h_taken; }
+double IncrementalInspector::last_predicted_reduction() const { return solver_.state_->proposal.predicted; }
+Eigen::VectorXd IncrementalInspector::last_step_origin() const {
+  const IncrementalSolver::Proposal& p = solver_.state_->proposal;
+  if (p.from_estimate) return p.origin;
+  Eigen::VectorXd origin = solver_.state_->last_step;
+  if (!p.local) return origin;
+  for (size_t i = 0; i < p.local_columns.size(); ++i) origin[p.local_columns[i]] = p.local_origin[i];
+  return origin;
+}
 const Eigen::VectorXd& IncrementalInspector::gradient() const { return solver_.state_->system->gradient(); }
 const std::vector<double>& IncrementalInspector::linearization_point() const { return solver_.state_->x_lin; }
 int IncrementalInspector::column(int variable) const { return solver_.state_->system->column(variable); }

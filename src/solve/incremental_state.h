@@ -50,6 +50,17 @@ struct IncrementalSolver::Proposal {
   // The step changes no variable beyond rounding, or its model predicts no
   // reduction: rho is noise then, and Delta must not learn from it.
   bool degenerate = false;
+  // A local step: its model, per local entry its column, and S at the
+  // estimate it starts from (its gain ratio's reference, not S(x_lin)).
+  bool local = false;
+  SchurSquareRootFactor::LocalModel model;
+  std::vector<int> local_columns;
+  Eigen::VectorXd local_origin;  // delta on the local columns when the step was computed.
+  // A global step from the estimate (local_cameras with global_step_every):
+  // b = R^T (d - R delta), R s, and the delta it started from.
+  bool from_estimate = false;
+  Eigen::VectorXd b, Rs, origin;
+  double objective_before = 0.0;
 };
 
 // Everything Algorithm 4 caches between updates. Vectors over the tangent
@@ -94,6 +105,12 @@ struct IncrementalSolver::State {
   Eigen::VectorXd last_step;
   double last_step_radius = 0.0;
   internal::StepVectors step_vectors;  // h_gn and R q kept up to date (kRowSparse).
+  // This update's local step (PlanLocalStep): the root variables and the
+  // points it frees, as problem variables; empty when the step is global.
+  std::vector<int> local_roots, local_points;
+  bool local_all = false;  // the step from the estimate frees every variable (global_step_every).
+  bool stepped_locally = false;  // a local step was accepted since the last full relinearization.
+  std::vector<int> shared;  // per variable: scratch counts of shared points.
   // Scratch kept across updates, so that a steady update allocates nothing large.
   internal::LinearizedFactors rows;
   std::vector<int> ids;

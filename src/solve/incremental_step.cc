@@ -155,6 +155,197 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   return Status::Ok();
 }
 
+// Phase 4, local (IncrementalOptions::local_cameras): the same dog-leg on the
+// model of the local variables alone, every other one held at its estimate
+// (SchurSquareRootFactor::BuildLocalModel), from the estimate x_lin [+]
+// delta: s from h_gn = argmin |e - R s|^2 and the steepest descent along
+// b = R^T e, e = d - R delta; its model reduction is |e|^2 - |e - R s|^2 =
+// 2 b.s - |R s|^2.
+Status IncrementalSolver::ComputeLocalStep(Proposal* p, UpdateSummary* u, bool* local) {
+  State& st = *state_;
+  const MethodPolicy policy = PolicyOf(options_.method);
+  Timer t_solve;
+  *local = false;
+  const internal::IncrementalSystem& sys = *st.system;
+  const SchurSquareRootFactor& F = *sys.schur();
+  std::vector<int>& roots = st.ids;
+  roots.clear();
+  for (int v : st.local_roots) roots.push_back(sys.schur_index(v));
+  std::vector<int> points;
+  points.reserve(st.local_points.size());
+  for (int v : st.local_points) points.push_back(sys.schur_index(v));
+  SchurSquareRootFactor::LocalModel& m = p->model;
+  if (!F.BuildLocalModel(roots, points, st.delta, &m).ok()) return Status::Ok();  // the caller steps globally.
+  const int n = F.size();
+  const int k = static_cast<int>(m.b.size());
+  Eigen::VectorXd& scale = p->scale;
+  scale.setOnes(n);
+  if (options_.jacobian_scaling) {
+    const std::vector<double>& column_sq = F.column_squared_norms();
+    for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+  }
+  std::vector<int>& cols = p->local_columns;
+  cols.resize(k);
+  Eigen::VectorXd sl(k);
+  for (size_t j = 0; j < m.variables.size(); ++j) {
+    const int col = F.column(m.variables[j]);
+    for (int x = 0; x < F.dim(m.variables[j]); ++x) {
+      cols[m.offset[j] + x] = col + x;
+      sl[m.offset[j] + x] = scale[col + x];
+    }
+  }
+  if (!m.h_gn.allFinite()) return Status::Ok();
+  // |R s|^2 without another pass: s = a alpha q + beta s_gn, and on the local
+  // columns R^T R s_gn = b (s_gn minimizes |e - R s|^2), so R q.R s_gn = q.b
+  // and |R s_gn|^2 = s_gn.b.
+  const double gn_b = m.h_gn.dot(m.b);
+  Eigen::VectorXd s;
+  double Rs2 = gn_b;
+  if (!policy.dog_leg) {
+    s = m.h_gn;
+    u->step_kind = StepKind::kGaussNewton;
+    u->step_norm = s.norm();
+  } else {
+    const Eigen::VectorXd q = sl.cwiseProduct(sl).cwiseProduct(m.b);
+    const double Rq2 = F.LocalSquaredNorm(m, q);
+    const double alpha = SteepestDescentScale(sl.cwiseProduct(m.b).squaredNorm(), Rq2);
+    const Eigen::VectorXd h_sd_scaled = alpha * sl.cwiseProduct(m.b);
+    const double sd_norm = h_sd_scaled.norm();
+    const Eigen::VectorXd h_gn_scaled = m.h_gn.cwiseQuotient(sl);
+    const double floor = kRadiusFloorFraction * h_gn_scaled.norm();
+    if (st.radius < floor) {
+      if (!u->message.empty()) u->message += "; ";
+      u->message += "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
+                    " (1e-6 of the Gauss-Newton step)";
+      st.radius = floor;
+      ++st.radius_floors;
+    }
+    DogLegStep step = ComputeDogLegStep(h_gn_scaled, h_sd_scaled, st.radius);
+    double a = 0.0, beta = 1.0;
+    if (step.kind == StepKind::kSteepestDescent) {
+      a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
+      beta = 0.0;
+    } else if (step.kind == StepKind::kBlend) {
+      a = 1.0 - step.beta;
+      beta = step.beta;
+    }
+    u->step_kind = step.kind;
+    u->step_norm = step.h.norm();
+    s = sl.cwiseProduct(step.h);
+    const double c = a * alpha;
+    Rs2 = c * c * Rq2 + 2.0 * c * beta * q.dot(m.b) + beta * beta * gn_b;
+  }
+  p->predicted = 2.0 * m.b.dot(s) - Rs2;
+  p->local_origin.resize(k);
+  for (int i = 0; i < k; ++i) p->local_origin[i] = st.delta[cols[i]];
+  p->h = st.delta;
+  p->h_gn = st.delta;
+  for (int i = 0; i < k; ++i) {
+    p->h[cols[i]] += s[i];
+    p->h_gn[cols[i]] += m.h_gn[i];
+  }
+  p->degenerate = !(p->predicted > 0.0) || AtRoundingLevel(p->h - st.delta);
+  p->local = true;
+  st.last_step = p->h;
+  st.last_step_radius = st.radius;
+  st.scale = scale;
+  u->local_step = !st.local_all;
+  u->local_variables = static_cast<int>(m.variables.size());
+  u->solve_time_s = t_solve.ElapsedSeconds();
+  *local = true;
+  return Status::Ok();
+}
+
+// Phase 4, global from the estimate (local steps on, every global_step_every
+// updates): the dog-leg of the model |e - R s|^2, e = d - R delta, over every
+// variable. h_gn from x_lin is the same as in ComputeStep (s_gn = h_gn -
+// delta); the steepest descent follows b = R^T e, the model's at the
+// estimate, and Delta bounds s, as in the local steps between.
+Status IncrementalSolver::ComputeStepFromEstimate(Proposal* p, UpdateSummary* u) {
+  State& st = *state_;
+  const MethodPolicy policy = PolicyOf(options_.method);
+  Timer t_solve;
+  const SchurSquareRootFactor& R = *st.system->schur();
+  const int n = R.size();
+  Eigen::VectorXd& scale = p->scale;
+  scale.setOnes(n);
+  if (options_.jacobian_scaling) {
+    const std::vector<double>& column_sq = R.column_squared_norms();
+    for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+  }
+  Eigen::VectorXd& h_gn = p->h_gn;
+  Eigen::VectorXd& e = p->Rh;  // scratch: d - R delta.
+  R.SolveAndMultiply(st.delta, &h_gn, &e);
+  e = R.d() - e;
+  p->b = R.MultiplyTransposed(e);
+  const Eigen::VectorXd s_gn = h_gn - st.delta;
+  const double ratio = R.DiagonalRatio();
+  const bool singular = !(ratio > options_.singular_tolerance) || !AllFinite(h_gn);
+  Eigen::VectorXd s;
+  if (!policy.dog_leg) {
+    if (singular) {
+      const int zero = R.FirstZeroDiagonal();
+      return Status::Numerical("early termination: R is singular (min |R_ii| / |R e_i| = " + Format(ratio) +
+                               (zero >= 0 ? ", zero diagonal at column " + std::to_string(zero) : std::string()) +
+                               "): rank-deficient Jacobian");
+    }
+    s = s_gn;
+    p->Rs = e;  // R s_gn = R h_gn - R delta = e.
+    u->step_kind = StepKind::kGaussNewton;
+    u->step_norm = s.norm();
+  } else {
+    p->q = scale.cwiseProduct(scale).cwiseProduct(p->b);
+    p->Rq = R.Multiply(p->q);
+    const double alpha = SteepestDescentScale(scale.cwiseProduct(p->b).squaredNorm(), p->Rq.squaredNorm());
+    const Eigen::VectorXd h_sd_scaled = alpha * scale.cwiseProduct(p->b);
+    const double sd_norm = h_sd_scaled.norm();
+    double a = 0.0, beta = 1.0;
+    Eigen::VectorXd s_scaled;
+    if (singular) {
+      a = sd_norm > st.radius ? st.radius / sd_norm : 1.0;
+      beta = 0.0;
+      s_scaled = a * h_sd_scaled;
+      u->step_kind = StepKind::kSteepestDescent;
+      u->message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
+      summary_.warnings.push_back("update " + std::to_string(u->update) + ": " + u->message);
+    } else {
+      const Eigen::VectorXd s_gn_scaled = s_gn.cwiseQuotient(scale);
+      const double floor = kRadiusFloorFraction * s_gn_scaled.norm();
+      if (st.radius < floor) {
+        if (!u->message.empty()) u->message += "; ";
+        u->message += "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
+                      " (1e-6 of the Gauss-Newton step)";
+        st.radius = floor;
+        ++st.radius_floors;
+      }
+      DogLegStep step = ComputeDogLegStep(s_gn_scaled, h_sd_scaled, st.radius);
+      u->step_kind = step.kind;
+      if (step.kind == StepKind::kSteepestDescent) {
+        a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
+        beta = 0.0;
+      } else if (step.kind == StepKind::kBlend) {
+        a = 1.0 - step.beta;
+        beta = step.beta;
+      }
+      s_scaled = std::move(step.h);
+    }
+    u->step_norm = s_scaled.norm();
+    s = scale.cwiseProduct(s_scaled);
+    p->Rs = beta * e;
+    if (a != 0.0) p->Rs += (a * alpha) * p->Rq;
+  }
+  p->predicted = 2.0 * p->b.dot(s) - p->Rs.squaredNorm();
+  p->origin = st.delta;
+  p->h = st.delta + s;
+  p->degenerate = !(p->predicted > 0.0) || AtRoundingLevel(s);
+  p->from_estimate = true;
+  st.last_step = p->h;
+  st.last_step_radius = st.radius;
+  st.scale = scale;
+  u->solve_time_s = t_solve.ElapsedSeconds();
+  return Status::Ok();
+}
+
 // A step that changes every variable by at most a few units in the last
 // place of its largest coordinate cannot change S beyond rounding either.
 bool IncrementalSolver::AtRoundingLevel(const Eigen::VectorXd& h) const {
@@ -231,7 +422,17 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
         if (!std::isfinite(p->proposed[off + i])) p->finite = false;
       }
     }
-    if (held_back) {
+    if (held_back && p->local) {
+      // The local model's reduction for the step taken.
+      const SchurSquareRootFactor::LocalModel& lm = p->model;
+      Eigen::VectorXd s(lm.b.size());
+      for (int i = 0; i < s.size(); ++i) s[i] = p->h_taken[p->local_columns[i]] - st.delta[p->local_columns[i]];
+      p->predicted = 2.0 * lm.b.dot(s) - st.system->schur()->LocalSquaredNorm(lm, s);
+    } else if (held_back && p->from_estimate) {
+      const SquareRootInformation& R = st.system->factor();
+      const Eigen::VectorXd Rs = p->Rs - R.Multiply(p->h - p->h_taken);
+      p->predicted = 2.0 * p->b.dot(p->h_taken - st.delta) - Rs.squaredNorm();
+    } else if (held_back) {
       // L(0) - L(h) = 2 d.Rh - |Rh|^2 for the step actually taken. h and
       // h_taken differ only on held-back variables (in BA mostly points, each
       // its own block of R), so R h_taken = R h - R (h - h_taken) costs a
@@ -276,6 +477,19 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   } else {
     std::sort(eval.begin(), eval.end());
   }
+  if (p->local || p->from_estimate) {
+    // A local step's gain is measured from the estimate: S there needs the
+    // new factors' S there too (the rest is cached).
+    double before = 0.0;
+    for (int f : eval) {
+      if (!st.factor_valid[f]) {
+        st.factor_objective[f] = problem_.IsRemoved(f) ? 0.0 : problem_.FactorObjective(f, estimate.data());
+        st.factor_valid[f] = 1;
+      }
+    }
+    for (double t : st.factor_objective) before += t;
+    p->objective_before = before;
+  }
   p->trial = st.factor_objective;
   ParallelFor(static_cast<int>(eval.size()), options_.num_threads, [&](int begin, int end, int) {
     for (int k = begin; k < end; ++k) p->trial[eval[k]] = problem_.FactorObjective(eval[k], p->proposed.data());
@@ -283,7 +497,7 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   p->objective = 0.0;
   for (double t : p->trial) p->objective += t;
   u->factors_evaluated = static_cast<int>(eval.size());
-  p->actual = st.objective_lin - p->objective;
+  p->actual = (p->local || p->from_estimate ? p->objective_before : st.objective_lin) - p->objective;
   u->rho = GainRatio(p->actual, p->predicted);
   u->evaluate_time_s = t_eval.ElapsedSeconds();
 }
@@ -320,6 +534,7 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
   }
   const int m = problem_.num_factors();
   if (u->accepted) {
+    if (p->local) st.stepped_locally = true;
     problem_.set_parameters(p->proposed);
     st.delta = p->h_taken;
     st.factor_objective.swap(p->trial);

@@ -384,7 +384,8 @@ class SchurSystem final : public IncrementalSystem {
     u->linearize_time_s += t_set.ElapsedSeconds();
     Timer t_factor;
     SchurFactorizeStats stats;
-    Status status = R_.Factorize(&stats);
+    Status status = R_.Factorize(&stats, !defer_root_);
+    defer_root_ = false;
     u->factor_time_s += t_factor.ElapsedSeconds();
     u->points_eliminated = stats.points_eliminated;
     u->points_folded = stats.points_folded;
@@ -405,6 +406,27 @@ class SchurSystem final : public IncrementalSystem {
     return Status::Ok();
   }
 
+  const SchurSquareRootFactor* schur() const override { return &R_; }
+  int schur_index(int variable) const override { return index_[variable]; }
+  void DeferRoot() override { defer_root_ = true; }
+  Status EnsureFactored(UpdateSummary* u) override {
+    if (R_.root_factored()) return Status::Ok();
+    Timer t_factor;
+    SchurFactorizeStats stats;
+    Status status = R_.Factorize(&stats);
+    if (u != nullptr) {
+      u->factor_time_s += t_factor.ElapsedSeconds();
+      u->root_time_s += stats.root_time_s;
+      u->root_refactored = stats.root_refactored;
+    }
+    if (!status.ok()) {
+      const int v = R_.failed_variable();
+      return Status::Numerical((v >= 0 ? "variable " + std::to_string(variable_of_[v]) + ": " : std::string()) +
+                               status.message());
+    }
+    return Status::Ok();
+  }
+
  private:
   static SchurFactorOptions MakeOptions(const SystemSettings& s) {
     SchurFactorOptions o;
@@ -416,6 +438,7 @@ class SchurSystem final : public IncrementalSystem {
     return o;
   }
   SchurSquareRootFactor R_;
+  bool defer_root_ = false;
   std::vector<int> index_;        // per problem variable: index in R_, -1 when constant.
   std::vector<int> variable_of_;  // per R_ variable: the problem's.
 };

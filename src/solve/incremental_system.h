@@ -112,6 +112,20 @@ class IncrementalSystem {
     (void)q, (void)tolerance, (void)with_Rq, (void)sv;
     return false;
   }
+  // Local steps (kSchur): the Schur factor and a problem variable's index in
+  // it (-1: constant), or null when the system has none.
+  virtual const SchurSquareRootFactor* schur() const { return nullptr; }
+  virtual int schur_index(int variable) const {
+    (void)variable;
+    return -1;
+  }
+  // The next Fold leaves the root's Cholesky factor for later (a local step
+  // reads S itself); factor() is usable again after EnsureFactored.
+  virtual void DeferRoot() {}
+  virtual Status EnsureFactored(UpdateSummary* u) {
+    (void)u;
+    return Status::Ok();
+  }
 };
 
 // Row-sparse R with Givens updates (SquareRootFactor): the paper's iSAM.

@@ -50,6 +50,7 @@ struct Worst {
   // Partial back-substitutions checked against their bound, the worst
   // residual / bound, and how many took pushed changes into unrotated rows.
   int partial = 0, pushed = 0;
+  int local = 0;  // local steps checked (CheckLocalStep).
   double partial_residual = 0.0;
 };
 
@@ -90,6 +91,69 @@ void BatchLinearization(const IncrementalSolver& solver, int num_factors, Eigen:
   }
 }
 
+// A local step (IncrementalOptions::local_cameras) is the dog-leg on the
+// model of its variables alone, the others held where the step started:
+// min |e - R_L s|^2, e = d - R delta0, over the local columns L. Checked
+// against that model built densely from R, with the same metric and Delta;
+// every point seen by a freed camera must be free too.
+void CheckLocalStep(const IncrementalSolver& solver,
+                    const Eigen::MatrixXd& Rd,
+                    const Eigen::VectorXd& d,
+                    const Eigen::VectorXd& scale,
+                    Worst* worst) {
+  internal::IncrementalInspector in(solver);
+  const Problem& problem = solver.problem();
+  std::set<int> free(in.last_local_roots().begin(), in.last_local_roots().end());
+  free.insert(in.last_local_points().begin(), in.last_local_points().end());
+  for (int c : in.last_local_roots()) {
+    for (int f : problem.factors_of(c)) {
+      for (int v : problem.factor(f).variables()) {
+        if (problem.role(v) == VariableRole::kPoint && in.column(v) >= 0) {
+          EXPECT_EQ(free.count(v), 1u) << "point " << v << " is seen by freed camera " << c << " but held";
+        }
+      }
+    }
+  }
+  std::vector<int> cols;
+  for (int v : free) {
+    for (int i = 0; i < problem.dim(v); ++i) cols.push_back(in.column(v) + i);
+  }
+  const int k = static_cast<int>(cols.size());
+  Eigen::MatrixXd RL(Rd.rows(), k);
+  Eigen::VectorXd sl(k);
+  for (int j = 0; j < k; ++j) RL.col(j) = Rd.col(cols[j]), sl[j] = scale[cols[j]];
+  const Eigen::VectorXd origin = in.last_step_origin();
+  const Eigen::VectorXd e = d - Rd * origin;
+  const Eigen::MatrixXd HL = RL.transpose() * RL;
+  const Eigen::VectorXd b = RL.transpose() * e;
+  const Eigen::VectorXd gn = HL.llt().solve(b);
+  Eigen::VectorXd step = gn;
+  if (solver.options().method == IncrementalMethod::kRise) {
+    const Eigen::VectorXd q = sl.cwiseProduct(sl).cwiseProduct(b);
+    const double alpha = SteepestDescentScale(sl.cwiseProduct(b).squaredNorm(), q.dot(HL * q));
+    const DogLegStep dl = ComputeDogLegStep(gn.cwiseQuotient(sl), alpha * sl.cwiseProduct(b), in.last_radius());
+    step = sl.cwiseProduct(dl.h);
+  }
+  Eigen::VectorXd got(k), got_gn(k);
+  for (int j = 0; j < k; ++j) {
+    got[j] = in.last_step()[cols[j]] - origin[cols[j]];
+    got_gn[j] = in.last_gauss_newton_step()[cols[j]] - origin[cols[j]];
+  }
+  // The model reduction of the step taken (wildfire may hold some back).
+  Eigen::VectorXd taken(k);
+  for (int j = 0; j < k; ++j) taken[j] = in.last_step_taken()[cols[j]] - origin[cols[j]];
+  const double predicted = 2.0 * b.dot(taken) - (RL * taken).squaredNorm();
+  EXPECT_NEAR(in.last_predicted_reduction(), predicted, kStepTol * std::max(std::abs(predicted), e.squaredNorm() * 1e-6))
+      << "the local step's model reduction";
+  const double egn = (got_gn - gn).norm() / std::max(gn.norm(), 1e-300);
+  const double es = (got - step).norm() / std::max(step.norm(), 1e-300);
+  EXPECT_LE(egn, kStepTol) << "the local Gauss-Newton step vs the dense conditional one";
+  EXPECT_LE(es, kStepTol) << "the local step vs the dense conditional dog-leg at Delta = " << in.last_radius();
+  worst->step = std::max({worst->step, es, egn});
+  ++worst->local;
+  ++worst->checks;
+}
+
 void CheckInvariants(const IncrementalSolver& solver, Worst* worst) {
   SCOPED_TRACE("after update " + std::to_string(solver.updates().size()));
   internal::IncrementalInspector in(solver);
@@ -125,6 +189,10 @@ void CheckInvariants(const IncrementalSolver& solver, Worst* worst) {
   if (solver.options().jacobian_scaling) s = (1.0 / (1.0 + H.diagonal().array().sqrt())).matrix();
   ASSERT_EQ(in.last_scale().size(), n);
   EXPECT_LE((in.last_scale() - s).cwiseQuotient(s).cwiseAbs().maxCoeff(), 1e-6);
+  if (!in.last_local_roots().empty()) {
+    CheckLocalStep(solver, Rd, R.d(), s, worst);
+    return;
+  }
   Eigen::VectorXd h_gn = H.llt().solve(-g);
   // A partial back-substitution (kRowSparse, a threshold above 0) solves
   // R h = d only to its tolerance: each row's residual is at most
@@ -345,6 +413,69 @@ TEST(IncrementalInvariantsTest, SchurFactorMatchesBatchAfterEveryBaUpdate) {
     EXPECT_GT(partial, 0) << "no update re-eliminated only some points and refactored only part of the root";
     EXPECT_GT(held_back, 0) << "no proposal held a variable back";
     EXPECT_GT(folded, 0) << "no point took new rows by Givens rotations";
+  }
+}
+
+// Local steps (IncrementalOptions::local_cameras): after every update the
+// model is still the batch one, a local step is the dense conditional
+// dog-leg of its variables (CheckLocalStep), and every other variable keeps
+// its estimate bit for bit; periodic full relinearizations step globally.
+TEST(IncrementalInvariantsTest, LocalStepsAreTheConditionalDogLegOfTheirVariables) {
+  for (IncrementalMethod method : {IncrementalMethod::kRise, IncrementalMethod::kIsam}) {
+    SCOPED_TRACE(IncrementalMethodName(method));
+    const BalProblem bal = Strip(20, 300, 21);
+    IncrementalOptions o = BaOptions(method);
+    o.local_cameras = 2;
+    o.relinearize_every = 10;
+    o.global_step_every = 3;
+    IncrementalSolver solver(o);
+    BaReplay feed(bal, &solver);
+    Worst worst;
+    int local = 0, global = 0, from_estimate = 0;
+    feed.AddCamera(0);
+    for (int c = 1; c < bal.num_cameras(); ++c) {
+      feed.AddCamera(c);
+      const std::vector<double> before = solver.problem().parameters();
+      const int known = static_cast<int>(solver.updates().empty() ? 0 : before.size());
+      const UpdateSummary u = solver.Update();
+      ASSERT_FALSE(u.failed) << u.message;
+      CheckInvariants(solver, &worst);
+      if (HasFailure()) return;
+      internal::IncrementalInspector in(solver);
+      if (std::getenv("RISE_TEST_VERBOSE") != nullptr) {
+        std::printf("update %d: local %d (%d variables) relinearized %d free %zu accepted %d rho %.3g\n", u.update,
+                    u.local_step, u.local_variables, u.relinearized, in.last_local_roots().size(), u.accepted, u.rho);
+      }
+      if (!u.local_step) {
+        // A full relinearization steps from x_lin = the estimate, and so do
+        // global steps before any local one; after one, a global step is
+        // from the estimate, on every variable.
+        ++global;
+        from_estimate += in.last_local_roots().empty() ? 0 : 1;
+        if (u.relinearized) EXPECT_TRUE(in.last_local_roots().empty());
+        continue;
+      }
+      ++local;
+      EXPECT_FALSE(u.relinearized);
+      EXPECT_EQ(static_cast<int>(in.last_local_roots().size() + in.last_local_points().size()), u.local_variables);
+      std::set<int> free(in.last_local_roots().begin(), in.last_local_roots().end());
+      free.insert(in.last_local_points().begin(), in.last_local_points().end());
+      const Problem& problem = solver.problem();
+      int held = 0;
+      for (int v = 0; v < problem.num_variables(); ++v) {
+        const int off = problem.parameter_offset(v);
+        if (free.count(v) > 0 || off + problem.dim(v) > known) continue;
+        for (int i = 0; i < problem.dim(v); ++i) EXPECT_EQ(problem.values(v)[i], before[off + i]) << "variable " << v;
+        ++held;
+      }
+      EXPECT_GT(held, 0) << "a local step that holds nothing";
+    }
+    std::printf("%s: %d local steps, %d global (%d from the estimate); worst step %.2e, R^T R %.2e\n",
+                IncrementalMethodName(method), local, global, from_estimate, worst.step, worst.hessian);
+    EXPECT_GT(local, 5);
+    EXPECT_GT(from_estimate, 1);
+    EXPECT_GT(global - from_estimate, 1);
+    EXPECT_EQ(worst.local, local + from_estimate);
   }
 }
 

@@ -141,6 +141,22 @@ struct IncrementalOptions {
   // 0.03 keeps sphere2500's online objective as close to the every-row
   // solve's as 0.1 did when reached rows were re-read in full.
   VariableThresholds back_substitution_threshold{0.03, 0.03};
+  // Local steps (kSchur; COLMAP's local BA inside RISE): an update that
+  // brings new factors, and does not relinearize everything, steps only on
+  // its new root variables (cameras), the local_cameras older ones that share
+  // the most points with them, and every point those see; the rest keep
+  // their estimate. The step is the dog-leg on the model of that conditional
+  // problem, from the estimate, and reads S without refactoring the root, so
+  // an update costs what it frees, not the map. Full relinearizations
+  // (relinearize_every) step on everything, from the estimate; an update
+  // that cannot be local relinearizes everything. 0: every update steps on
+  // everything (the paper).
+  int local_cameras = 0;
+  // Local steps: every N-th update (and one that cannot be local, e.g. with
+  // nothing new) steps on every variable instead, from the estimate, without
+  // relinearizing: BA's soft modes (a chain of cameras bending, each with its
+  // own focal length and distortion) drift under local steps alone.
+  int global_step_every = 5;
   // Fluid relinearization that would touch more than this fraction of the
   // factors relinearizes everything instead.
   double full_relinearization_fraction = 0.5;
@@ -202,6 +218,8 @@ struct UpdateSummary {
   int points_eliminated = 0;       // kSchur: point blocks updated (eliminated again, or folded),
   int points_folded = 0;           // kSchur: of which new rows entered by Givens rotations alone.
   int root_refactored = 0;         // kSchur: trailing root columns refactored.
+  bool local_step = false;         // kSchur, local_cameras: the step freed only the local variables.
+  int local_variables = 0;         // local step: the variables it freed (cameras and points).
   int variables_moved = 0;         // variables the proposal moved.
   int factors_evaluated = 0;       // factors evaluated at the proposal.
   double time_s = 0.0;             // the whole update.
@@ -315,7 +333,15 @@ class IncrementalSolver {
   bool PlanRelinearization(bool force, std::vector<int>* variables, std::vector<int>* factors);
   Status RelinearizeAll(UpdateSummary* u);
   Status FoldAndRelinearize(const std::vector<int>& variables, const std::vector<int>& factors, UpdateSummary* u);
+  // Local steps (IncrementalOptions::local_cameras): the variables the step
+  // frees this update, chosen before the fold; false when it cannot be local.
+  bool PlanLocalStep();
   Status ComputeStep(Proposal* p, UpdateSummary* u);
+  // The dog-leg (or GN) step on the local variables from the estimate;
+  // false (in *local) when their model is singular: the caller steps globally.
+  Status ComputeLocalStep(Proposal* p, UpdateSummary* u, bool* local);
+  // The dog-leg on every variable from the estimate (with local steps on).
+  Status ComputeStepFromEstimate(Proposal* p, UpdateSummary* u);
   bool AtRoundingLevel(const Eigen::VectorXd& h) const;  // no variable moves beyond 16 ulps of its size.
   void EvaluateProposal(Proposal* p, UpdateSummary* u);
   Status Conclude(Proposal* p, UpdateSummary* u);
