@@ -277,6 +277,8 @@ int RebuildProfile(const std::string& path, int threads) {
 struct BalBenchSettings {
   int threads = 2;
   int relinearize_every = -1;  // < 0: the default.
+  int local_cameras = -1;      // < 0: the default.
+  int global_every = -1;       // < 0: the default.
   std::vector<double> relinearize_threshold, wildfire_threshold;  // {point, other}; empty: the default.
   int final_iterations = -1;
   int final_round = -1;
@@ -306,6 +308,8 @@ int BalBench(const std::string& path, const BalBenchSettings& b) {
   o.incremental.method = b.isam ? IncrementalMethod::kIsam : IncrementalMethod::kRise;
   o.incremental.num_threads = b.threads;
   if (b.relinearize_every >= 0) o.incremental.relinearize_every = b.relinearize_every;
+  if (b.local_cameras >= 0) o.incremental.local_cameras = b.local_cameras;
+  if (b.global_every > 0) o.incremental.global_step_every = b.global_every;
   if (b.relinearize_threshold.size() == 2) o.incremental.relinearize_threshold = {b.relinearize_threshold[0], b.relinearize_threshold[1]};
   if (b.wildfire_threshold.size() == 2) o.incremental.wildfire_threshold = {b.wildfire_threshold[0], b.wildfire_threshold[1]};
   if (b.final_iterations >= 0) o.final_relinearizations = b.final_iterations;
@@ -370,15 +374,16 @@ int BalBench(const std::string& path, const BalBenchSettings& b) {
               batch_iteration);
   if (b.steps) {
     std::printf("| step | camera | cost | acc | rho | relin vars | factors lin | points elim | root cols | moved | "
-                "evaluated | retri visited/moved | update (ms) | retri (ms) | lin | elim | root | solve | eval (ms) |\n");
+                "evaluated | retri visited/moved | update (ms) | retri (ms) | reg (ms) | local | lin | elim | root | solve | eval (ms) |\n");
     for (const FeedStep& st : run.steps) {
       const UpdateSummary& u = st.update;
-      std::printf("| %d | %d | %.6g | %d | %.3g | %s%d | %d | %d | %d | %d | %d | %d/%d | %.2f | %.2f | %.2f | %.2f | %.2f | "
-                  "%.2f | %.2f |\n",
+      std::printf("| %d | %d | %.6g | %d | %.3g | %s%d | %d | %d | %d | %d | %d | %d/%d | %.2f | %.2f | %.2f | %s | %.2f | "
+                  "%.2f | %.2f | %.2f | %.2f |\n",
                   st.step, st.item, 0.5 * u.objective, u.accepted, u.rho, u.relinearized ? "all " : "",
                   u.variables_relinearized, u.factors_linearized, u.points_eliminated, u.root_refactored,
                   u.variables_moved, u.factors_evaluated, st.retriangulation_visited, st.retriangulated, 1e3 * u.time_s,
-                  1e3 * st.retriangulate_time_s, 1e3 * u.linearize_time_s, 1e3 * u.eliminate_time_s,
+                  1e3 * st.retriangulate_time_s, 1e3 * st.register_time_s,
+                  u.local_step ? std::to_string(u.local_variables).c_str() : "-", 1e3 * u.linearize_time_s, 1e3 * u.eliminate_time_s,
                   1e3 * u.root_time_s, 1e3 * u.solve_time_s, 1e3 * u.evaluate_time_s);
     }
   }
@@ -406,6 +411,11 @@ int main(int argc, char** argv) {
   app.add_option("--bal-relinearize-every", b.relinearize_every, "BAL: full relinearization period (default: IncrementalOptions'; 0: fluid only)");
   app.add_option("--relinearize-threshold", b.relinearize_threshold, "BAL: fluid relinearization thresholds POINT OTHER")
       ->expected(2);
+  app.add_option("--local-cameras", b.local_cameras,
+                 "BAL: older cameras a local step frees beside the new one (default: IncrementalOptions'; 0: global steps)")
+      ->check(CLI::Range(0, 1000000));
+  app.add_option("--global-step-every", b.global_every,
+                 "BAL: with local steps, every N-th update steps on everything (default: IncrementalOptions')");
   app.add_option("--wildfire-threshold", b.wildfire_threshold, "BAL: wildfire thresholds POINT OTHER")->expected(2);
   app.add_option("--final-iterations", b.final_iterations, "BAL: batch dog-leg iterations after the last camera");
   app.add_option("--final-round", b.final_round, "BAL: batch iterations between re-triangulations after the last camera");
