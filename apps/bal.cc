@@ -33,6 +33,8 @@ struct BalArgs {
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
   int relinearize_every = IncrementalOptions().relinearize_every;  // and what moved, always.
+  int local_cameras = IncrementalOptions().local_cameras;
+  int global_step_every = IncrementalOptions().global_step_every;
   int final_relinearizations = 100;
   bool retriangulate = true;
 };
@@ -108,11 +110,12 @@ FeedCallback OnlineProgress(const BalArgs& args, nlohmann::json* steps) {
     const UpdateSummary& u = s.update;
     if (!args.quiet) {
       std::printf("%5d  %s %5d  +%d variables +%d factors  %d/%d retriangulated  cost %.6e  %s rho %9.3g radius %9.3g  "
-                  "%s%d relinearized, %d points eliminated, %d moved  %.3f s\n",
+                  "%s%d relinearized, %d points eliminated, %d moved%s  %.3f s\n",
                   s.step, s.item < 0 ? "final " : "camera", s.item, u.new_variables, u.new_factors, s.retriangulated,
                   s.retriangulation_visited, 0.5 * u.objective, u.accepted ? "accepted" : "rejected", u.rho, u.radius,
                   u.relinearized ? "all " : "", u.relinearized ? u.factors_linearized : u.variables_relinearized,
-                  u.points_eliminated, u.variables_moved, u.time_s + s.retriangulate_time_s + s.register_time_s);
+                  u.points_eliminated, u.variables_moved, u.local_step ? " (local)" : "",
+                  u.time_s + s.retriangulate_time_s + s.register_time_s);
       std::fflush(stdout);
     }
     steps->push_back({{"step", s.step},
@@ -130,6 +133,8 @@ FeedCallback OnlineProgress(const BalArgs& args, nlohmann::json* steps) {
                       {"points_eliminated", u.points_eliminated},
                       {"points_folded", u.points_folded},
                       {"root_refactored", u.root_refactored},
+                      {"local_step", u.local_step},
+                      {"local_variables", u.local_variables},
                       {"variables_moved", u.variables_moved},
                       {"factors_evaluated", u.factors_evaluated},
                       {"rows_touched", u.rows_touched},
@@ -218,10 +223,15 @@ int RunBal(BalArgs args) {
                 << "what moved"
                 << (args.relinearize_every > 0 ? ", and everything every " + std::to_string(args.relinearize_every) + " cameras"
                                                : std::string())
+                << (args.local_cameras > 0 ? "; local steps on the new camera and " + std::to_string(args.local_cameras) +
+                                                 " neighbours, global every " + std::to_string(args.global_step_every)
+                                           : std::string())
                 << ", then up to " << args.final_relinearizations << " final batch dog-leg iterations), loss "
                 << args.loss << " (scale " << args.loss_scale << "), threads " << args.threads << std::endl;
     }
     options.online.incremental.relinearize_every = args.relinearize_every;
+    options.online.incremental.local_cameras = args.local_cameras;
+    options.online.incremental.global_step_every = args.global_step_every;
     options.online.final_relinearizations = args.final_relinearizations;
     options.online.retriangulate = args.retriangulate;
     nlohmann::json steps;
@@ -261,6 +271,15 @@ void RegisterBal(CLI::App* app, int* exit_code) {
   cmd->add_option("--relinearize-every", args->relinearize_every,
                   "rise/isam: also relinearize everything every N cameras (0: only what moved)")
       ->check(CLI::Range(0, 1 << 30))
+      ->capture_default_str();
+  cmd->add_option("--local-cameras", args->local_cameras,
+                  "rise/isam: each update steps on the new camera, this many older ones sharing the most points "
+                  "with it, and their points (0: every update steps on every camera)")
+      ->check(CLI::Range(0, 1 << 30))
+      ->capture_default_str();
+  cmd->add_option("--global-step-every", args->global_step_every,
+                  "rise/isam with --local-cameras: every N-th update steps on every camera")
+      ->check(CLI::Range(1, 1 << 30))
       ->capture_default_str();
   cmd->add_option("--final-relinearizations", args->final_relinearizations,
                   "rise/isam: at most this many relinearization steps after the last camera")

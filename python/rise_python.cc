@@ -778,6 +778,8 @@ PYBIND11_MODULE(_rise, m) {
       .def_readonly("message", &UpdateSummary::message)
       .def_readonly("rows_touched", &UpdateSummary::rows_touched)
       .def_readonly("rows_solved", &UpdateSummary::rows_solved)
+      .def_readonly("local_step", &UpdateSummary::local_step)
+      .def_readonly("local_variables", &UpdateSummary::local_variables)
       .def_readonly("variables_moved", &UpdateSummary::variables_moved)
       .def_readonly("factors_evaluated", &UpdateSummary::factors_evaluated)
       .def_readonly("time_s", &UpdateSummary::time_s);
@@ -785,7 +787,8 @@ PYBIND11_MODULE(_rise, m) {
   py::class_<IncrementalSolver> solver_class(m, "IncrementalSolver",
                                              "RISE (or iSAM) online: add variables and factors, then update() per time step");
   DefineAdders(&solver_class);
-  solver_class.def(py::init([](const std::string& method, const std::string& preset, int relinearize_every, int threads) {
+  solver_class.def(py::init([](const std::string& method, const std::string& preset, int relinearize_every, int threads,
+                               int local_cameras) {
              IncrementalOptions o;  // the online BA configuration
              if (preset == "pose_graph") {
                o = IncrementalOptions::PoseGraph();
@@ -796,13 +799,18 @@ PYBIND11_MODULE(_rise, m) {
              if (!IsIncremental(chosen)) throw py::value_error("method '" + method + "': expected rise or isam");
              o.method = IncrementalMethodOf(chosen);
              if (relinearize_every > 0) o.relinearize_every = relinearize_every;
+             if (local_cameras < -1) {
+               throw py::value_error("local_cameras = " + std::to_string(local_cameras) +
+                                     ": expected >= 0 (or -1: the preset's)");
+             }
+             if (local_cameras >= 0) o.local_cameras = local_cameras;
              o.num_threads = threads;
              auto solver = std::make_unique<IncrementalSolver>(o);
              Check(solver->status());
              return solver;
            }),
            py::arg("method") = "rise", py::arg("preset") = "pose_graph", py::arg("relinearize_every") = 0,
-           py::arg("threads") = 1)
+           py::arg("threads") = 1, py::arg("local_cameras") = -1)
       .def("update", &IncrementalSolver::Update, py::call_guard<py::gil_scoped_release>(),
            "One time step with everything added since the last call")
       .def("relinearize", &IncrementalSolver::Relinearize, py::call_guard<py::gil_scoped_release>())

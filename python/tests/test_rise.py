@@ -253,3 +253,10 @@ def test_the_command_level_solves_take_any_method_online_ones_too():
     assert batch["termination"] == "converged"
     assert online["objective"] == pytest.approx(batch["objective"], rel=1e-4)
     assert online["graph"].poses.shape == (graph.num_poses, 6)
+
+
+def test_local_steps_are_an_option_of_the_online_solver():
+    with pytest.raises(ValueError):
+        rise.IncrementalSolver(method="rise", preset="bundle_adjustment", local_cameras=-2)
+    solver = rise.IncrementalSolver(method="rise", preset="bundle_adjustment", local_cameras=3)
+    assert solver.update().local_step is False  # nothing to step on yet: no local set.

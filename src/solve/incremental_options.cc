@@ -84,6 +84,7 @@ IncrementalOptions IncrementalOptions::PoseGraph() {
   IncrementalOptions o;
   o.initial_radius = 1.0;
   o.relinearize_every = 100;
+  o.local_cameras = 0;
   o.factorization = IncrementalFactorization::kAuto;
   o.relinearize_threshold = {0.5, 0.5};  // safe for either robustification.
   o.robustification = Robustification::kSqrtCost;

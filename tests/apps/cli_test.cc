@@ -443,6 +443,9 @@ TEST_F(CliTest, UsageErrorsExitTwoAndWriteNothing) {
       {"bal", input.string(), "--loss-scale", "0"},
       {"bench", "bal", input.string(), "--loss-scale", "0"},
       {"bal", input.string(), "--threads", "0"},
+      {"bal", input.string(), "--solver", "rise", "--local-cameras", "-1"},
+      {"bal", input.string(), "--solver", "rise", "--local-cameras", "two"},
+      {"bal", input.string(), "--solver", "rise", "--global-step-every", "0"},
       {"bal", input.string(), "--loss", "l2"},
       {"bal", input.string(), "--linear-solver", "dense"},
       {"bal", input.string(), "--covariance", (dir_ / "c.json").string(), "--covariance-gauge", "fixed"},
@@ -1095,6 +1098,8 @@ TEST_F(CliTest, SfmBadInputIsAClearErrorAndWritesNothing) {
                                              {"sfm", empty.string(), "--admit-max-error", "nan"},
                                              {"sfm", empty.string(), "--admit-max-error", "inf"},
                                              {"sfm", empty.string(), "--admit-max-error", "-1"},
+                                             {"sfm", empty.string(), "--local-cameras", "-3"},
+                                             {"sfm", empty.string(), "--global-step-every", "0"},
                                              {"sfm"}}) {
     const CliResult u = Run(args);
     EXPECT_EQ(u.exit_code, 2) << Describe(u);

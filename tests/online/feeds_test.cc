@@ -1,5 +1,6 @@
 // SPDX-License-Identifier: BSD-3-Clause
-// Online pose-graph runs (one pose per update) against batch optima.
+// Online pose-graph runs (one pose per update) and a real BAL feed (one
+// camera per update) against batch optima.
 #include "rise/online/feeds.h"
 
 #include <algorithm>
@@ -12,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "rise/core/se3.h"
+#include "rise/io/bal.h"
 #include "rise/io/pose_graph.h"
 #include "rise/io/sphere_generator.h"
 #include "rise/model/problem.h"
@@ -186,6 +188,44 @@ TEST(OnlinePoseGraphTest, EveryStagedGraphOnlineEndsNoWorseThanBatchDogLeg) {
     // From there, relinearizations end where batch dog-leg ends, or lower:
     // the feed's predicted poses can reach a better minimum than the file's.
     EXPECT_LT(run.objective, (1.0 + 1e-4) * batch_objective);
+  }
+}
+
+// The ladybug feed camera by camera with local steps (the defaults) and with
+// every step global: both end within 1% of batch dog-leg (recorded in
+// tests/solve/bal_expected.json: 2032.618), and the local run takes a good
+// part of its camera updates as local steps (20 of 48 when written: the
+// first cameras, every fifth update and the full relinearizations are
+// global, and so is a local set with more than half of these 1800 points).
+TEST(OnlineBalFeedTest, LocalStepsEndAtTheBatchOptimumOfLadybug) {
+  RISE_REQUIRE_DATASET(path, "bal/ladybug/bal-ladybug-problem-49-7776-pre-shrink-1800.txt");
+  Result<BalProblem> bal = ReadBal(path);
+  ASSERT_TRUE(bal.ok()) << bal.status().message();
+  constexpr double kBatchCost = 2032.6183250733561;
+  for (int local_cameras : {6, 0}) {
+    SCOPED_TRACE("local_cameras " + std::to_string(local_cameras));
+    OnlineRunOptions o;  // online BA's defaults.
+    o.incremental.local_cameras = local_cameras;
+    o.incremental.num_threads = 2;
+    const OnlineRun run = SolveBalOnline(*bal, o, nullptr);
+    ASSERT_FALSE(run.failed) << run.summary.message;
+    EXPECT_EQ(run.summary.termination, TerminationType::kConverged) << run.summary.message;
+    EXPECT_NEAR(0.5 * run.objective, kBatchCost, 0.01 * kBatchCost);
+    int updates = 0, local = 0, widest = 0;
+    for (const FeedStep& st : run.steps) {
+      if (st.item < 0) continue;
+      ++updates;
+      if (!st.update.local_step) continue;
+      ++local;
+      widest = std::max(widest, st.update.local_variables);
+    }
+    if (local_cameras == 0) {
+      EXPECT_EQ(local, 0);
+    } else {
+      EXPECT_GT(local, updates / 3) << "of " << updates << " camera updates";
+      // At most half the points (and 7 of 49 cameras) are ever freed at once.
+      EXPECT_LE(widest, bal->num_points() / 2 + 7);
+    }
   }
 }
 

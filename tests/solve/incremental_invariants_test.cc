@@ -452,7 +452,9 @@ TEST(IncrementalInvariantsTest, LocalStepsAreTheConditionalDogLegOfTheirVariable
         // from the estimate, on every variable.
         ++global;
         from_estimate += in.last_local_roots().empty() ? 0 : 1;
-        if (u.relinearized) EXPECT_TRUE(in.last_local_roots().empty());
+        if (u.relinearized) {
+          EXPECT_TRUE(in.last_local_roots().empty());
+        }
         continue;
       }
       ++local;

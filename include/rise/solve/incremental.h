@@ -144,18 +144,21 @@ struct IncrementalOptions {
   // Local steps (kSchur; COLMAP's local BA inside RISE): an update that
   // brings new factors, and does not relinearize everything, steps only on
   // its new root variables (cameras), the local_cameras older ones that share
-  // the most points with them, and every point those see; the rest keep
-  // their estimate. The step is the dog-leg on the model of that conditional
-  // problem, from the estimate, and reads S without refactoring the root, so
-  // an update costs what it frees, not the map. Full relinearizations
-  // (relinearize_every) step on everything, from the estimate; an update
-  // that cannot be local relinearizes everything. 0: every update steps on
-  // everything (the paper).
-  int local_cameras = 0;
+  // the most points with its new factors' points (COLMAP's local BA takes
+  // 6), and every point those see; the rest keep their estimate. The step is
+  // the dog-leg on the model of that conditional problem, from the estimate,
+  // and reads S without refactoring the root, so an update costs what it
+  // frees, not the map. A local set with more than half the points steps
+  // globally instead (dubrovnik-16: each camera sees thousands). 0: every
+  // update steps on everything (the paper; PoseGraph()).
+  int local_cameras = 6;
   // Local steps: every N-th update (and one that cannot be local, e.g. with
-  // nothing new) steps on every variable instead, from the estimate, without
-  // relinearizing: BA's soft modes (a chain of cameras bending, each with its
-  // own focal length and distortion) drift under local steps alone.
+  // nothing new) steps on every variable, from the estimate once a local
+  // step has moved it (from x_lin until then, and at full relinearizations,
+  // where the two are one). BA's soft modes drift under local steps alone:
+  // on ladybug-73 new cameras registered with k1 near -0.2 and the run ended
+  // at +412% of batch dog-leg; with a global step every 5, at -0.02%
+  // (docs/benchmarks.md).
   int global_step_every = 5;
   // Fluid relinearization that would touch more than this fraction of the
   // factors relinearizes everything instead.
