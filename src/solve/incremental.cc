@@ -314,8 +314,13 @@ bool IncrementalSolver::PlanLocalStep() {
   const int roots_total = F->num_variables() - F->num_points();
   const bool global = st.updates % options_.global_step_every == 0;
   // Every point a freed root variable sees: its rows change with the step.
-  for (int c : st.local_roots) {
-    for (int f : problem_.factors_of(c)) {
+  // A local step over a good part of the map costs what a global one does
+  // (its passes are over the same points, and more of them): dubrovnik-16's
+  // cameras each see thousands of its points.
+  const size_t most = static_cast<size_t>(kMaxLocalPointFraction * F->num_points());
+  bool large = global || !any_new || st.local_roots.empty() || static_cast<int>(st.local_roots.size()) >= roots_total;
+  for (size_t i = 0; i < st.local_roots.size() && !large; ++i) {
+    for (int f : problem_.factors_of(st.local_roots[i])) {
       if (problem_.IsRemoved(f)) continue;
       for (int v : problem_.factor(f).variables()) {
         if (eliminated(v) && st.variable_stamp[v] != st.stamp_value) {
@@ -324,25 +329,23 @@ bool IncrementalSolver::PlanLocalStep() {
         }
       }
     }
+    large = st.local_points.size() > most;
   }
-  // A local step over a good part of the map costs what a global one does
-  // (its passes are over the same points, and more of them): dubrovnik-16's
-  // cameras each see thousands of its points.
-  const bool large = static_cast<double>(st.local_points.size()) > kMaxLocalPointFraction * F->num_points();
-  if (global || large || !any_new || st.local_roots.empty() || static_cast<int>(st.local_roots.size()) >= roots_total) {
-    // Every variable, from the estimate.
+  if (large) {
     st.local_roots.clear();
     st.local_points.clear();
-    for (int v = 0; v < n_vars; ++v) {
-      if (root(v))
-        st.local_roots.push_back(v);
-      else if (eliminated(v))
-        st.local_points.push_back(v);
-    }
     st.local_all = true;
-    // From the estimate only once a local step left delta where Delta no
-    // longer measures from x_lin.
-    return !st.local_roots.empty() && st.stepped_locally;
+    // From x_lin (ComputeStep) until a local step leaves delta where Delta
+    // no longer measures from x_lin; then from the estimate, on everything.
+    if (!st.stepped_locally) return false;
+    for (int v = 0; v < n_vars; ++v) {
+      if (root(v)) {
+        st.local_roots.push_back(v);
+      } else if (eliminated(v)) {
+        st.local_points.push_back(v);
+      }
+    }
+    return !st.local_roots.empty();
   }
   st.local_all = false;
   return true;
