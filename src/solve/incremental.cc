@@ -15,6 +15,26 @@
 
 namespace rise {
 
+namespace {
+
+// Above this fraction of the map's points in the local set, the step is global.
+constexpr double kMaxLocalPointFraction = 0.5;
+
+// Every free variable: a global step from the estimate frees them all.
+void ListEveryVariable(const Problem& problem, const internal::IncrementalSystem& sys, std::vector<int>* roots,
+                       std::vector<int>* points) {
+  roots->clear();
+  points->clear();
+  const SchurSquareRootFactor& F = *sys.schur();
+  for (int v = 0; v < problem.num_variables(); ++v) {
+    const int index = sys.schur_index(v);
+    if (index < 0) continue;
+    (F.eliminated(index) ? points : roots)->push_back(v);
+  }
+}
+
+}  // namespace
+
 IncrementalSolver::IncrementalSolver(const IncrementalOptions& options)
     : options_(options), options_status_(options.Validate()), state_(std::make_unique<State>()) {
   state_->radius = options_.initial_radius;
@@ -168,8 +188,9 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
 
   EnsureSystem();
   AddNewColumns(&u);
-  // With local steps on, every step starts from the estimate (a global one
-  // too: a dog-leg from x_lin would measure Delta from where local steps left).
+  // Local steps start from the estimate, and so do global ones once a local
+  // step has moved it: a dog-leg from x_lin would measure Delta from where
+  // the local steps left.
   const bool local_planned = PlanLocalStep();
   std::vector<int> relinearize_variables, relinearize_factors;
   u.relinearized = PlanRelinearization(force_relinearize, &relinearize_variables, &relinearize_factors);
@@ -196,6 +217,9 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
     if (!from_estimate) {
       st.local_roots.clear();
       st.local_points.clear();
+    } else if (!st.local_all) {
+      ListEveryVariable(problem_, *st.system, &st.local_roots, &st.local_points);
+      st.local_all = true;
     }
     if (Status s = st.system->EnsureFactored(&u); !s.ok()) return fail(s.message());
     Status s = from_estimate ? ComputeStepFromEstimate(&p, &u) : ComputeStep(&p, &u);
@@ -263,11 +287,9 @@ void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
 
 // Policy: the new root variables (cameras), the local_cameras older ones
 // sharing the most points with the new factors' points (ties: the newer),
-// and every point that any of them, or a new factor, touches. Global when
-// that would free every root variable anyway, or nothing is new.
-// Above this fraction of the map's points in the local set, the step is global.
-constexpr double kMaxLocalPointFraction = 0.5;
-
+// and every point that any of them, or a new factor, touches. Global every
+// global_step_every updates, when that would free every root variable or
+// more than half the points anyway, or when nothing is new.
 bool IncrementalSolver::PlanLocalStep() {
   State& st = *state_;
   st.local_roots.clear();
@@ -338,13 +360,7 @@ bool IncrementalSolver::PlanLocalStep() {
     // From x_lin (ComputeStep) until a local step leaves delta where Delta
     // no longer measures from x_lin; then from the estimate, on everything.
     if (!st.stepped_locally) return false;
-    for (int v = 0; v < n_vars; ++v) {
-      if (root(v)) {
-        st.local_roots.push_back(v);
-      } else if (eliminated(v)) {
-        st.local_points.push_back(v);
-      }
-    }
+    ListEveryVariable(problem_, sys, &st.local_roots, &st.local_points);
     return !st.local_roots.empty();
   }
   st.local_all = false;
