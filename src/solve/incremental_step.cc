@@ -32,6 +32,74 @@ bool AllFinite(const Eigen::VectorXd& v) { return v.allFinite(); }
 // Delta is kept at least this fraction of the scaled Gauss-Newton step.
 constexpr double kRadiusFloorFraction = 1e-6;
 
+// The trust-region metric: h = s .* h~, s_i = 1 / (1 + |R e_i|) (1 without
+// Jacobian scaling).
+void JacobianScale(const std::vector<double>& column_sq, bool scaling, Eigen::VectorXd* scale) {
+  const int n = static_cast<int>(column_sq.size());
+  scale->setOnes(n);
+  if (!scaling) return;
+  for (int i = 0; i < n; ++i) (*scale)[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+}
+
+// iSAM's early termination on a singular R, naming the column.
+Status SingularFailure(const SquareRootInformation& R, double ratio) {
+  const int zero = R.FirstZeroDiagonal();
+  return Status::Numerical("early termination: R is singular (min |R_ii| / |R e_i| = " + Format(ratio) +
+                           (zero >= 0 ? ", zero diagonal at column " + std::to_string(zero) : std::string()) +
+                           "): rank-deficient Jacobian");
+}
+
+// A dog-leg step in the scaled variables, h~ = a h~_sd + beta h~_gn, so that
+// R h follows from R h_sd and R h_gn without another pass over R.
+struct Blend {
+  Eigen::VectorXd h_scaled;
+  double a = 0.0, beta = 1.0;
+};
+
+// The dog-leg between the scaled steepest-descent and Gauss-Newton steps
+// within Delta (the Cauchy point alone when R is singular), for every kind
+// of step (from x_lin, local, global from the estimate).
+Blend DogLegWithin(const Eigen::VectorXd& h_gn_scaled, const Eigen::VectorXd& h_sd_scaled, bool singular,
+                          double ratio, double* radius, int* radius_floors, UpdateSummary* u,
+                          std::vector<std::string>* warnings) {
+  Blend out;
+  const double sd_norm = h_sd_scaled.norm();
+  if (singular) {
+    // No Gauss-Newton step: fall back to the Cauchy point along -g.
+    out.a = sd_norm > *radius ? *radius / sd_norm : 1.0;
+    out.beta = 0.0;
+    out.h_scaled = out.a * h_sd_scaled;
+    u->step_kind = StepKind::kSteepestDescent;
+    u->message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
+    warnings->push_back("update " + std::to_string(u->update) + ": " + u->message);
+  } else {
+    // Delta below a millionth of the step the current model asks for is a
+    // collapsed region, not a measured one: online, the model changes with
+    // every update, and a radius that shrank through a stretch of bad or
+    // rounding-level steps would otherwise never let the estimate move again.
+    const double floor = kRadiusFloorFraction * h_gn_scaled.norm();
+    if (*radius < floor) {
+      if (!u->message.empty()) u->message += "; ";
+      u->message += "trust radius " + Format(*radius) + " raised to its floor " + Format(floor) +
+                    " (1e-6 of the Gauss-Newton step)";
+      *radius = floor;
+      ++*radius_floors;
+    }
+    DogLegStep step = ComputeDogLegStep(h_gn_scaled, h_sd_scaled, *radius);
+    u->step_kind = step.kind;
+    if (step.kind == StepKind::kSteepestDescent) {
+      out.a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
+      out.beta = 0.0;
+    } else if (step.kind == StepKind::kBlend) {
+      out.a = 1.0 - step.beta;
+      out.beta = step.beta;
+    }
+    out.h_scaled = std::move(step.h);
+  }
+  u->step_norm = out.h_scaled.norm();
+  return out;
+}
+
 }  // namespace
 
 // Phase 4 (Algorithm 4, lines 13-16): h_gn from R h = d; alpha = |g|^2 /
@@ -44,14 +112,9 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   const SquareRootInformation& R = st.system->factor();
   const Eigen::VectorXd& g = st.system->gradient();
   const int n = R.size();
-  // The trust-region metric: h = s .* h~ (s = 1 without Jacobian scaling).
   // Vectors over the columns live in the Proposal, kept across updates.
   Eigen::VectorXd& scale = p->scale;
-  scale.setOnes(n);
-  if (options_.jacobian_scaling) {
-    const std::vector<double>& column_sq = R.column_squared_norms();
-    for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
-  }
+  JacobianScale(R.column_squared_norms(), options_.jacobian_scaling, &scale);
   // Steepest descent in the scaled variables: h~_sd = -alpha s.*g, i.e.
   // h_sd = -alpha q with q = s.*s.*g, alpha = |s.*g|^2 / |R q|^2 (eq. 30).
   Eigen::VectorXd& q = p->q;
@@ -92,55 +155,19 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   // h = a h_sd + b h_gn, so R h = -a alpha R q + b d needs no third pass.
   double a = 0.0, b = 1.0, alpha = 0.0;
   if (!policy.dog_leg) {
-    if (singular) {
-      const int zero = R.FirstZeroDiagonal();
-      return Status::Numerical("early termination: R is singular (min |R_ii| / |R e_i| = " + Format(ratio) +
-                               (zero >= 0 ? ", zero diagonal at column " + std::to_string(zero) : std::string()) +
-                               "): rank-deficient Jacobian");
-    }
+    if (singular) return SingularFailure(R, ratio);
     h = h_gn;
     u->step_kind = StepKind::kGaussNewton;
     u->step_norm = h.norm();
   } else {
     alpha = SteepestDescentScale(scale.cwiseProduct(g).squaredNorm(), Rq.squaredNorm());
     const Eigen::VectorXd h_sd_scaled = -alpha * scale.cwiseProduct(g);
-    const double sd_norm = h_sd_scaled.norm();
-    Eigen::VectorXd h_scaled;
-    if (singular) {
-      // No Gauss-Newton step: fall back to the Cauchy point along -g.
-      a = sd_norm > st.radius ? st.radius / sd_norm : 1.0;
-      b = 0.0;
-      h_scaled = a * h_sd_scaled;
-      u->step_kind = StepKind::kSteepestDescent;
-      u->message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
-      summary_.warnings.push_back("update " + std::to_string(u->update) + ": " + u->message);
-    } else {
-      const Eigen::VectorXd h_gn_scaled = h_gn.cwiseQuotient(scale);
-      // Delta below a millionth of the step the current model asks for is a
-      // collapsed region, not a measured one: online, the model changes with
-      // every update, and a radius that shrank through a stretch of bad or
-      // rounding-level steps would otherwise never let the estimate move again.
-      const double floor = kRadiusFloorFraction * h_gn_scaled.norm();
-      if (st.radius < floor) {
-        if (!u->message.empty()) u->message += "; ";
-        u->message += "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
-                      " (1e-6 of the Gauss-Newton step)";
-        st.radius = floor;
-        ++st.radius_floors;
-      }
-      DogLegStep step = ComputeDogLegStep(h_gn_scaled, h_sd_scaled, st.radius);
-      u->step_kind = step.kind;
-      if (step.kind == StepKind::kSteepestDescent) {
-        a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
-        b = 0.0;
-      } else if (step.kind == StepKind::kBlend) {
-        a = 1.0 - step.beta;
-        b = step.beta;
-      }
-      h_scaled = std::move(step.h);
-    }
-    u->step_norm = h_scaled.norm();
-    h = scale.cwiseProduct(h_scaled);
+    const Eigen::VectorXd h_gn_scaled = singular ? Eigen::VectorXd() : Eigen::VectorXd(h_gn.cwiseQuotient(scale));
+    const Blend blend = DogLegWithin(h_gn_scaled, h_sd_scaled, singular, ratio, &st.radius, &st.radius_floors, u,
+                                     &summary_.warnings);
+    a = blend.a;
+    b = blend.beta;
+    h = scale.cwiseProduct(blend.h_scaled);
   }
   // Exact model reduction L(0) - L(h) = |d|^2 - |d - R h|^2 = 2 d.Rh - |Rh|^2.
   Eigen::VectorXd& Rh = p->Rh;
@@ -176,14 +203,9 @@ Status IncrementalSolver::ComputeLocalStep(Proposal* p, UpdateSummary* u, bool* 
   for (int v : st.local_points) points.push_back(sys.schur_index(v));
   SchurSquareRootFactor::LocalModel& m = p->model;
   if (!F.BuildLocalModel(roots, points, st.delta, &m).ok()) return Status::Ok();  // the caller steps globally.
-  const int n = F.size();
   const int k = static_cast<int>(m.b.size());
   Eigen::VectorXd& scale = p->scale;
-  scale.setOnes(n);
-  if (options_.jacobian_scaling) {
-    const std::vector<double>& column_sq = F.column_squared_norms();
-    for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
-  }
+  JacobianScale(F.column_squared_norms(), options_.jacobian_scaling, &scale);
   std::vector<int>& cols = p->local_columns;
   cols.resize(k);
   Eigen::VectorXd sl(k);
@@ -210,30 +232,11 @@ Status IncrementalSolver::ComputeLocalStep(Proposal* p, UpdateSummary* u, bool* 
     const double Rq2 = F.LocalSquaredNorm(m, q);
     const double alpha = SteepestDescentScale(sl.cwiseProduct(m.b).squaredNorm(), Rq2);
     const Eigen::VectorXd h_sd_scaled = alpha * sl.cwiseProduct(m.b);
-    const double sd_norm = h_sd_scaled.norm();
-    const Eigen::VectorXd h_gn_scaled = m.h_gn.cwiseQuotient(sl);
-    const double floor = kRadiusFloorFraction * h_gn_scaled.norm();
-    if (st.radius < floor) {
-      if (!u->message.empty()) u->message += "; ";
-      u->message += "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
-                    " (1e-6 of the Gauss-Newton step)";
-      st.radius = floor;
-      ++st.radius_floors;
-    }
-    DogLegStep step = ComputeDogLegStep(h_gn_scaled, h_sd_scaled, st.radius);
-    double a = 0.0, beta = 1.0;
-    if (step.kind == StepKind::kSteepestDescent) {
-      a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
-      beta = 0.0;
-    } else if (step.kind == StepKind::kBlend) {
-      a = 1.0 - step.beta;
-      beta = step.beta;
-    }
-    u->step_kind = step.kind;
-    u->step_norm = step.h.norm();
-    s = sl.cwiseProduct(step.h);
-    const double c = a * alpha;
-    Rs2 = c * c * Rq2 + 2.0 * c * beta * q.dot(m.b) + beta * beta * gn_b;
+    const Blend blend = DogLegWithin(m.h_gn.cwiseQuotient(sl), h_sd_scaled, false, 1.0, &st.radius,
+                                     &st.radius_floors, u, &summary_.warnings);
+    s = sl.cwiseProduct(blend.h_scaled);
+    const double c = blend.a * alpha;
+    Rs2 = c * c * Rq2 + 2.0 * c * blend.beta * q.dot(m.b) + blend.beta * blend.beta * gn_b;
   }
   p->predicted = 2.0 * m.b.dot(s) - Rs2;
   p->local_origin.resize(k);
@@ -266,13 +269,8 @@ Status IncrementalSolver::ComputeStepFromEstimate(Proposal* p, UpdateSummary* u)
   const MethodPolicy policy = PolicyOf(options_.method);
   Timer t_solve;
   const SchurSquareRootFactor& R = *st.system->schur();
-  const int n = R.size();
   Eigen::VectorXd& scale = p->scale;
-  scale.setOnes(n);
-  if (options_.jacobian_scaling) {
-    const std::vector<double>& column_sq = R.column_squared_norms();
-    for (int i = 0; i < n; ++i) scale[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
-  }
+  JacobianScale(R.column_squared_norms(), options_.jacobian_scaling, &scale);
   Eigen::VectorXd& h_gn = p->h_gn;
   Eigen::VectorXd& e = p->Rh;  // scratch: d - R delta.
   R.SolveAndMultiply(st.delta, &h_gn, &e);
@@ -283,12 +281,7 @@ Status IncrementalSolver::ComputeStepFromEstimate(Proposal* p, UpdateSummary* u)
   const bool singular = !(ratio > options_.singular_tolerance) || !AllFinite(h_gn);
   Eigen::VectorXd s;
   if (!policy.dog_leg) {
-    if (singular) {
-      const int zero = R.FirstZeroDiagonal();
-      return Status::Numerical("early termination: R is singular (min |R_ii| / |R e_i| = " + Format(ratio) +
-                               (zero >= 0 ? ", zero diagonal at column " + std::to_string(zero) : std::string()) +
-                               "): rank-deficient Jacobian");
-    }
+    if (singular) return SingularFailure(R, ratio);
     s = s_gn;
     p->Rs = e;  // R s_gn = R h_gn - R delta = e.
     u->step_kind = StepKind::kGaussNewton;
@@ -298,41 +291,12 @@ Status IncrementalSolver::ComputeStepFromEstimate(Proposal* p, UpdateSummary* u)
     p->Rq = R.Multiply(p->q);
     const double alpha = SteepestDescentScale(scale.cwiseProduct(p->b).squaredNorm(), p->Rq.squaredNorm());
     const Eigen::VectorXd h_sd_scaled = alpha * scale.cwiseProduct(p->b);
-    const double sd_norm = h_sd_scaled.norm();
-    double a = 0.0, beta = 1.0;
-    Eigen::VectorXd s_scaled;
-    if (singular) {
-      a = sd_norm > st.radius ? st.radius / sd_norm : 1.0;
-      beta = 0.0;
-      s_scaled = a * h_sd_scaled;
-      u->step_kind = StepKind::kSteepestDescent;
-      u->message = "R is singular (min |R_ii| / |R e_i| = " + Format(ratio) + "): steepest-descent step";
-      summary_.warnings.push_back("update " + std::to_string(u->update) + ": " + u->message);
-    } else {
-      const Eigen::VectorXd s_gn_scaled = s_gn.cwiseQuotient(scale);
-      const double floor = kRadiusFloorFraction * s_gn_scaled.norm();
-      if (st.radius < floor) {
-        if (!u->message.empty()) u->message += "; ";
-        u->message += "trust radius " + Format(st.radius) + " raised to its floor " + Format(floor) +
-                      " (1e-6 of the Gauss-Newton step)";
-        st.radius = floor;
-        ++st.radius_floors;
-      }
-      DogLegStep step = ComputeDogLegStep(s_gn_scaled, h_sd_scaled, st.radius);
-      u->step_kind = step.kind;
-      if (step.kind == StepKind::kSteepestDescent) {
-        a = sd_norm > 0.0 ? step.h.norm() / sd_norm : 0.0;
-        beta = 0.0;
-      } else if (step.kind == StepKind::kBlend) {
-        a = 1.0 - step.beta;
-        beta = step.beta;
-      }
-      s_scaled = std::move(step.h);
-    }
-    u->step_norm = s_scaled.norm();
-    s = scale.cwiseProduct(s_scaled);
-    p->Rs = beta * e;
-    if (a != 0.0) p->Rs += (a * alpha) * p->Rq;
+    const Eigen::VectorXd s_gn_scaled = singular ? Eigen::VectorXd() : Eigen::VectorXd(s_gn.cwiseQuotient(scale));
+    const Blend blend = DogLegWithin(s_gn_scaled, h_sd_scaled, singular, ratio, &st.radius, &st.radius_floors, u,
+                                     &summary_.warnings);
+    s = scale.cwiseProduct(blend.h_scaled);
+    p->Rs = blend.beta * e;
+    if (blend.a != 0.0) p->Rs += (blend.a * alpha) * p->Rq;
   }
   p->predicted = 2.0 * p->b.dot(s) - p->Rs.squaredNorm();
   p->origin = st.delta;
