@@ -644,8 +644,9 @@ PYBIND11_MODULE(_rise, m) {
          const std::string& features, int max_features, int max_dim, int window, int loop_candidates,
          double min_angle, const std::string& refine_intrinsics, bool final_batch, int threads,
          const std::function<void(py::dict)>& progress, bool ignore_two_view_tracks, double admit_max_error,
-         bool final_least_squares) {
+         bool final_least_squares, int local_cameras) {
         SfmOptions o;
+        o.incremental.local_cameras = local_cameras;
         o.ignore_two_view_tracks = ignore_two_view_tracks;
         o.admit_max_error_px = admit_max_error;
         o.final_least_squares = final_least_squares;
@@ -757,6 +758,7 @@ PYBIND11_MODULE(_rise, m) {
       py::arg("progress") = nullptr, py::arg("ignore_two_view_tracks") = SfmOptions().ignore_two_view_tracks,
       py::arg("admit_max_error") = SfmOptions().admit_max_error_px,
       py::arg("final_least_squares") = SfmOptions().final_least_squares,
+      py::arg("local_cameras") = IncrementalOptions().local_cameras,
       "Incremental SfM as rise sfm runs it on a folder (or a list of image paths): RISE refines after every view. "
       "Returns views (the per-view reports), registered, cameras, images (cam_from_world (w, t)), points (N, 3), "
       "colors, track_lengths, points_two_view_removed (ignore_two_view_tracks: COLMAP's default, on) and the "

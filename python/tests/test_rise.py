@@ -227,6 +227,8 @@ def test_sfm_on_a_staged_sequence_matches_the_command(tmp_path):
         rise.sfm(folder, min_angle=float("nan"))
     with pytest.raises(ValueError, match="admit_max_error_px"):
         rise.sfm(folder, admit_max_error=0.0)
+    with pytest.raises(ValueError, match="local_cameras"):
+        rise.sfm(folder, local_cameras=-1)
     # COLMAP's default: points whose tracks span two images leave the model.
     assert result["points_two_view_removed"] > 0
     kept = rise.sfm(folder, threads=1, ignore_two_view_tracks=False)
