@@ -245,7 +245,9 @@ struct UpdateSummary {
 // Between relinearizations every factor stays linearized at the point where
 // it entered (old variables at the last linearization point, new ones at
 // their initial values); the step h is relative to that point and the gain
-// ratio compares S there with S at the proposal, as Algorithm 4 does.
+// ratio compares S there with S at the proposal, as Algorithm 4 does. With
+// local steps (IncrementalOptions::local_cameras) a step frees part of the
+// variables and starts from the estimate, and its gain ratio from S there.
 class IncrementalSolver {
  public:
   // Invalid options never abort: status() names the bad field and the solver
@@ -337,7 +339,8 @@ class IncrementalSolver {
   Status RelinearizeAll(UpdateSummary* u);
   Status FoldAndRelinearize(const std::vector<int>& variables, const std::vector<int>& factors, UpdateSummary* u);
   // Local steps (IncrementalOptions::local_cameras): the variables the step
-  // frees this update, chosen before the fold; false when it cannot be local.
+  // frees this update, chosen before the fold. True when the step is taken
+  // from the estimate: local, or global after a local one.
   bool PlanLocalStep();
   Status ComputeStep(Proposal* p, UpdateSummary* u);
   // The dog-leg (or GN) step on the local variables from the estimate;
