@@ -33,8 +33,7 @@ struct BalArgs {
   bool max_iterations_given = false;
   // --solver rise | isam: camera by camera.
   int relinearize_every = IncrementalOptions().relinearize_every;  // and what moved, always.
-  int local_cameras = IncrementalOptions().local_cameras;
-  int global_step_every = IncrementalOptions().global_step_every;
+  LocalStepArgs local;
   int final_relinearizations = 100;
   bool retriangulate = true;
 };
@@ -223,15 +222,15 @@ int RunBal(BalArgs args) {
                 << "what moved"
                 << (args.relinearize_every > 0 ? ", and everything every " + std::to_string(args.relinearize_every) + " cameras"
                                                : std::string())
-                << (args.local_cameras > 0 ? "; local steps on the new camera and " + std::to_string(args.local_cameras) +
-                                                 " neighbours, global every " + std::to_string(args.global_step_every)
-                                           : std::string())
+                << (args.local.local_cameras > 0
+                        ? "; local steps on the new camera and " + std::to_string(args.local.local_cameras) +
+                              " neighbours, global every " + std::to_string(args.local.global_step_every)
+                        : std::string())
                 << ", then up to " << args.final_relinearizations << " final batch dog-leg iterations), loss "
                 << args.loss << " (scale " << args.loss_scale << "), threads " << args.threads << std::endl;
     }
     options.online.incremental.relinearize_every = args.relinearize_every;
-    options.online.incremental.local_cameras = args.local_cameras;
-    options.online.incremental.global_step_every = args.global_step_every;
+    args.local.ApplyTo(&options.online.incremental);
     options.online.final_relinearizations = args.final_relinearizations;
     options.online.retriangulate = args.retriangulate;
     nlohmann::json steps;
@@ -272,15 +271,7 @@ void RegisterBal(CLI::App* app, int* exit_code) {
                   "rise/isam: also relinearize everything every N cameras (0: only what moved)")
       ->check(CLI::Range(0, 1 << 30))
       ->capture_default_str();
-  cmd->add_option("--local-cameras", args->local_cameras,
-                  "rise/isam: each update steps on the new camera, this many older ones sharing the most points "
-                  "with it, and their points (0: every update steps on every camera)")
-      ->check(CLI::Range(0, 1 << 30))
-      ->capture_default_str();
-  cmd->add_option("--global-step-every", args->global_step_every,
-                  "rise/isam with --local-cameras: every N-th update steps on every camera")
-      ->check(CLI::Range(1, 1 << 30))
-      ->capture_default_str();
+  args->local.Register(cmd, "rise/isam: ", "camera");
   cmd->add_option("--final-relinearizations", args->final_relinearizations,
                   "rise/isam: at most this many relinearization steps after the last camera")
       ->check(CLI::Range(0, 1 << 30))

@@ -15,6 +15,7 @@
 #include "rise/io/atomic_file.h"
 #include "rise/model/problem.h"
 #include "rise/solve/covariance.h"
+#include "rise/solve/incremental.h"
 #include "rise/solve/summary.h"
 
 namespace rise::app {
@@ -46,6 +47,29 @@ inline CLI::Validator RealAbove(double bound, bool inclusive) {
 }
 inline CLI::Validator PositiveReal() { return RealAbove(0.0, false); }
 inline CLI::Validator NonNegativeReal() { return RealAbove(0.0, true); }
+
+// --local-cameras and --global-step-every, for the commands that run BA
+// online (IncrementalOptions' fields of those names); `unit` is what the
+// command calls a camera ("camera", "view"), `scope` prefixes the help.
+struct LocalStepArgs {
+  int local_cameras = IncrementalOptions().local_cameras;
+  int global_step_every = IncrementalOptions().global_step_every;
+  void Register(CLI::App* cmd, const std::string& scope, const std::string& unit) {
+    cmd->add_option("--local-cameras", local_cameras,
+                    scope + "each update steps on the new " + unit + ", this many older ones sharing the most points "
+                    "with it, and their points (0: every update steps on every " + unit + ")")
+        ->check(CLI::Range(0, 1 << 30))
+        ->capture_default_str();
+    cmd->add_option("--global-step-every", global_step_every,
+                    scope + "with --local-cameras, every N-th update steps on every " + unit)
+        ->check(CLI::Range(1, 1 << 30))
+        ->capture_default_str();
+  }
+  void ApplyTo(IncrementalOptions* o) const {
+    o->local_cameras = local_cameras;
+    o->global_step_every = global_step_every;
+  }
+};
 
 // JSON for a Summary (stable field names, documented in README.md).
 nlohmann::json SummaryToJson(const Summary& summary);

@@ -47,8 +47,7 @@ struct SfmArgs {
   bool final_least_squares = SfmOptions().final_least_squares;
   bool no_guided_matching = false;
   bool ignore_two_view_tracks = SfmOptions().ignore_two_view_tracks;
-  int local_cameras = IncrementalOptions().local_cameras;
-  int global_step_every = IncrementalOptions().global_step_every;
+  LocalStepArgs local;
   std::string output;
   std::string report;
   std::string plot;
@@ -132,8 +131,7 @@ int RunSfm(const SfmArgs& args) {
   options.ignore_two_view_tracks = args.ignore_two_view_tracks;
   // RISE's evaluation and re-triangulation, and OpenCV's detection and matching.
   options.incremental.num_threads = args.threads;
-  options.incremental.local_cameras = args.local_cameras;
-  options.incremental.global_step_every = args.global_step_every;
+  args.local.ApplyTo(&options.incremental);
   SetFeatureThreads(args.threads);
   if (args.refine_intrinsics == "auto") {
     // A calibration is trusted; a guess is not (COLMAP's SIMPLE_RADIAL).
@@ -323,7 +321,7 @@ int RunSfm(const SfmArgs& args) {
                    {"final_least_squares", args.final_least_squares},
                    {"guided_matching", !args.no_guided_matching},
                    {"ignore_two_view_tracks", args.ignore_two_view_tracks},
-                   {"local_cameras", args.local_cameras}, {"global_step_every", args.global_step_every},
+                   {"local_cameras", args.local.local_cameras}, {"global_step_every", args.local.global_step_every},
                    {"calibration", args.calib}, {"threads", args.threads}};
   nlohmann::json cams = nlohmann::json::array();
   for (const SfmReconstruction::Camera& c : rec.cameras) {
@@ -427,15 +425,7 @@ void RegisterSfm(CLI::App* app, int* exit_code) {
                 "before the final rounds, drop points whose tracks span two images only (COLMAP's default, on; "
                 "--keep-two-view-tracks keeps them)")
       ->capture_default_str();
-  cmd->add_option("--local-cameras", args->local_cameras,
-                  "RISE updates step on the new view, this many older views sharing the most points with it, and "
-                  "their points (0: every update steps on every view)")
-      ->check(CLI::Range(0, 1 << 30))
-      ->capture_default_str();
-  cmd->add_option("--global-step-every", args->global_step_every,
-                  "with --local-cameras: every N-th update steps on every view")
-      ->check(CLI::Range(1, 1 << 30))
-      ->capture_default_str();
+  args->local.Register(cmd, "RISE: ", "view");
   cmd->add_option("--threads", args->threads,
                   "threads for feature detection and matching (OpenCV) and RISE (results are deterministic per count)")
       ->check(CLI::Range(1, 1024))

@@ -221,7 +221,7 @@ UpdateSummary IncrementalSolver::Step(bool force_relinearize) {
       ListEveryVariable(problem_, *st.system, &st.local_roots, &st.local_points);
       st.local_all = true;
     }
-    if (Status s = st.system->EnsureFactored(&u); !s.ok()) return fail(s.message());
+    if (Status s = st.system->EnsureFactored(problem_, &u); !s.ok()) return fail(s.message());
     Status s = from_estimate ? ComputeStepFromEstimate(&p, &u) : ComputeStep(&p, &u);
     if (!s.ok()) return fail(s.message());
   }

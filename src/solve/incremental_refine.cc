@@ -89,7 +89,7 @@ Summary IncrementalSolver::RefineInBatch(const DogLegOptions& options,
 namespace internal {
 
 const SquareRootInformation& IncrementalInspector::factor() const {
-  const Status s = solver_.state_->system->EnsureFactored(nullptr);
+  const Status s = solver_.state_->system->EnsureFactored(solver_.problem_, nullptr);
   RISE_CHECK(s.ok()) << s.message();
   return solver_.state_->system->factor();
 }

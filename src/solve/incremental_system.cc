@@ -394,11 +394,7 @@ class SchurSystem final : public IncrementalSystem {
     u->root_time_s = stats.root_time_s;
     u->rows_touched = 0;
     for (int e = 0; e < rows.size(); ++e) u->rows_touched += problem.factor(rows.ids[e]).residual_dim();
-    if (!status.ok()) {
-      const int v = R_.failed_variable();
-      const std::string who = v >= 0 ? problem.VariableName(variable_of_[v]) + ": " : std::string();
-      return Status::Numerical(who + status.message());
-    }
+    if (!status.ok()) return NameFailure(problem, status);
     if (stats.damped) {
       u->damped = true;
       u->message = stats.message;
@@ -409,7 +405,7 @@ class SchurSystem final : public IncrementalSystem {
   const SchurSquareRootFactor* schur() const override { return &R_; }
   int schur_index(int variable) const override { return index_[variable]; }
   void DeferRoot() override { defer_root_ = true; }
-  Status EnsureFactored(UpdateSummary* u) override {
+  Status EnsureFactored(const Problem& problem, UpdateSummary* u) override {
     if (R_.root_factored()) return Status::Ok();
     Timer t_factor;
     SchurFactorizeStats stats;
@@ -419,15 +415,16 @@ class SchurSystem final : public IncrementalSystem {
       u->root_time_s += stats.root_time_s;
       u->root_refactored = stats.root_refactored;
     }
-    if (!status.ok()) {
-      const int v = R_.failed_variable();
-      return Status::Numerical((v >= 0 ? "variable " + std::to_string(variable_of_[v]) + ": " : std::string()) +
-                               status.message());
-    }
-    return Status::Ok();
+    return status.ok() ? status : NameFailure(problem, status);
   }
 
  private:
+  // A failed Factorize, with the variable it failed at named as the problem names it.
+  Status NameFailure(const Problem& problem, const Status& status) const {
+    const int v = R_.failed_variable();
+    const std::string who = v >= 0 ? problem.VariableName(variable_of_[v]) + ": " : std::string();
+    return Status::Numerical(who + status.message());
+  }
   static SchurFactorOptions MakeOptions(const SystemSettings& s) {
     SchurFactorOptions o;
     o.regularization = s.regularization;

@@ -122,8 +122,8 @@ class IncrementalSystem {
   // The next Fold leaves the root's Cholesky factor for later (a local step
   // reads S itself); factor() is usable again after EnsureFactored.
   virtual void DeferRoot() {}
-  virtual Status EnsureFactored(UpdateSummary* u) {
-    (void)u;
+  virtual Status EnsureFactored(const Problem& problem, UpdateSummary* u) {
+    (void)problem, (void)u;
     return Status::Ok();
   }
 };
