@@ -27,7 +27,7 @@ namespace {
 // per point or iteration), heap storage beyond SchurMaxDim.
 template <typename Block, typename Column>
 double RefineAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
-                   const std::vector<int>* factors) {
+                   const std::vector<int>* factors, double tolerance) {
   const std::vector<int>& fs = factors != nullptr ? *factors : problem.factors_of(variable);
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
   double* x = parameters->data() + off;
@@ -70,13 +70,13 @@ double RefineAlone(const Problem& problem, int variable, double objective, std::
       // would raise lambda through twenty more evaluations of the factors:
       // stop once the model itself promises no measurable gain.
       const double predicted = -(2.0 * g.dot(delta) + delta.dot(H * delta));
-      if (!(predicted > 1e-12 * objective)) return objective;
+      if (!(predicted > tolerance * objective)) return objective;
       const Column old = Eigen::Map<const Column>(x, dim);
       Problem::Plus(problem.manifold(variable), dim, old.data(), delta.data(), x);
       const double trial = VariableObjective(problem, variable, parameters->data(), factors);
       if (trial < objective) {
         improved = true;
-        const bool tiny = objective - trial <= 1e-12 * objective;
+        const bool tiny = objective - trial <= tolerance * objective;
         objective = trial;
         lambda = std::max(lambda / 10.0, 1e-12);
         if (tiny) return objective;
@@ -93,17 +93,18 @@ double RefineAlone(const Problem& problem, int variable, double objective, std::
 }  // namespace
 
 double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
-                           const std::vector<int>* factors) {
+                           const std::vector<int>* factors, double function_tolerance) {
   if (problem.dim(variable) <= SchurMaxDim) {
     using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, SchurMaxDim, SchurMaxDim>;
     using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, SchurMaxDim, 1>;
-    return RefineAlone<Block, Column>(problem, variable, objective, parameters, factors);
+    return RefineAlone<Block, Column>(problem, variable, objective, parameters, factors, function_tolerance);
   }
-  return RefineAlone<Eigen::MatrixXd, Eigen::VectorXd>(problem, variable, objective, parameters, factors);
+  return RefineAlone<Eigen::MatrixXd, Eigen::VectorXd>(problem, variable, objective, parameters, factors,
+                                                        function_tolerance);
 }
 
 bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
-                 double min_gain, bool refine) {
+                 double min_gain, bool refine, double function_tolerance) {
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
   double* x = parameters->data() + off;
   double before[SchurMaxDim];
@@ -117,7 +118,7 @@ bool ProposeMove(const Problem& problem, int variable, const double* X, std::vec
   // half of what is asked (a rescue gains nearly all of its objective).
   const double promising = std::isfinite(current) ? current * (1.0 - 0.5 * min_gain) : current;
   if (refine && (candidate < promising || (!std::isfinite(current) && std::isfinite(candidate)))) {
-    candidate = RefineVariableAlone(problem, variable, candidate, parameters);
+    candidate = RefineVariableAlone(problem, variable, candidate, parameters, nullptr, function_tolerance);
   }
   if (candidate < target || (candidate < current && !std::isfinite(current))) return true;
   std::copy_n(before, dim, x);

@@ -148,6 +148,43 @@ TEST(RefineVariableAloneTest, ReachesTheLeastSquaresSolutionForSmallAndLargeVari
   }
 }
 
+// A looser function tolerance (a registration's starting value) ends within
+// it of a quadratic's minimum: there the model is the objective, and the
+// refinement stops once the model promises less than the tolerance.
+TEST(RefineVariableAloneTest, StopsWithinItsFunctionToleranceOfTheMinimum) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> n(0.0, 1.0);
+  constexpr int dim = 9;
+  Problem problem;
+  const std::vector<double> start(dim, 0.0);
+  const int v = problem.AddVariable(Manifold::kEuclidean, VariableRole::kCamera, start.data(), dim);
+  Eigen::MatrixXd stacked(0, dim);
+  Eigen::VectorXd rhs(0);
+  for (int f = 0; f < 3; ++f) {
+    Eigen::MatrixXd A(dim, dim);
+    Eigen::VectorXd b(dim);
+    for (int i = 0; i < dim; ++i) {
+      b[i] = 10.0 * n(rng);
+      for (int j = 0; j < dim; ++j) A(i, j) = n(rng) + (i == j ? 3.0 : 0.0);
+    }
+    problem.AddFactor(std::make_unique<AffineFactor>(v, A, b));
+    stacked.conservativeResize(stacked.rows() + dim, Eigen::NoChange);
+    stacked.bottomRows(dim) = A;
+    rhs.conservativeResize(rhs.size() + dim);
+    rhs.tail(dim) = b;
+  }
+  const double minimum = (stacked * stacked.colPivHouseholderQr().solve(rhs) - rhs).squaredNorm();
+  for (double tolerance : {1e-2, 1e-4, 1e-6}) {
+    std::vector<double> params = problem.parameters();
+    const double before = VariableObjective(problem, v, params.data());
+    const double after = RefineVariableAlone(problem, v, before, &params, nullptr, tolerance);
+    EXPECT_LT(after, before) << tolerance;
+    EXPECT_GE(after, minimum - 1e-12 * before) << tolerance;
+    EXPECT_LT(after - minimum, 2.0 * tolerance * after) << tolerance;
+    EXPECT_NEAR(after, VariableObjective(problem, v, params.data()), 1e-12 * before) << tolerance;
+  }
+}
+
 TEST(IncrementalTest, SingleRelinearizedUpdateEqualsFirstBatchDogLegIteration) {
   const PoseChain c = MakeChain(30, 10, 1.0, 1);
   for (Robustification how : {Robustification::kSqrtCost, Robustification::kIrls}) {

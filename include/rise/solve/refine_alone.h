@@ -18,9 +18,11 @@ double VariableObjective(const Problem& problem, int variable, const double* par
 // `parameters` (updated in place): re-triangulating a point between solver
 // steps, or registering a new camera against the current points.
 // `objective` is its VariableObjective at the start; returns the final one
-// (never larger).
+// (never larger). It stops once an iteration gains, or its model promises,
+// less than function_tolerance of the objective (Ceres' function_tolerance;
+// the default converges to rounding, a starting value needs far less).
 double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
-                           const std::vector<int>* factors = nullptr);
+                           const std::vector<int>* factors = nullptr, double function_tolerance = 1e-12);
 
 // Moves an estimated Euclidean variable (a point) to X when, refined alone
 // from there, its objective beats where it is by more than min_gain of it,
@@ -40,7 +42,7 @@ bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std:
 // Only those slots are written, so threads may share one snapshot for
 // variables that no common factor touches (the points of a BA problem).
 bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
-                 double min_gain = 0.0, bool refine = true);
+                 double min_gain = 0.0, bool refine = true, double function_tolerance = 1e-12);
 
 }  // namespace rise
 
