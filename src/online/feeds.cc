@@ -403,28 +403,41 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
   // moved, or one of whose cameras moved, since the last pass is moved to its
   // refined triangulation when that beats its current objective.
   int through = -1;  // updates done at the last pass (-1: none yet).
-  std::vector<char> camera_moved(num_cameras, 0);
+  std::vector<char> visit(num_points, 0);
+  // A point whose triangulation lost keeps its objective and observation
+  // count of then: until either changes by more than kRetryChange, its
+  // cameras and it are where they were, and so would the triangulation be.
+  // Late ladybug-73 updates had some 300 such points after every step, of
+  // which 0-12 moved.
+  constexpr double kRetryChange = 0.1;
+  std::vector<double> lost_at(num_points, -1.0);
+  std::vector<int> lost_count(num_points, 0);
+  std::vector<double> candidate_objective;
   const PrepareStep retriangulate = [&]() {
     Prepared out;
     const Problem& problem = solver.problem();
     // One snapshot for every thread: each writes only its own point's slots.
     std::vector<double>& params = snapshot;
     params.assign(problem.parameters().begin(), problem.parameters().end());
+    std::fill(visit.begin(), visit.end(), 0);
     for (int c = 0; c < num_cameras; ++c) {
-      camera_moved[c] = camera_id[c] >= 0 && (through < 0 || solver.last_moved(camera_id[c]) > through);
+      if (camera_id[c] < 0 || !camera_added[c] || (through >= 0 && solver.last_moved(camera_id[c]) <= through)) continue;
+      for (int o : obs_of_camera[c]) visit[bal.observations[o].point] = 1;
     }
     std::vector<int> candidates;
+    candidate_objective.clear();
     for (int p = 0; p < num_points; ++p) {
       const int v = point_id[p];
       if (v < 0) continue;  // prepare runs before new variables are staged.
-      bool visit = through < 0 || solver.last_moved(v) > through;
-      for (int o : obs_of_point[p]) visit = visit || (camera_added[bal.observations[o].camera] && camera_moved[bal.observations[o].camera]);
-      if (!visit) continue;
+      if (!visit[p] && through >= 0 && solver.last_moved(v) <= through) continue;
       ++out.visited;
       double objective = 0.0;
       for (int f : problem.factors_of(v)) objective += solver.factor_objective(f);
-      const double count = static_cast<double>(problem.factors_of(v).size());
-      if (count > 0.0 && objective > options.retriangulate_min_objective * count) candidates.push_back(p);
+      const int count = static_cast<int>(problem.factors_of(v).size());
+      if (count == 0 || !(objective > options.retriangulate_min_objective * count)) continue;
+      if (count == lost_count[p] && std::abs(objective - lost_at[p]) <= kRetryChange * lost_at[p]) continue;
+      candidates.push_back(p);
+      candidate_objective.push_back(objective);
     }
     std::vector<char> move(candidates.size(), 0);
     ParallelFor(static_cast<int>(candidates.size()), options.incremental.num_threads, [&](int begin, int end, int) {
@@ -446,8 +459,11 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
       }
     });
     for (size_t i = 0; i < candidates.size(); ++i) {
+      const int p = candidates[i];
+      lost_at[p] = move[i] ? -1.0 : candidate_objective[i];
+      lost_count[p] = move[i] ? 0 : static_cast<int>(problem.factors_of(point_id[p]).size());
       if (!move[i]) continue;
-      const int v = point_id[candidates[i]];
+      const int v = point_id[p];
       solver.SetValues(v, params.data() + problem.parameter_offset(v));
       ++out.moved;
     }
