@@ -445,6 +445,17 @@ class SchurSystem final : public IncrementalSystem {
 // linearize phase took 0.14 ms against 0.09 ms on one.
 constexpr int kMinFactorsPerThread = 64;
 
+// resize() that keeps half as much again in reserve when it must grow: the
+// buffers alternate between a local update's few factors and a full
+// relinearization's every factor, and growing to exactly the size asked
+// reallocated (and page-faulted) them at every full relinearization:
+// 8k of the 30k page faults of a ladybug-73 run.
+template <typename T>
+void ResizeWithSlack(std::vector<T>* v, size_t n) {
+  if (n > v->capacity()) v->reserve(n + n / 2);
+  v->resize(n);
+}
+
 }  // namespace
 
 Status LinearizeFactors(const Problem& problem,
@@ -455,9 +466,10 @@ Status LinearizeFactors(const Problem& problem,
                         int num_threads,
                         LinearizedFactors* out) {
   const int n = static_cast<int>(ids.size());
-  out->ids = ids;
-  out->res_begin.resize(n);
-  out->slot_begin.resize(n + 1);
+  ResizeWithSlack(&out->ids, ids.size());
+  std::copy(ids.begin(), ids.end(), out->ids.begin());
+  ResizeWithSlack(&out->res_begin, n);
+  ResizeWithSlack(&out->slot_begin, n + 1);
   out->jac_begin.clear();
   int res = 0, jac = 0;
   for (int i = 0; i < n; ++i) {
@@ -475,9 +487,9 @@ Status LinearizeFactors(const Problem& problem,
     }
   }
   out->slot_begin[n] = static_cast<int>(out->jac_begin.size());
-  out->residuals.resize(res);
-  out->jacobians.resize(jac);
-  out->objective.resize(n);
+  ResizeWithSlack(&out->residuals, res);
+  ResizeWithSlack(&out->jacobians, jac);
+  ResizeWithSlack(&out->objective, n);
   std::vector<char> ok(n, 1);
   ParallelFor(n, n < kMinFactorsPerThread ? 1 : num_threads, [&](int begin, int end, int) {
     std::vector<double*> ptrs;
