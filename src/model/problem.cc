@@ -112,7 +112,8 @@ bool Problem::Linearize(int i,
                         double* residual,
                         double* const* jacobians,
                         const double* parameters,
-                        Robustification how) const {
+                        Robustification how,
+                        double* objective) const {
   const FactorEntry& entry = factors_[i];
   const Factor& f = *entry.factor;
   const std::vector<int>& vars = f.variables();
@@ -122,6 +123,7 @@ bool Problem::Linearize(int i,
     // is the one of a problem that never had the factor.
     const int k = f.residual_dim();
     std::fill_n(residual, k, 0.0);
+    if (objective != nullptr) *objective = 0.0;
     for (int j = 0; jacobians != nullptr && j < n; ++j) {
       if (jacobians[j] != nullptr && !variables_[vars[j]].constant) {
         std::fill_n(jacobians[j], static_cast<size_t>(k) * variables_[vars[j]].dim, 0.0);
@@ -166,6 +168,10 @@ bool Problem::Linearize(int i,
         if (!std::isfinite(jac[j][e])) return false;
       }
     }
+  }
+  if (objective != nullptr) {
+    const double c = entry.kernel.ObjectiveOf(k, residual);
+    *objective = std::isfinite(c) ? c : std::numeric_limits<double>::infinity();
   }
   entry.kernel.Robustify(k, residual, n, jacobians != nullptr ? jac : nullptr, cols, how);
   return true;

@@ -502,16 +502,13 @@ Status LinearizeFactors(const Problem& problem,
         if (o >= 0) ptrs[s] = out->jacobians.data() + o;
       }
       double* r = out->residuals.data() + out->res_begin[i];
-      ok[i] = problem.Linearize(f, r, ptrs.data(), x, how) ? 1 : 0;
-      if (!ok[i]) continue;
-      // kSqrtCost's residual has |r~|^2 = C: no second evaluation needed.
-      if (how == Robustification::kSqrtCost && objective_from_residual) {
-        double c = 0.0;
-        for (int k = 0; k < problem.factor(f).residual_dim(); ++k) c += r[k] * r[k];
-        out->objective[i] = c;
-      } else {
-        out->objective[i] = problem.FactorObjective(f, x);
-      }
+      // kSqrtCost's residual has |r~|^2 = C; otherwise C comes from the same evaluation.
+      const bool from_residual = how == Robustification::kSqrtCost && objective_from_residual;
+      ok[i] = problem.Linearize(f, r, ptrs.data(), x, how, from_residual ? nullptr : &out->objective[i]) ? 1 : 0;
+      if (!ok[i] || !from_residual) continue;
+      double c = 0.0;
+      for (int k = 0; k < problem.factor(f).residual_dim(); ++k) c += r[k] * r[k];
+      out->objective[i] = c;
     }
   });
   for (int i = 0; i < n; ++i) {

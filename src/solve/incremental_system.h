@@ -34,8 +34,9 @@ struct LinearizedFactors {
 
 // Linearizes factors `ids` of `problem` at `x` (a full parameter snapshot) in
 // parallel. objective: |r~|^2 for kSqrtCost when objective_from_residual,
-// else the kernel's C evaluated again. Fails naming the first factor whose
-// residual is undefined or not finite there.
+// else the kernel's C of the unweighted residual, from the same evaluation.
+// Fails naming the first factor whose residual is undefined or not finite
+// there.
 Status LinearizeFactors(const Problem& problem,
                         const std::vector<int>& ids,
                         const double* x,

@@ -420,6 +420,32 @@ TEST(ProblemTest, ObjectiveIsTheSumOfKernelObjectivesAndCostIsHalf) {
   EXPECT_EQ(empty.Cost(), 0.0);
 }
 
+// Linearize's objective is FactorObjective's C, from the evaluation that
+// gives the Jacobian, for either robustification, with or without a
+// Jacobian, and 0 for a removed factor.
+TEST(ProblemTest, LinearizeReturnsTheFactorObjectiveOfTheSameEvaluation) {
+  for (const RobustKernel& kernel : {RobustKernel(), Kernel(LossType::kPseudoHuber, 2.0),
+                                     Kernel(LossType::kCauchy, 0.5, KernelMode::kPerComponent)}) {
+    Scene scene = MakeScene(4, 10, 1.0, 8, kernel);
+    Problem& problem = scene.problem;
+    for (Robustification how : {Robustification::kSqrtCost, Robustification::kIrls}) {
+      for (int f = 0; f < problem.num_factors(); ++f) {
+        double r[2], J0[2 * 9], J1[2 * 3];
+        double* jac[2] = {J0, J1};
+        double with = -1.0, without = -1.0;
+        ASSERT_TRUE(problem.Linearize(f, r, jac, nullptr, how, &with));
+        ASSERT_TRUE(problem.Linearize(f, r, nullptr, nullptr, how, &without));
+        EXPECT_NEAR(with, problem.FactorObjective(f), 1e-14 * problem.FactorObjective(f)) << LossTypeName(kernel.type);
+        EXPECT_EQ(with, without);
+      }
+    }
+    problem.RemoveFactor(0);
+    double r[2], objective = -1.0;
+    ASSERT_TRUE(problem.Linearize(0, r, nullptr, nullptr, Robustification::kIrls, &objective));
+    EXPECT_EQ(objective, 0.0);
+  }
+}
+
 TEST(ProblemTest, ObjectiveAtASnapshotLeavesTheProblemAlone) {
   Scene scene = MakeScene(3, 5, 1.0, 9, Kernel(LossType::kPseudoHuber, 1.0));
   Problem& problem = scene.problem;

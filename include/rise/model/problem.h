@@ -87,12 +87,14 @@ class Problem {
   // this->parameters() when null) and, if jacobians != nullptr, its Jacobian
   // blocks; jacobians[j] is skipped when null or variable j is constant.
   // Returns false when the residual is undefined or not finite, or a
-  // requested Jacobian block is not finite.
+  // requested Jacobian block is not finite. A non-null `objective` gets
+  // FactorObjective's C from the same evaluation (no second one).
   bool Linearize(int i,
                  double* residual,
                  double* const* jacobians,
                  const double* parameters = nullptr,
-                 Robustification how = Robustification::kSqrtCost) const;
+                 Robustification how = Robustification::kSqrtCost,
+                 double* objective = nullptr) const;
 
   // objective = sum_i C(|r_i|) (the paper's S); +infinity if any residual is
   // undefined or not finite. Parallel over factors, deterministic.
