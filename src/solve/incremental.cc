@@ -438,10 +438,12 @@ Status IncrementalSolver::RelinearizeAll(UpdateSummary* u) {
   Status status = internal::LinearizeFactors(problem_, ids, st.x_lin.data(), options_.robustification, true,
                                              options_.num_threads, &all);
   if (!status.ok()) return status;
+  objective_ = 0.0;  // the running sum over the factors known before this update, at the estimate (= x_lin).
   for (int f = 0; f < m; ++f) {
     st.factor_objective[f] = all.objective[f];
     st.factor_objective_lin[f] = all.objective[f];
     st.factor_valid[f] = 1;
+    if (f < st.first_new_factor) objective_ += all.objective[f];
   }
   u->linearize_time_s = t_lin.ElapsedSeconds();
   // The variables that the factors of the last ordering_window updates

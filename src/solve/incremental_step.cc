@@ -414,7 +414,9 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   ++st.stamp_value;
   const int live = m - problem_.num_removed_factors();
   int live_stamped = 0;
-  for (int f = 0; f < m; ++f) {
+  // Only this update's new factors lack S_f at the estimate: every update
+  // (and a relinearization, a batch refinement) leaves the others valid.
+  for (int f = st.first_new_factor; f < m; ++f) {
     if (!st.factor_valid[f]) st.stamp[f] = st.stamp_value, eval.push_back(f), live_stamped += problem_.IsRemoved(f) ? 0 : 1;
   }
   // Cameras and poses first: their long factor lists often cover every
@@ -444,22 +446,34 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   if (p->local || p->from_estimate) {
     // A local step's gain is measured from the estimate: S there needs the
     // new factors' S there too (the rest is cached).
-    double before = 0.0;
-    for (int f : eval) {
+    for (int f = st.first_new_factor; f < m; ++f) {
       if (!st.factor_valid[f]) {
         st.factor_objective[f] = problem_.IsRemoved(f) ? 0.0 : problem_.FactorObjective(f, estimate.data());
         st.factor_valid[f] = 1;
       }
     }
-    for (double t : st.factor_objective) before += t;
-    p->objective_before = before;
   }
-  p->trial = st.factor_objective;
-  ParallelFor(static_cast<int>(eval.size()), options_.num_threads, [&](int begin, int end, int) {
-    for (int k = begin; k < end; ++k) p->trial[eval[k]] = problem_.FactorObjective(eval[k], p->proposed.data());
+  // S at the estimate over the factors known before this update is a
+  // running sum (objective_), and the new factors that have S_f there (the
+  // above, or a relinearization's) join it; the evaluated factors change it
+  // by what they change, without a pass over every factor.
+  double before = objective_;
+  for (int f = st.first_new_factor; f < m; ++f) before += st.factor_valid[f] ? st.factor_objective[f] : 0.0;
+  p->objective_before = before;
+  const int ne = static_cast<int>(eval.size());
+  p->trial.resize(ne);
+  std::vector<double> change(NumChunks(ne, options_.num_threads), 0.0);
+  ParallelFor(ne, options_.num_threads, [&](int begin, int end, int thread) {
+    double sum = 0.0;
+    for (int k = begin; k < end; ++k) {
+      const int f = eval[k];
+      p->trial[k] = problem_.FactorObjective(f, p->proposed.data());
+      sum += p->trial[k] - (st.factor_valid[f] ? st.factor_objective[f] : 0.0);
+    }
+    change[thread] = sum;
   });
-  p->objective = 0.0;
-  for (double t : p->trial) p->objective += t;
+  p->objective = before;
+  for (double c : change) p->objective += c;
   u->factors_evaluated = static_cast<int>(eval.size());
   p->actual = (p->local || p->from_estimate ? p->objective_before : st.objective_lin) - p->objective;
   u->rho = GainRatio(p->actual, p->predicted);
@@ -475,12 +489,12 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
     if (!p->finite) return Status::Numerical("early termination: the Gauss-Newton step made the estimate non-finite");
     if (!std::isfinite(p->objective)) {
       // Name the factor: the estimate is finite, the model left its domain.
-      int f = 0;
-      while (f < static_cast<int>(p->trial.size()) && std::isfinite(p->trial[f])) ++f;
-      if (f == static_cast<int>(p->trial.size())) {
+      size_t k = 0;
+      while (k < p->trial.size() && std::isfinite(p->trial[k])) ++k;
+      if (k == p->trial.size()) {
         return Status::Numerical("early termination: the objective overflows at the Gauss-Newton step's estimate");
       }
-      return Status::Numerical("early termination: " + problem_.FactorDescription(f) +
+      return Status::Numerical("early termination: " + problem_.FactorDescription(p->evaluate[k]) +
                                " is undefined or not finite at the Gauss-Newton step's estimate");
     }
     u->accepted = true;
@@ -501,8 +515,10 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
     if (p->local) st.stepped_locally = true;
     problem_.set_parameters(p->proposed);
     st.delta = p->h_taken;
-    st.factor_objective.swap(p->trial);
-    std::fill(st.factor_valid.begin(), st.factor_valid.end(), 1);
+    for (size_t k = 0; k < p->evaluate.size(); ++k) {
+      st.factor_objective[p->evaluate[k]] = p->trial[k];
+      st.factor_valid[p->evaluate[k]] = 1;  // every factor not yet valid was evaluated.
+    }
     objective_ = p->objective;
     for (int v = 0; v < problem_.num_variables(); ++v) {
       if (p->moved[v]) st.last_moved[v] = st.updates;
@@ -512,15 +528,13 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
     // values); only the new factors have no cached objective there yet.
     Timer t_reval;
     const std::vector<double>& estimate = problem_.parameters();
-    double sum = 0.0;
-    for (int f = 0; f < m; ++f) {
+    for (int f = st.first_new_factor; f < m; ++f) {
       if (!st.factor_valid[f]) {
         st.factor_objective[f] = problem_.FactorObjective(f, estimate.data());
         st.factor_valid[f] = 1;
       }
-      sum += st.factor_objective[f];
+      objective_ += st.factor_objective[f];
     }
-    objective_ = sum;
     u->evaluate_time_s += t_reval.ElapsedSeconds();
   }
   if (!std::isfinite(objective_)) return Status::Numerical("the objective is not finite at the estimate");
