@@ -10,7 +10,7 @@ rise_add_library(model
 
 rise_add_library(linear
   SRCS linear/block_jacobian.cc linear/schur_complement.cc linear/cholmod_cholesky.cc linear/sparse_qr.cc linear/marginals.cc
-       linear/square_root_factor.cc linear/schur_square_root_factor.cc linear/schur_point_blocks.cc linear/schur_factor_passes.cc linear/schur_local_model.cc linear/sparse_cholesky.cc
+       linear/square_root_factor.cc linear/schur_square_root_factor.cc linear/schur_point_blocks.cc linear/schur_factor_passes.cc linear/schur_local_model.cc linear/schur_kernels.cc linear/sparse_cholesky.cc
   DEPS rise::model
   PRIVATE_DEPS SuiteSparse::CHOLMOD SuiteSparse::SPQR SuiteSparse::COLAMD SuiteSparse::CCOLAMD SuiteSparse::AMD SuiteSparse::Config)
 

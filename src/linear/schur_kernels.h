@@ -62,7 +62,27 @@ inline void AddOuterFixed(
   block.noalias() += c * a.transpose().lazyProduct(b);
 }
 
-// Dispatches the common shapes to AddOuterFixed.
+// AddOuter for 9 x 9 and 6 x 6 blocks of 1-4 or 6 rows (schur_kernels.cc),
+// each column of the block loaded and stored once, two doubles at a time.
+// The scatter into S is bound by its loads and stores, and Eigen's
+// fixed-size product (c times a temporary A^T B) took 43 ns per 2-row 9 x 9
+// block where this takes 27 (blocks scattered over a 657-column root); the
+// online feeds' elimination: ladybug-73 0.236-0.254 -> 0.209-0.218 s,
+// dubrovnik-16 0.218-0.227 -> 0.198-0.217 s. False for any other shape.
+bool AddOuterVectorized(double* S,
+                        int ld,
+                        int rc_a,
+                        int rc_b,
+                        const double* A,
+                        int stride_a,
+                        const double* B,
+                        int stride_b,
+                        int rows,
+                        int da,
+                        int db,
+                        double c);
+
+// Dispatches the common shapes to AddOuterVectorized and AddOuterFixed.
 inline void AddOuterBlock(double* S,
                           int ld,
                           int rc_a,
@@ -75,6 +95,7 @@ inline void AddOuterBlock(double* S,
                           int da,
                           int db,
                           double c) {
+  if (AddOuterVectorized(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, rows, da, db, c)) return;
   if (rows == 6 && da == 9 && db == 9) return AddOuterFixed<6, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
   if (rows == 3 && da == 9 && db == 9) return AddOuterFixed<3, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
   if (rows == 6 && da == 6 && db == 6) return AddOuterFixed<6, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);

@@ -1,8 +1,12 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The dense root's parallel Cholesky against Eigen's LLT: the same factor to
 // rounding for every panel boundary and thread count, failure on a matrix
-// that is not positive definite, and the upper triangle left alone.
+// that is not positive definite, and the upper triangle left alone; the
+// root's block updates against their definition.
 #include "linear/schur_kernels.h"
+
+#include <random>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <gtest/gtest.h>
@@ -38,6 +42,35 @@ TEST(ParallelLowerCholeskyTest, FailsOnAMatrixThatIsNotPositiveDefinite) {
     Eigen::MatrixXd A = RandomSpd(300, 11u);
     A(bad, bad) = -1.0;
     EXPECT_FALSE(ParallelLowerCholesky(A, 2)) << bad;
+  }
+}
+
+// Every shape AddOuterBlock dispatches (the vectorized 9 x 9 and 6 x 6
+// blocks, the fixed-size ones, the general loop) adds c A^T B into its
+// block of S and writes nothing else, whatever the strides.
+TEST(AddOuterBlockTest, EveryShapeAddsItsProductIntoItsBlockAlone) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int da : {3, 6, 9}) {
+    for (int db : {3, 6, 9}) {
+      for (int rows : {1, 2, 3, 4, 5, 6, 7}) {
+        const int ld = 40, rc_a = 13, rc_b = 7, stride_a = 11, stride_b = 12;
+        Eigen::MatrixXd S = Eigen::MatrixXd::NullaryExpr(ld, ld, [&] { return u(rng); });
+        std::vector<double> A(rows * stride_a), B(rows * stride_b);
+        for (double& x : A) x = u(rng);
+        for (double& x : B) x = u(rng);
+        Eigen::MatrixXd expected = S;
+        for (int x = 0; x < da; ++x) {
+          for (int y = 0; y < db; ++y) {
+            double s = 0.0;
+            for (int i = 0; i < rows; ++i) s += A[i * stride_a + x] * B[i * stride_b + y];
+            expected(rc_a + x, rc_b + y) += -0.5 * s;
+          }
+        }
+        AddOuterBlock(S.data(), ld, rc_a, rc_b, A.data(), stride_a, B.data(), stride_b, rows, da, db, -0.5);
+        EXPECT_LT((S - expected).cwiseAbs().maxCoeff(), 1e-14) << rows << " x " << da << " x " << db;
+      }
+    }
   }
 }
 
