@@ -88,7 +88,22 @@ constexpr int kMinParallelRoot = 256;
 
 SchurSquareRootFactor::SchurSquareRootFactor(const SchurFactorOptions& options) : options_(options) {}
 
-int SchurSquareRootFactor::AddVariable(int dim, bool eliminated) {
+int SchurSquareRootFactor::AddVariable(int dim, bool eliminated) { return AddVariables({{dim, eliminated}}); }
+
+int SchurSquareRootFactor::AddVariables(const std::vector<std::pair<int, bool>>& variables) {
+  const int first = num_variables();
+  const int old = static_cast<int>(g_.size());
+  for (const auto& [dim, eliminated] : variables) AppendVariable(dim, eliminated);
+  // Eigen's conservativeResize reallocates at every call: once per batch.
+  g_.conservativeResize(n_cols_);
+  diag_.conservativeResize(n_cols_);
+  g_.tail(n_cols_ - old).setZero();
+  diag_.tail(n_cols_ - old).setZero();
+  colsq_.resize(n_cols_, 0.0);
+  return first;
+}
+
+void SchurSquareRootFactor::AppendVariable(int dim, bool eliminated) {
   RISE_CHECK(dim > 0) << "dim " << dim;
   RISE_CHECK(!eliminated || dim <= kMaxPointDim) << "an eliminated variable has at most " << kMaxPointDim << " columns";
   const int index = num_variables();
@@ -113,13 +128,6 @@ int SchurSquareRootFactor::AddVariable(int dim, bool eliminated) {
     GrowRoot(n_root_ + dim);
   }
   vars_.push_back(v);
-  const int old = static_cast<int>(g_.size());
-  g_.conservativeResize(n_cols_);
-  diag_.conservativeResize(n_cols_);
-  g_.tail(n_cols_ - old).setZero();
-  diag_.tail(n_cols_ - old).setZero();
-  colsq_.resize(n_cols_, 0.0);
-  return index;
 }
 
 void SchurSquareRootFactor::GrowRoot(int new_size) {

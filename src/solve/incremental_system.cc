@@ -342,11 +342,14 @@ class SchurSystem final : public IncrementalSystem {
 
   void AddVariables(const Problem& problem, int first, int end) override {
     index_.resize(end, -1);
+    std::vector<std::pair<int, bool>> added;
     for (int v = first; v < end; ++v) {
       if (problem.IsConstant(v)) continue;
-      index_[v] = R_.AddVariable(problem.dim(v), IsEliminated(problem, v));
+      index_[v] = R_.num_variables() + static_cast<int>(added.size());
+      added.emplace_back(problem.dim(v), IsEliminated(problem, v));
       variable_of_.push_back(v);
     }
+    if (!added.empty()) R_.AddVariables(added);
   }
 
   Status Rebuild(const Problem& problem,

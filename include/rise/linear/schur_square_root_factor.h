@@ -6,6 +6,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -76,6 +77,10 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // Appends a variable of `dim` columns; eliminated (dim <= kMaxPointDim)
   // variables get their own block, the others join the root. Returns its index.
   int AddVariable(int dim, bool eliminated);
+  // AddVariable for each (dim, eliminated) in turn, the per-column vectors
+  // grown once (a camera's new points are thousands of variables); returns
+  // the index of the first.
+  int AddVariables(const std::vector<std::pair<int, bool>>& variables);
   static constexpr int kMaxPointDim = 6;
   int num_variables() const { return static_cast<int>(vars_.size()); }
   int column(int variable) const { return vars_[variable].col; }
@@ -277,6 +282,9 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   };
 
   void GrowRoot(int new_size);
+  // AddVariables' bookkeeping for one variable; the per-column vectors are
+  // the caller's to grow.
+  void AppendVariable(int dim, bool eliminated);
   // Adds sign * J_a^T J_b (root slots of factor f) to S, J^T r to g and
   // squared column norms to diag_ for the root columns of factor f, for the
   // root variables that thread `part` of `parts` owns.
