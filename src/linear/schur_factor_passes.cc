@@ -77,7 +77,13 @@ void SchurSquareRootFactor::PointPass(const Eigen::VectorXd* v, Eigen::VectorXd*
       if (h != nullptr) {
         double rhs[kMaxPointDim];
         const double* dp = B + dim * stride;
-        for (int i = 0; i < dim; ++i) rhs[i] = dp[i];
+        // A BA point's three entries by hand: GCC made the loop a call to
+        // memcpy, 2% of a dubrovnik-16 update for 24 bytes per point.
+        if (dim == 3) {
+          rhs[0] = dp[0], rhs[1] = dp[1], rhs[2] = dp[2];
+        } else {
+          for (int i = 0; i < dim; ++i) rhs[i] = dp[i];
+        }
         for (int a = 0; a < P.num_roots; ++a) {
           if (dim == 3 && refs[a].dim == 9) {
             AccumulateRows<9>(B + dim + refs[a].offset, stride, 3, hc.data() + refs[a].root_col, -1.0, rhs);
