@@ -114,29 +114,39 @@ class AffineFactor final : public Factor {
   Eigen::VectorXd b_;
 };
 
+// `count` random well-conditioned AffineFactors on variable v (dim
+// columns), right-hand sides scaled by b_scale; *stacked and *rhs get the
+// stacked system whose least-squares solution is the refinement's answer.
+void AddAffineFactors(Problem* problem, int v, int dim, int count, unsigned seed, double b_scale,
+                      Eigen::MatrixXd* stacked, Eigen::VectorXd* rhs) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  stacked->resize(0, dim);
+  rhs->resize(0);
+  for (int f = 0; f < count; ++f) {
+    Eigen::MatrixXd A(dim, dim);
+    Eigen::VectorXd b(dim);
+    for (int i = 0; i < dim; ++i) {
+      b[i] = b_scale * n(rng);
+      for (int j = 0; j < dim; ++j) A(i, j) = n(rng) + (i == j ? 3.0 : 0.0);
+    }
+    problem->AddFactor(std::make_unique<AffineFactor>(v, A, b));
+    stacked->conservativeResize(stacked->rows() + dim, Eigen::NoChange);
+    stacked->bottomRows(dim) = A;
+    rhs->conservativeResize(rhs->size() + dim);
+    rhs->tail(dim) = b;
+  }
+}
+
 TEST(RefineVariableAloneTest, ReachesTheLeastSquaresSolutionForSmallAndLargeVariables) {
   // 3 (a point: bounded stack blocks) and 20 (beyond them: heap blocks).
   for (int dim : {3, 20}) {
-    std::mt19937 rng(7);
-    std::normal_distribution<double> n(0.0, 1.0);
     Problem problem;
     const std::vector<double> start(dim, 0.0);
     const int v = problem.AddVariable(Manifold::kEuclidean, VariableRole::kPoint, start.data(), dim);
-    Eigen::MatrixXd stacked(0, dim);
-    Eigen::VectorXd rhs(0);
-    for (int f = 0; f < 4; ++f) {
-      Eigen::MatrixXd A(dim, dim);
-      Eigen::VectorXd b(dim);
-      for (int i = 0; i < dim; ++i) {
-        b[i] = n(rng);
-        for (int j = 0; j < dim; ++j) A(i, j) = n(rng) + (i == j ? 3.0 : 0.0);
-      }
-      problem.AddFactor(std::make_unique<AffineFactor>(v, A, b));
-      stacked.conservativeResize(stacked.rows() + dim, Eigen::NoChange);
-      stacked.bottomRows(dim) = A;
-      rhs.conservativeResize(rhs.size() + dim);
-      rhs.tail(dim) = b;
-    }
+    Eigen::MatrixXd stacked;
+    Eigen::VectorXd rhs;
+    AddAffineFactors(&problem, v, dim, 4, 7, 1.0, &stacked, &rhs);
     const Eigen::VectorXd best = stacked.colPivHouseholderQr().solve(rhs);
     std::vector<double> params = problem.parameters();
     const double before = VariableObjective(problem, v, params.data());
@@ -152,27 +162,13 @@ TEST(RefineVariableAloneTest, ReachesTheLeastSquaresSolutionForSmallAndLargeVari
 // it of a quadratic's minimum: there the model is the objective, and the
 // refinement stops once the model promises less than the tolerance.
 TEST(RefineVariableAloneTest, StopsWithinItsFunctionToleranceOfTheMinimum) {
-  std::mt19937 rng(11);
-  std::normal_distribution<double> n(0.0, 1.0);
   constexpr int dim = 9;
   Problem problem;
   const std::vector<double> start(dim, 0.0);
   const int v = problem.AddVariable(Manifold::kEuclidean, VariableRole::kCamera, start.data(), dim);
-  Eigen::MatrixXd stacked(0, dim);
-  Eigen::VectorXd rhs(0);
-  for (int f = 0; f < 3; ++f) {
-    Eigen::MatrixXd A(dim, dim);
-    Eigen::VectorXd b(dim);
-    for (int i = 0; i < dim; ++i) {
-      b[i] = 10.0 * n(rng);
-      for (int j = 0; j < dim; ++j) A(i, j) = n(rng) + (i == j ? 3.0 : 0.0);
-    }
-    problem.AddFactor(std::make_unique<AffineFactor>(v, A, b));
-    stacked.conservativeResize(stacked.rows() + dim, Eigen::NoChange);
-    stacked.bottomRows(dim) = A;
-    rhs.conservativeResize(rhs.size() + dim);
-    rhs.tail(dim) = b;
-  }
+  Eigen::MatrixXd stacked;
+  Eigen::VectorXd rhs;
+  AddAffineFactors(&problem, v, dim, 3, 11, 10.0, &stacked, &rhs);
   const double minimum = (stacked * stacked.colPivHouseholderQr().solve(rhs) - rhs).squaredNorm();
   for (double tolerance : {1e-2, 1e-4, 1e-6}) {
     std::vector<double> params = problem.parameters();
