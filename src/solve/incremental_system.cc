@@ -451,8 +451,8 @@ constexpr int kMinFactorsPerThread = 64;
 // resize() that keeps half as much again in reserve when it must grow: the
 // buffers alternate between a local update's few factors and a full
 // relinearization's every factor, and growing to exactly the size asked
-// reallocated (and page-faulted) them at every full relinearization:
-// 8k of the 30k page faults of a ladybug-73 run.
+// reallocated (and page-faulted) them whenever a full relinearization had
+// more factors than the last one.
 template <typename T>
 void ResizeWithSlack(std::vector<T>* v, size_t n) {
   if (n > v->capacity()) v->reserve(n + n / 2);
