@@ -30,7 +30,7 @@ rise_add_library(io
 # Online runs that feed problems to the incremental solvers step by step, and
 # Solve() for BAL problems and pose graphs with any method.
 rise_add_library(online
-  SRCS online/feeds.cc online/solve.cc
+  SRCS online/feeds.cc online/posegraph_feed.cc online/bal_feed.cc online/solve.cc
   DEPS rise::io rise::solve)
 
 # rise sfm: calibration files, synthetic image sequences, images and frame
