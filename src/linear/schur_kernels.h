@@ -48,27 +48,14 @@ inline void AddOuter(double* S,
   }
 }
 
-// AddOuter for sizes known at compile time (BA's 3 x 9 point rows, 2 x 9
-// reprojection rows, SE(3) poses): unrolled and vectorized.
-template <int Rows, int DA, int DB>
-inline void AddOuterFixed(
-    double* S, int ld, int rc_a, int rc_b, const double* A, int stride_a, const double* B, int stride_b, double c) {
-  using RowMajorA = Eigen::Matrix<double, Rows, DA, Eigen::RowMajor>;
-  using RowMajorB = Eigen::Matrix<double, Rows, DB, Eigen::RowMajor>;
-  const Eigen::Map<const RowMajorA, 0, Eigen::OuterStride<>> a(A, Eigen::OuterStride<>(stride_a));
-  const Eigen::Map<const RowMajorB, 0, Eigen::OuterStride<>> b(B, Eigen::OuterStride<>(stride_b));
-  Eigen::Map<Eigen::Matrix<double, DA, DB>, 0, Eigen::OuterStride<>> block(S + static_cast<long>(rc_b) * ld + rc_a,
-                                                                           Eigen::OuterStride<>(ld));
-  block.noalias() += c * a.transpose().lazyProduct(b);
-}
-
 // AddOuter for 9 x 9 and 6 x 6 blocks of 1-4 or 6 rows (schur_kernels.cc),
 // each column of the block loaded and stored once, two doubles at a time.
-// The scatter into S is bound by its loads and stores, and Eigen's
-// fixed-size product (c times a temporary A^T B) took 43 ns per 2-row 9 x 9
-// block where this takes 27 (blocks scattered over a 657-column root); the
-// online feeds' elimination: ladybug-73 0.236-0.254 -> 0.209-0.218 s,
-// dubrovnik-16 0.218-0.227 -> 0.198-0.217 s. False for any other shape.
+// The scatter into S is bound by its loads and stores: the Eigen
+// fixed-size product it replaced (c times a temporary A^T B) took 43 ns per
+// 2-row 9 x 9 block where this takes 27 (blocks scattered over a 657-column
+// root), and the online feeds' elimination fell from 0.236-0.254 to
+// 0.209-0.218 s (ladybug-73) and 0.218-0.227 to 0.198-0.217 s (dubrovnik-16).
+// False for any other shape.
 bool AddOuterVectorized(double* S,
                         int ld,
                         int rc_a,
@@ -82,7 +69,7 @@ bool AddOuterVectorized(double* S,
                         int db,
                         double c);
 
-// Dispatches the common shapes to AddOuterVectorized and AddOuterFixed.
+// AddOuterVectorized where it has the shape, else AddOuter.
 inline void AddOuterBlock(double* S,
                           int ld,
                           int rc_a,
@@ -96,12 +83,6 @@ inline void AddOuterBlock(double* S,
                           int db,
                           double c) {
   if (AddOuterVectorized(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, rows, da, db, c)) return;
-  if (rows == 6 && da == 9 && db == 9) return AddOuterFixed<6, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 3 && da == 9 && db == 9) return AddOuterFixed<3, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 6 && da == 6 && db == 6) return AddOuterFixed<6, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 2 && da == 9 && db == 9) return AddOuterFixed<2, 9, 9>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 3 && da == 6 && db == 6) return AddOuterFixed<3, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
-  if (rows == 2 && da == 6 && db == 6) return AddOuterFixed<2, 6, 6>(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, c);
   AddOuter(S, ld, rc_a, rc_b, A, stride_a, B, stride_b, rows, da, db, c);
 }
 

@@ -46,7 +46,7 @@ TEST(ParallelLowerCholeskyTest, FailsOnAMatrixThatIsNotPositiveDefinite) {
 }
 
 // Every shape AddOuterBlock dispatches (the vectorized 9 x 9 and 6 x 6
-// blocks, the fixed-size ones, the general loop) adds c A^T B into its
+// blocks, the general loop) adds c A^T B into its
 // block of S and writes nothing else, whatever the strides.
 TEST(AddOuterBlockTest, EveryShapeAddsItsProductIntoItsBlockAlone) {
   std::mt19937 rng(3);
