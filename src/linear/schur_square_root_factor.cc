@@ -80,6 +80,10 @@ bool ParallelLowerCholesky(Eigen::Ref<Eigen::MatrixXd> A, int threads) {
 
 namespace {
 
+// Doubles (one cache line) between a column of S or L and the next beyond
+// their capacity.
+constexpr int kRootPadding = 8;
+
 // Roots smaller than this are factored by Eigen's LLT on the calling thread
 // (at 657 columns the parallel factorization took 3.4 ms against 4.9 ms).
 constexpr int kMinParallelRoot = 256;
@@ -131,17 +135,21 @@ void SchurSquareRootFactor::AppendVariable(int dim, bool eliminated) {
 }
 
 void SchurSquareRootFactor::GrowRoot(int new_size) {
-  if (new_size > S_.rows()) {
+  if (new_size > S_.cols()) {
     // Capacity doubles: a camera at a time must not copy the root each time.
-    const int capacity = std::max({new_size, 2 * static_cast<int>(S_.rows()), 64});
-    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(capacity, capacity);
-    Eigen::MatrixXd L = Eigen::MatrixXd::Zero(capacity, capacity);
+    const int capacity = std::max({new_size, 2 * static_cast<int>(S_.cols()), 64});
+    // A leading dimension of a power of two put every column of a 9 x 9
+    // block in the same cache sets: one cache line more halved the cost of
+    // a late ladybug-73 update's scatter into S (1.0-2.0 -> 0.7-1.1 ms).
+    const int ld = capacity + kRootPadding;
+    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(ld, capacity);
+    Eigen::MatrixXd L = Eigen::MatrixXd::Zero(ld, capacity);
     S.topLeftCorner(n_root_, n_root_) = S_.topLeftCorner(n_root_, n_root_);
     L.topLeftCorner(n_root_, n_root_) = L_.topLeftCorner(n_root_, n_root_);
     S_.swap(S);
     L_.swap(L);
   }
-  w_.conservativeResize(S_.rows());
+  w_.conservativeResize(S_.cols());
   w_.segment(n_root_, new_size - n_root_).setZero();
   n_root_ = new_size;
 }

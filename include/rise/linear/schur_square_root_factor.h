@@ -334,7 +334,7 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   int n_cols_ = 0, n_root_ = 0, point_rows_ = 0;
   bool rebuild_ = true;
   int root_dirty_from_ = 0;  // first root column of S or D changed since the last Factorize.
-  Eigen::MatrixXd S_;        // root: lower triangle of J_c^T J_c - sum_p R_pc^T R_pc (no D); capacity-sized.
+  Eigen::MatrixXd S_;        // root: lower triangle of J_c^T J_c - sum_p R_pc^T R_pc (no D); capacity-sized, padded.
   Eigen::MatrixXd L_;        // lower Cholesky factor of S + D, leading n_root_ block.
   Eigen::VectorXd w_;        // root: sum_p R_pc^T d_p.
   Eigen::VectorXd g_;        // J^T r, column order.
