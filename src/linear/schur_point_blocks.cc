@@ -252,8 +252,8 @@ void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
                     1.0);
     }
   }
-  // The new factors' own J_c^T J_c (FoldRootRows added it; the point's
-  // change cancels it) and their -J_c^T r.
+  // The new factors' -J_c^T r: FoldRootRows added their J_c^T r to g_, and
+  // the point's change takes it away from the root's right-hand side.
   for (int id : points_[p].pending) {
     const FactorRows& f = factors_[id];
     const double* r = f.data;
@@ -266,23 +266,6 @@ void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
         double s = 0.0;
         for (int t = 0; t < f.k; ++t) s += Ja[t * va.dim + x] * r[t];
         w_[va.root_col + x] -= s;
-      }
-      for (int sb = 0; sb < slots; ++sb) {
-        if (sb == f.point_slot) continue;
-        const Variable& vb = vars_[f.vars[sb]];
-        if (vb.root_col > va.root_col) continue;
-        AddOuterBlock(S_.data(),
-                      ld,
-                      va.root_col,
-                      vb.root_col,
-                      Ja,
-                      va.dim,
-                      f.data + f.block[sb],
-                      vb.dim,
-                      f.k,
-                      va.dim,
-                      vb.dim,
-                      -1.0);
       }
     }
   }

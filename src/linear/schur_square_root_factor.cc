@@ -242,7 +242,7 @@ void SchurSquareRootFactor::RemoveFactor(int id) {
   }
 }
 
-void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int parts) {
+void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int parts, bool with_S) {
   const FactorRows& f = factors_[id];
   if (f.removed) return;
   const double* r = f.data;
@@ -264,7 +264,7 @@ void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int part
         diag_[va.col + x] += sign * sq;
       }
     }
-    for (int b = 0; b < slots; ++b) {
+    for (int b = 0; b < slots && with_S; ++b) {
       if (b == f.point_slot) continue;
       const Variable& vb = vars_[f.vars[b]];
       // The lower triangle: each pair of distinct variables once; a variable
@@ -314,15 +314,7 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats, bool factor_
     blocks_.Clear();
     refs_.Clear();
     root_dirty_from_ = 0;
-  } else {
-    ParallelFor(parts, parts, [&](int begin, int end, int) {
-      for (int part = begin; part < end; ++part) {
-        for (int f : queued_) FoldRootRows(f, 1.0, part, parts);
-      }
-    });
   }
-  for (int f : queued_) factor_queued_[f] = 0;
-  queued_.clear();
 
   // Eliminate every dirty point into a new block, then replace its old
   // contribution to S and w by the new one.
@@ -353,6 +345,24 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats, bool factor_
     rebuild_ = true;
     return Status::Numerical(os.str());
   }
+  // The new rows of a point folded by Givens rotations change S by L^T L
+  // alone (ScatterFolded): their own J_c^T J_c is what the point's change
+  // takes away, so it enters neither. They add to g_ and diag_ only.
+  for (int i = 0; i < np; ++i) {
+    if (fresh[i].givens) point_dirty_[dirty_points_[i]] = kFolded;
+  }
+  if (!rebuild) {
+    ParallelFor(parts, parts, [&](int begin, int end, int) {
+      for (int part = begin; part < end; ++part) {
+        for (int f : queued_) {
+          const int p = factors_[f].point;
+          FoldRootRows(f, 1.0, part, parts, /*with_S=*/p < 0 || point_dirty_[p] != kFolded);
+        }
+      }
+    });
+  }
+  for (int f : queued_) factor_queued_[f] = 0;
+  queued_.clear();
   for (int i = 0; i < np; ++i) {
     const Point& P = points_[dirty_points_[i]];
     for (const RootRef& r : fresh[i].roots) root_dirty_from_ = std::min(root_dirty_from_, r.root_col);

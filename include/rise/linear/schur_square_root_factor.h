@@ -285,10 +285,10 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // AddVariables' bookkeeping for one variable; the per-column vectors are
   // the caller's to grow.
   void AppendVariable(int dim, bool eliminated);
-  // Adds sign * J_a^T J_b (root slots of factor f) to S, J^T r to g and
-  // squared column norms to diag_ for the root columns of factor f, for the
-  // root variables that thread `part` of `parts` owns.
-  void FoldRootRows(int f, double sign, int part, int parts);
+  // Adds sign * J_a^T J_b (root slots of factor f) to S (unless !with_S), J^T
+  // r to g and squared column norms to diag_ for the root columns of factor
+  // f, for the root variables that thread `part` of `parts` owns.
+  void FoldRootRows(int f, double sign, int part, int parts, bool with_S = true);
   // Appends the root variables of these factors to e->roots, then sorts and
   // deduplicates them by root column and lays out their offsets (e->width).
   void AddRoots(const std::vector<int>& factor_ids, Elimination* e) const;
@@ -297,8 +297,8 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // rotations (paper eqs. 14-21 on one block); false when the result is
   // not safely positive definite (the caller eliminates it in full).
   bool FoldPointRows(int p, Elimination* e) const;
-  // S += L^T L - J_c^T J_c (the new factors' own root part, which
-  // FoldRootRows added), w_ += -J_c^T r - L^T e.
+  // S += L^T L, w_ += -J_c^T r - L^T e (the new factors' J_c^T J_c entered
+  // S neither way: FoldRootRows skipped it).
   void ScatterFolded(int p, const Elimination& e);
   // Adds sign * (-R_pc^T R_pc) to S and sign * R_pc^T d to w_ for one block
   // (+1: a new block enters, -1: an old one leaves).
@@ -331,6 +331,7 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   std::vector<char> point_dirty_;
   std::vector<int> dirty_points_;
   std::vector<Elimination> fresh_;  // scratch of Factorize, kept: no allocation per update.
+  static constexpr char kFolded = 2;  // point_dirty_ of a point Factorize folds by Givens rotations.
   int n_cols_ = 0, n_root_ = 0, point_rows_ = 0;
   bool rebuild_ = true;
   int root_dirty_from_ = 0;  // first root column of S or D changed since the last Factorize.
