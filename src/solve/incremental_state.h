@@ -42,6 +42,7 @@ struct IncrementalSolver::Proposal {
   double predicted = 0.0;    // L(0) - L(h_taken), exactly.
   std::vector<double> proposed;  // the proposed estimate.
   std::vector<char> moved;       // per variable.
+  std::vector<int> moved_variables;  // the variables with moved[v], in the order they were found.
   std::vector<int> evaluate;     // the factors evaluated there (the others keep S_f at the estimate).
   std::vector<double> trial;     // S_f at the proposal, per factor of `evaluate`.
   double objective = 0.0;        // S at the proposal.

@@ -247,7 +247,7 @@ Status IncrementalSolver::ComputeLocalStep(Proposal* p, UpdateSummary* u, bool* 
     p->h[cols[i]] += s[i];
     p->h_gn[cols[i]] += m.h_gn[i];
   }
-  p->degenerate = !(p->predicted > 0.0) || AtRoundingLevel(p->h - st.delta);
+  p->degenerate = !(p->predicted > 0.0) || AtRoundingLevel(p->h, &st.delta, /*local=*/true);
   p->local = true;
   st.last_step = p->h;
   st.last_step_radius = st.radius;
@@ -312,19 +312,26 @@ Status IncrementalSolver::ComputeStepFromEstimate(Proposal* p, UpdateSummary* u)
 
 // A step that changes every variable by at most a few units in the last
 // place of its largest coordinate cannot change S beyond rounding either.
-bool IncrementalSolver::AtRoundingLevel(const Eigen::VectorXd& h) const {
+bool IncrementalSolver::AtRoundingLevel(const Eigen::VectorXd& to, const Eigen::VectorXd* from, bool local) const {
   const State& st = *state_;
   constexpr double kUlps = 16.0 * std::numeric_limits<double>::epsilon();
-  for (int v = 0; v < problem_.num_variables(); ++v) {
+  auto moves = [&](int v) {
     const int col = st.system->column(v);
-    if (col < 0 || problem_.IsConstant(v)) continue;
+    if (col < 0 || problem_.IsConstant(v)) return false;
     const int off = problem_.parameter_offset(v);
     double size = 0.0, step = 0.0;
     for (int i = 0; i < problem_.dim(v); ++i) {
       size = std::max(size, std::abs(st.x_lin[off + i]));
-      step = std::max(step, std::abs(h[col + i]));
+      step = std::max(step, std::abs(from != nullptr ? to[col + i] - (*from)[col + i] : to[col + i]));
     }
-    if (!(step <= kUlps * size)) return false;
+    return !(step <= kUlps * size);
+  };
+  if (local) {
+    return std::none_of(st.local_roots.begin(), st.local_roots.end(), moves) &&
+           std::none_of(st.local_points.begin(), st.local_points.end(), moves);
+  }
+  for (int v = 0; v < problem_.num_variables(); ++v) {
+    if (moves(v)) return false;
   }
   return true;
 }
@@ -342,17 +349,27 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   const VariableThresholds& tau = options_.wildfire_threshold;
   const bool wildfire = st.system->fluid() && (tau.point > 0.0 || tau.other > 0.0 || tau.intrinsics > 0.0);
   p->moved.assign(n_vars, 0);
+  p->moved_variables.clear();
+  // A local step's h equals delta outside its variables: only they can move.
+  auto for_each_stepped = [&](auto&& visit) {
+    if (p->local) {
+      for (int v : st.local_roots) visit(v);
+      for (int v : st.local_points) visit(v);
+    } else {
+      for (int v = 0; v < n_vars; ++v) visit(v);
+    }
+  };
   if (!wildfire) {
     // The estimate is x_lin [+] delta: a variable whose step equals delta
     // (after a partial back-substitution, most of them) stays where it is.
     p->proposed = estimate;
     p->h_taken = p->h;
-    for (int v = 0; v < n_vars; ++v) {
+    for_each_stepped([&](int v) {
       const int col = st.system->column(v);
-      if (col < 0 || problem_.IsConstant(v)) continue;
+      if (col < 0 || problem_.IsConstant(v)) return;
       bool same = true;
       for (int i = 0; i < problem_.dim(v) && same; ++i) same = p->h[col + i] == st.delta[col + i];
-      if (same) continue;
+      if (same) return;
       const int off = problem_.parameter_offset(v);
       Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, p->h.data() + col,
                     p->proposed.data() + off);
@@ -360,14 +377,15 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
         if (!std::isfinite(p->proposed[off + i])) p->finite = false;
         if (p->proposed[off + i] != estimate[off + i]) p->moved[v] = 1;
       }
-    }
+      if (p->moved[v]) p->moved_variables.push_back(v);
+    });
   } else {
     p->proposed = estimate;
     p->h_taken = st.delta;
     bool held_back = false;
-    for (int v = 0; v < n_vars; ++v) {
+    for_each_stepped([&](int v) {
       const int col = st.system->column(v);
-      if (col < 0) continue;
+      if (col < 0) return;
       const double t = tau.For(problem_.role(v));
       double change = 0.0;
       for (int i = 0; i < problem_.dim(v); ++i) {
@@ -375,17 +393,18 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
       }
       if (!(change > t) && !(t == 0.0 && change > 0.0) && std::isfinite(change)) {
         held_back = held_back || change > 0.0;
-        continue;
+        return;
       }
       const int off = problem_.parameter_offset(v);
       Problem::Plus(problem_.manifold(v), problem_.dim(v), st.x_lin.data() + off, p->h.data() + col,
                     p->proposed.data() + off);
       p->h_taken.segment(col, problem_.dim(v)) = p->h.segment(col, problem_.dim(v));
       p->moved[v] = 1;
+      p->moved_variables.push_back(v);
       for (int i = 0; i < problem_.dim(v); ++i) {
         if (!std::isfinite(p->proposed[off + i])) p->finite = false;
       }
-    }
+    });
     if (held_back && p->local) {
       // The local model's reduction for the step taken.
       const SchurSquareRootFactor::LocalModel& lm = p->model;
@@ -406,7 +425,7 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
       p->predicted = 2.0 * R.d().dot(Rh) - Rh.squaredNorm();
     }
   }
-  for (int v = 0; v < n_vars; ++v) u->variables_moved += p->moved[v];
+  u->variables_moved = static_cast<int>(p->moved_variables.size());
   // Only the factors of moved variables, and those not yet evaluated at the
   // estimate (new ones), are evaluated at the proposal; the rest keep theirs.
   std::vector<int>& eval = p->evaluate;
@@ -424,8 +443,9 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
   // lists, one scattered allocation each, need not be read at all.
   for (int pass = 0; pass < 2 && live_stamped < live; ++pass) {
     const bool points = pass == 1;
-    for (int v = 0; v < n_vars && live_stamped < live; ++v) {
-      if (!p->moved[v] || (problem_.role(v) == VariableRole::kPoint) != points) continue;
+    for (size_t k = 0; k < p->moved_variables.size() && live_stamped < live; ++k) {
+      const int v = p->moved_variables[k];
+      if ((problem_.role(v) == VariableRole::kPoint) != points) continue;
       for (int f : problem_.factors_of(v)) {
         if (st.stamp[f] != st.stamp_value) st.stamp[f] = st.stamp_value, eval.push_back(f), ++live_stamped;
       }
@@ -520,9 +540,7 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
       st.factor_valid[p->evaluate[k]] = 1;  // every factor not yet valid was evaluated.
     }
     objective_ = p->objective;
-    for (int v = 0; v < problem_.num_variables(); ++v) {
-      if (p->moved[v]) st.last_moved[v] = st.updates;
-    }
+    for (int v : p->moved_variables) st.last_moved[v] = st.updates;
   } else {
     // Keep the last accepted estimate (new variables at their initial
     // values); only the new factors have no cached objective there yet.

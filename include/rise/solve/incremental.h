@@ -348,7 +348,9 @@ class IncrementalSolver {
   Status ComputeLocalStep(Proposal* p, UpdateSummary* u, bool* local);
   // The dog-leg on every variable from the estimate (with local steps on).
   Status ComputeStepFromEstimate(Proposal* p, UpdateSummary* u);
-  bool AtRoundingLevel(const Eigen::VectorXd& h) const;  // no variable moves beyond 16 ulps of its size.
+  // No variable moves beyond 16 ulps of its size by the step `to` (or to -
+  // *from), over every variable or (local) the local step's alone.
+  bool AtRoundingLevel(const Eigen::VectorXd& to, const Eigen::VectorXd* from = nullptr, bool local = false) const;
   void EvaluateProposal(Proposal* p, UpdateSummary* u);
   Status Conclude(Proposal* p, UpdateSummary* u);
   void Record(const Proposal& p, UpdateSummary* u);
