@@ -81,8 +81,11 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
   // Registrations and re-triangulations are starting values for the next
   // step over every factor: refined to Ceres' default function tolerance,
   // not to rounding (late ladybug-73 cameras spent half of their 20
-  // iterations on the sixth digit).
-  constexpr double kStartTolerance = 1e-6;
+  // iterations on the sixth digit), on IRLS's model, which does not
+  // overpromise where a camera starts far from its minimum.
+  RefineAloneOptions start;
+  start.function_tolerance = 1e-6;
+  start.robustification = Robustification::kIrls;
   // options.register_cameras: a staged variable's initial value refined alone
   // over `factors` (a new camera against the points already estimated).
   auto refine_staged = [&](int v, const std::vector<int>& factors) {
@@ -90,7 +93,7 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
     params.assign(solver.problem().parameters().begin(), solver.problem().parameters().end());
     const double before = VariableObjective(solver.problem(), v, params.data(), &factors);
     if (!std::isfinite(before)) return;
-    RefineVariableAlone(solver.problem(), v, before, &params, &factors, kStartTolerance);
+    RefineVariableAlone(solver.problem(), v, before, &params, &factors, start);
     std::copy_n(params.data() + solver.problem().parameter_offset(v), solver.problem().dim(v),
                 solver.mutable_problem()->mutable_values(v));
   };
@@ -231,7 +234,7 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
         Eigen::Vector3d X;
         move[i] = cams.size() >= 2 && TriangulateBal(cams, pixels, &X) &&
                   ProposeMove(problem, point_id[p], X.data(), &params, options.retriangulate_min_gain, true,
-                              kStartTolerance);
+                              start);
       }
     });
     for (size_t i = 0; i < candidates.size(); ++i) {

@@ -27,7 +27,8 @@ namespace {
 // per point or iteration), heap storage beyond SchurMaxDim.
 template <typename Block, typename Column>
 double RefineAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
-                   const std::vector<int>* factors, double tolerance) {
+                   const std::vector<int>* factors, const RefineAloneOptions& options) {
+  const double tolerance = options.function_tolerance;
   const std::vector<int>& fs = factors != nullptr ? *factors : problem.factors_of(variable);
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
   double* x = parameters->data() + off;
@@ -46,7 +47,9 @@ double RefineAlone(const Problem& problem, int variable, double objective, std::
       for (size_t j = 0; j < factor.variables().size(); ++j) {
         if (factor.variables()[j] == variable) jac[j] = J.data();
       }
-      if (!problem.Linearize(f, r.data(), jac.data(), parameters->data())) return objective;
+      if (!problem.Linearize(f, r.data(), jac.data(), parameters->data(), options.robustification)) {
+        return objective;
+      }
       // By hand: blocks of 2 x 9 or 2 x 3 are far below what a general
       // matrix product pays for its setup.
       for (int row = 0; row < k; ++row) {
@@ -93,18 +96,17 @@ double RefineAlone(const Problem& problem, int variable, double objective, std::
 }  // namespace
 
 double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
-                           const std::vector<int>* factors, double function_tolerance) {
+                           const std::vector<int>* factors, const RefineAloneOptions& options) {
   if (problem.dim(variable) <= SchurMaxDim) {
     using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, SchurMaxDim, SchurMaxDim>;
     using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, SchurMaxDim, 1>;
-    return RefineAlone<Block, Column>(problem, variable, objective, parameters, factors, function_tolerance);
+    return RefineAlone<Block, Column>(problem, variable, objective, parameters, factors, options);
   }
-  return RefineAlone<Eigen::MatrixXd, Eigen::VectorXd>(problem, variable, objective, parameters, factors,
-                                                        function_tolerance);
+  return RefineAlone<Eigen::MatrixXd, Eigen::VectorXd>(problem, variable, objective, parameters, factors, options);
 }
 
 bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
-                 double min_gain, bool refine, double function_tolerance) {
+                 double min_gain, bool refine, const RefineAloneOptions& options) {
   const int dim = problem.dim(variable), off = problem.parameter_offset(variable);
   double* x = parameters->data() + off;
   double before[SchurMaxDim];
@@ -118,7 +120,7 @@ bool ProposeMove(const Problem& problem, int variable, const double* X, std::vec
   // half of what is asked (a rescue gains nearly all of its objective).
   const double promising = std::isfinite(current) ? current * (1.0 - 0.5 * min_gain) : current;
   if (refine && (candidate < promising || (!std::isfinite(current) && std::isfinite(candidate)))) {
-    candidate = RefineVariableAlone(problem, variable, candidate, parameters, nullptr, function_tolerance);
+    candidate = RefineVariableAlone(problem, variable, candidate, parameters, nullptr, options);
   }
   if (candidate < target || (candidate < current && !std::isfinite(current))) return true;
   std::copy_n(before, dim, x);

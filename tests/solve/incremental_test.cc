@@ -173,12 +173,61 @@ TEST(RefineVariableAloneTest, StopsWithinItsFunctionToleranceOfTheMinimum) {
   for (double tolerance : {1e-2, 1e-4, 1e-6}) {
     std::vector<double> params = problem.parameters();
     const double before = VariableObjective(problem, v, params.data());
-    const double after = RefineVariableAlone(problem, v, before, &params, nullptr, tolerance);
+    RefineAloneOptions o;
+    o.function_tolerance = tolerance;
+    const double after = RefineVariableAlone(problem, v, before, &params, nullptr, o);
     EXPECT_LT(after, before) << tolerance;
     EXPECT_GE(after, minimum - 1e-12 * before) << tolerance;
     EXPECT_LT(after - minimum, 2.0 * tolerance * after) << tolerance;
     EXPECT_NEAR(after, VariableObjective(problem, v, params.data()), 1e-12 * before) << tolerance;
   }
+}
+
+// Under a robust kernel, IRLS's model (rho' J^T J) and sqrt(rho)'s lead to
+// the same minimum: both are exact to first order, and the refinement only
+// takes steps that lower C itself. Two-row factors (a reprojection's shape)
+// of a 9-column variable, one in ten an outlier, from a start where most
+// residuals lie far out on the kernel's linear part.
+TEST(RefineVariableAloneTest, IrlsAndSqrtCostModelsReachTheSameRobustMinimum) {
+  constexpr int dim = 9;
+  RobustKernel kernel;
+  kernel.type = LossType::kPseudoHuber;
+  kernel.scale = 1.0;
+  std::mt19937 rng(17);
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::VectorXd truth(dim);
+  for (int i = 0; i < dim; ++i) truth[i] = 5.0 * n(rng);
+  Problem problem;
+  const std::vector<double> start(dim, 0.0);
+  const int v = problem.AddVariable(Manifold::kEuclidean, VariableRole::kCamera, start.data(), dim);
+  for (int f = 0; f < 200; ++f) {
+    Eigen::MatrixXd A(2, dim);
+    for (int i = 0; i < 2; ++i) {
+      for (int j = 0; j < dim; ++j) A(i, j) = n(rng);
+    }
+    Eigen::VectorXd b = A * truth;
+    for (int i = 0; i < 2; ++i) b[i] += f % 10 == 0 ? 40.0 * n(rng) : 0.5 * n(rng);
+    problem.AddFactor(std::make_unique<AffineFactor>(v, A, b), kernel);
+  }
+  const double before = VariableObjective(problem, v, problem.parameters().data());
+  const double at_truth = VariableObjective(problem, v, std::vector<double>(truth.data(), truth.data() + dim).data());
+  std::vector<double> at[2];
+  double after[2];
+  int k = 0;
+  for (Robustification how : {Robustification::kSqrtCost, Robustification::kIrls}) {
+    RefineAloneOptions o;
+    o.function_tolerance = 1e-14;
+    o.robustification = how;
+    at[k] = problem.parameters();
+    after[k] = RefineVariableAlone(problem, v, before, &at[k], nullptr, o);
+    EXPECT_LE(after[k], at_truth) << RobustificationName(how);
+    EXPECT_NEAR(after[k], VariableObjective(problem, v, at[k].data()), 1e-12 * before) << RobustificationName(how);
+    ++k;
+  }
+  EXPECT_NEAR(after[1], after[0], 1e-9 * after[0]);
+  const Eigen::Map<const Eigen::VectorXd> x0(at[0].data(), dim), x1(at[1].data(), dim);
+  EXPECT_LT((x1 - x0).norm(), 1e-4 * (1.0 + x0.norm()));
+  EXPECT_LT((x0 - truth).norm(), 0.1 * truth.norm());
 }
 
 TEST(IncrementalTest, SingleRelinearizedUpdateEqualsFirstBatchDogLegIteration) {

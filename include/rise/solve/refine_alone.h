@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "rise/model/problem.h"
+#include "rise/model/robust_kernel.h"
 #include "rise/solve/incremental.h"
 
 namespace rise {
@@ -13,16 +14,29 @@ namespace rise {
 double VariableObjective(const Problem& problem, int variable, const double* parameters,
                          const std::vector<int>* factors = nullptr);
 
+// How RefineVariableAlone iterates.
+struct RefineAloneOptions {
+  // It stops once an iteration gains, or its model promises, less than this
+  // fraction of the objective (Ceres' function_tolerance; the default
+  // converges to rounding, a starting value needs far less).
+  double function_tolerance = 1e-12;
+  // The robust kernels' linear model. kIrls's is a descent model everywhere,
+  // where sqrt(rho)'s overpromises far from the minimum: registering a late
+  // ladybug-73 camera at 1e-6 took 12-20 iterations that way and fewer
+  // this one (docs/benchmarks.md); it converges linearly, so to rounding it
+  // gains nothing.
+  Robustification robustification = Robustification::kSqrtCost;
+};
+
 // Levenberg-Marquardt on one variable alone (its manifold's update), over
 // `factors` (null: all of its factors), everything else held at
 // `parameters` (updated in place): re-triangulating a point between solver
 // steps, or registering a new camera against the current points.
 // `objective` is its VariableObjective at the start; returns the final one
-// (never larger). It stops once an iteration gains, or its model promises,
-// less than function_tolerance of the objective (Ceres' function_tolerance;
-// the default converges to rounding, a starting value needs far less).
+// (never larger).
 double RefineVariableAlone(const Problem& problem, int variable, double objective, std::vector<double>* parameters,
-                           const std::vector<int>* factors = nullptr, double function_tolerance = 1e-12);
+                           const std::vector<int>* factors = nullptr,
+                           const RefineAloneOptions& options = RefineAloneOptions());
 
 // Moves an estimated Euclidean variable (a point) to X when, refined alone
 // from there, its objective beats where it is by more than min_gain of it,
@@ -42,7 +56,7 @@ bool MoveIfBetter(IncrementalSolver* solver, int variable, const double* X, std:
 // Only those slots are written, so threads may share one snapshot for
 // variables that no common factor touches (the points of a BA problem).
 bool ProposeMove(const Problem& problem, int variable, const double* X, std::vector<double>* parameters,
-                 double min_gain = 0.0, bool refine = true, double function_tolerance = 1e-12);
+                 double min_gain = 0.0, bool refine = true, const RefineAloneOptions& options = RefineAloneOptions());
 
 }  // namespace rise
 
