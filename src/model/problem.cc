@@ -33,6 +33,8 @@ int Problem::AddFactor(std::unique_ptr<Factor> factor, const RobustKernel& kerne
     RISE_CHECK(v >= 0 && v < num_variables()) << "factor " << id << " touches unknown variable " << v;
     variables_[v].factors.push_back(id);
   }
+  factor_variables_.insert(factor_variables_.end(), factor->variables().begin(), factor->variables().end());
+  factor_variables_start_.push_back(static_cast<int>(factor_variables_.size()));
   factors_.push_back({std::move(factor), kernel});
   return id;
 }

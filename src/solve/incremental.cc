@@ -267,6 +267,15 @@ void IncrementalSolver::AddNewColumns(UpdateSummary* u) {
   std::copy(estimate.begin() + static_cast<long>(old_size), estimate.end(), st.x_lin.begin() + static_cast<long>(old_size));
   st.marked.resize(n_vars, 0);
   st.last_moved.resize(n_vars, st.updates);
+  if (const SchurSquareRootFactor* F = st.system->schur()) {
+    // A known variable's place in the factor never changes (SetConstant
+    // takes staged variables only).
+    st.schur_kind.resize(n_vars, internal::kNotInSchur);
+    for (int v = st.known_variables; v < n_vars; ++v) {
+      const int i = st.system->schur_index(v);
+      st.schur_kind[v] = i < 0 ? internal::kNotInSchur : F->eliminated(i) ? internal::kSchurPoint : internal::kSchurRoot;
+    }
+  }
   st.first_new_variable = st.known_variables;
   st.known_variables = n_vars;
 
@@ -299,8 +308,9 @@ bool IncrementalSolver::PlanLocalStep() {
   if (options_.local_cameras <= 0 || F == nullptr) return false;
   const int m = problem_.num_factors();
   const int n_vars = problem_.num_variables();
-  auto eliminated = [&](int v) { return sys.schur_index(v) >= 0 && F->eliminated(sys.schur_index(v)); };
-  auto root = [&](int v) { return sys.schur_index(v) >= 0 && !F->eliminated(sys.schur_index(v)); };
+  const std::vector<char>& kind = st.schur_kind;
+  auto eliminated = [&](int v) { return kind[v] == internal::kSchurPoint; };
+  auto root = [&](int v) { return kind[v] == internal::kSchurRoot; };
   for (int v = st.first_new_variable; v < n_vars; ++v) {
     if (root(v)) st.local_roots.push_back(v);
   }
@@ -312,7 +322,7 @@ bool IncrementalSolver::PlanLocalStep() {
   for (int f = st.first_new_factor; f < m; ++f) {
     if (problem_.IsRemoved(f)) continue;
     any_new = true;
-    for (int v : problem_.factor(f).variables()) {
+    for (int v : problem_.factor_variables(f)) {
       if (root(v) && v < st.first_new_variable) {
         if (st.shared[v]++ == 0) candidates.push_back(v);
       }
@@ -321,7 +331,7 @@ bool IncrementalSolver::PlanLocalStep() {
       st.local_points.push_back(v);
       for (int g : problem_.factors_of(v)) {
         if (g >= st.first_new_factor || problem_.IsRemoved(g)) continue;
-        for (int c : problem_.factor(g).variables()) {
+        for (int c : problem_.factor_variables(g)) {
           if (root(c) && c < st.first_new_variable && st.shared[c]++ == 0) candidates.push_back(c);
         }
       }
@@ -344,7 +354,7 @@ bool IncrementalSolver::PlanLocalStep() {
   for (size_t i = 0; i < st.local_roots.size() && !large; ++i) {
     for (int f : problem_.factors_of(st.local_roots[i])) {
       if (problem_.IsRemoved(f)) continue;
-      for (int v : problem_.factor(f).variables()) {
+      for (int v : problem_.factor_variables(f)) {
         if (eliminated(v) && st.variable_stamp[v] != st.stamp_value) {
           st.variable_stamp[v] = st.stamp_value;
           st.local_points.push_back(v);

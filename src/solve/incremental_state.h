@@ -29,6 +29,9 @@ inline MethodPolicy PolicyOf(IncrementalMethod method) {
   return {false, false, false};
 }
 
+// A variable's place in the Schur-structured factor (State::schur_kind).
+constexpr char kNotInSchur = 0, kSchurRoot = 1, kSchurPoint = 2;
+
 }  // namespace internal
 
 // One update's step and what it led to.
@@ -112,6 +115,7 @@ struct IncrementalSolver::State {
   bool local_all = false;  // the step from the estimate frees every variable (global_step_every).
   bool stepped_locally = false;  // a local step was accepted since the last full relinearization.
   std::vector<int> shared;  // per variable: scratch counts of shared points.
+  std::vector<char> schur_kind;  // per known variable (kSchur): internal::kNotInSchur, kSchurRoot or kSchurPoint.
   // Scratch kept across updates, so that a steady update allocates nothing large.
   internal::LinearizedFactors rows;
   std::vector<int> ids;

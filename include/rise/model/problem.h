@@ -68,6 +68,20 @@ class Problem {
   void set_kernel(int i, const RobustKernel& kernel) { factors_[i].kernel = kernel; }
   // Factors touching each variable, in the order they were added.
   const std::vector<int>& factors_of(int variable) const { return variables_[variable].factors; }
+  // factor(i).variables() read from one array for every factor: a loop over
+  // many factors' variables reads no Factor object (each its own
+  // allocation), which is what incremental solvers' planning does.
+  struct VariableIds {
+    const int* first;
+    const int* last;
+    const int* begin() const { return first; }
+    const int* end() const { return last; }
+    int size() const { return static_cast<int>(last - first); }
+  };
+  VariableIds factor_variables(int i) const {
+    return {factor_variables_.data() + factor_variables_start_[i],
+            factor_variables_.data() + factor_variables_start_[i + 1]};
+  }
   // "camera 3", "point 17", "pose 4" (index among variables of the same role).
   std::string VariableName(int variable) const;
   // "factor 12 (camera 3, point 17)": how errors name a factor to the user.
@@ -121,6 +135,8 @@ class Problem {
   };
   std::vector<Variable> variables_;
   std::vector<FactorEntry> factors_;
+  std::vector<int> factor_variables_;             // every factor's variables, in id order.
+  std::vector<int> factor_variables_start_{0};  // factor i's are [start[i], start[i + 1]).
   std::vector<double> parameters_;
   int role_counts_[kNumVariableRoles] = {};
   int num_removed_ = 0;
