@@ -40,6 +40,7 @@ struct IncrementalSolver::Proposal {
   Eigen::VectorXd q, h_gn, Rq;  // ComputeStep's s.*s.*g, R^-1 d and R q.
   Eigen::VectorXd Rh;           // R h, from d and R q without another pass over R.
   Eigen::VectorXd h_taken;   // the step the proposal takes (h where a variable moved, delta elsewhere).
+  bool taken_where_moved = false;  // h_taken differs from delta at moved variables alone (wildfire).
   Eigen::VectorXd scale;
   Eigen::VectorXd tolerance;  // kRowSparse: per column, the partial back-substitution's.
   double predicted = 0.0;    // L(0) - L(h_taken), exactly.

@@ -359,6 +359,7 @@ void IncrementalSolver::EvaluateProposal(Proposal* p, UpdateSummary* u) {
       for (int v = 0; v < n_vars; ++v) visit(v);
     }
   };
+  p->taken_where_moved = wildfire;
   if (!wildfire) {
     // The estimate is x_lin [+] delta: a variable whose step equals delta
     // (after a partial back-substitution, most of them) stays where it is.
@@ -533,8 +534,20 @@ Status IncrementalSolver::Conclude(Proposal* p, UpdateSummary* u) {
   const int m = problem_.num_factors();
   if (u->accepted) {
     if (p->local) st.stepped_locally = true;
-    problem_.set_parameters(p->proposed);
-    st.delta = p->h_taken;
+    // The proposal differs from the estimate at the moved variables alone,
+    // and (wildfire) h_taken from delta there too: a local step copies what
+    // it moved, not the whole estimate.
+    for (int v : p->moved_variables) {
+      std::copy_n(p->proposed.data() + problem_.parameter_offset(v), problem_.dim(v), problem_.mutable_values(v));
+    }
+    if (p->taken_where_moved) {
+      for (int v : p->moved_variables) {
+        const int col = st.system->column(v);
+        st.delta.segment(col, problem_.dim(v)) = p->h_taken.segment(col, problem_.dim(v));
+      }
+    } else {
+      st.delta = p->h_taken;
+    }
     for (size_t k = 0; k < p->evaluate.size(); ++k) {
       st.factor_objective[p->evaluate[k]] = p->trial[k];
       st.factor_valid[p->evaluate[k]] = 1;  // every factor not yet valid was evaluated.
