@@ -18,6 +18,11 @@ option(RISE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer
 # preloaded, so scripts/test.sh turns this off for its sanitizer pass.
 option(RISE_BUILD_PYTHON "Build the Python bindings (pybind11) and their pytest suite" ON)
 option(RISE_BUILD_FUZZERS "Build libFuzzer binaries of the readers (clang only; docs/fuzzing.md)" OFF)
+# The rise command and the benchmarks allocate through jemalloc with huge
+# pages when Debian's libjemalloc-dev is installed (docs/benchmarks.md: on
+# this project's VM, page faults took a third of an online BA feed). The
+# libraries leave the allocator to whoever links them.
+option(RISE_USE_JEMALLOC "Link the rise command and the benchmarks with jemalloc when it is installed" ON)
 if(RISE_BUILD_FUZZERS AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "RISE_BUILD_FUZZERS needs clang (libFuzzer): configure with CMAKE_CXX_COMPILER=clang++")
 endif()
@@ -50,6 +55,19 @@ pkg_check_modules(LIBEXIF REQUIRED IMPORTED_TARGET libexif)  # EXIF focal length
 # Before any target: rise_add_library's INSTALL_INTERFACE and install() read these.
 include(GNUInstallDirs)
 include(RiseHelpers)
+
+# Not under the sanitizers (they bring their own allocator) nor into the
+# Python module (an allocator must be the process's from its start).
+set(RISE_JEMALLOC_LIBRARY "")
+if(RISE_USE_JEMALLOC AND NOT RISE_SANITIZE AND NOT RISE_BUILD_FUZZERS)
+  find_library(RISE_JEMALLOC jemalloc)
+  if(RISE_JEMALLOC)
+    set(RISE_JEMALLOC_LIBRARY ${RISE_JEMALLOC})
+    message(STATUS "rise: the rise command and benchmarks allocate through ${RISE_JEMALLOC}")
+  else()
+    message(STATUS "rise: jemalloc not found (Debian: libjemalloc-dev); the tools use the C library's malloc")
+  endif()
+endif()
 
 add_subdirectory(src)
 add_subdirectory(apps)

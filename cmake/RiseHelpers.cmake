@@ -37,3 +37,12 @@ function(rise_add_test)
   set_tests_properties(${ARG_NAME} PROPERTIES
     ENVIRONMENT "RISE_DATASETS=${RISE_DATASETS_DIR}" TIMEOUT 900)
 endfunction()
+
+# rise_use_allocator(TARGET): an executable allocates through jemalloc with
+# huge pages (apps/allocator.cc) when RISE_JEMALLOC_LIBRARY is set.
+function(rise_use_allocator target)
+  if(RISE_JEMALLOC_LIBRARY)
+    target_sources(${target} PRIVATE ${PROJECT_SOURCE_DIR}/apps/allocator.cc)
+    target_link_libraries(${target} PRIVATE ${RISE_JEMALLOC_LIBRARY})
+  endif()
+endfunction()
