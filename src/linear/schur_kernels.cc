@@ -1,9 +1,10 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // The root's rank-k block update by hand, two doubles at a time (GCC's and
 // Clang's generic vectors: SSE2 on x86-64, NEON on AArch64). A version with
-// four at a time (AVX2, chosen by the CPU) was faster on ladybug-73's first
-// cameras and slower on its last: 32-byte accesses to 9-row columns split
-// cache lines, and the root no longer fits in cache there.
+// four at a time (AVX2 and FMA, chosen by the CPU) took 5% off ladybug-73's
+// elimination once S was padded (slower before, when its power-of-two
+// leading dimension made the cache the limit): too little for results that
+// would depend on the CPU, since fused multiply-adds round differently.
 #include <cstring>
 
 #include "schur_kernels.h"
