@@ -97,6 +97,20 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
     std::copy_n(params.data() + solver.problem().parameter_offset(v), solver.problem().dim(v),
                 solver.mutable_problem()->mutable_values(v));
   };
+  // Point p's linear triangulation from the added cameras at `params` (a
+  // full snapshot); false with fewer than two of them. `cams` and `pixels`
+  // are the calling thread's scratch.
+  auto triangulate_from_added = [&](int p, const std::vector<double>& params, std::vector<const double*>* cams,
+                                  std::vector<Eigen::Vector2d>* pixels, Eigen::Vector3d* X) {
+    cams->clear(), pixels->clear();
+    for (int o : obs_of_point[p]) {
+      const BalObservation& ob = bal.observations[o];
+      if (!camera_added[ob.camera]) continue;
+      cams->push_back(params.data() + solver.problem().parameter_offset(camera_id[ob.camera]));
+      pixels->emplace_back(ob.x, ob.y);
+    }
+    return cams->size() >= 2 && TriangulateBal(*cams, *pixels, X);
+  };
   // New points' initial values: their file values, or (register_cameras)
   // their refined triangulation from the added cameras where that fits them
   // better. One snapshot for every thread: each writes only its own slots.
@@ -111,15 +125,8 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
       std::vector<Eigen::Vector2d> pixels;
       for (int i = begin; i < end; ++i) {
         const int p = fresh[i];
-        cams.clear(), pixels.clear();
-        for (int o : obs_of_point[p]) {
-          const BalObservation& ob = bal.observations[o];
-          if (!camera_added[ob.camera]) continue;
-          cams.push_back(params.data() + problem.parameter_offset(camera_id[ob.camera]));
-          pixels.emplace_back(ob.x, ob.y);
-        }
         Eigen::Vector3d X;
-        better[i] = cams.size() >= 2 && TriangulateBal(cams, pixels, &X) &&
+        better[i] = triangulate_from_added(p, params, &cams, &pixels, &X) &&
                     ProposeMove(problem, point_id[p], X.data(), &params, 0.0, /*refine=*/false);
       }
     });
@@ -224,15 +231,8 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
       std::vector<Eigen::Vector2d> pixels;
       for (int i = begin; i < end; ++i) {
         const int p = candidates[i];
-        cams.clear(), pixels.clear();
-        for (int o : obs_of_point[p]) {
-          const BalObservation& ob = bal.observations[o];
-          if (!camera_added[ob.camera]) continue;
-          cams.push_back(problem.values(camera_id[ob.camera]));
-          pixels.emplace_back(ob.x, ob.y);
-        }
         Eigen::Vector3d X;
-        move[i] = cams.size() >= 2 && TriangulateBal(cams, pixels, &X) &&
+        move[i] = triangulate_from_added(p, params, &cams, &pixels, &X) &&
                   ProposeMove(problem, point_id[p], X.data(), &params, options.retriangulate_min_gain, true,
                               start);
       }
