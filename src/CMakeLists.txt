@@ -16,7 +16,7 @@ rise_add_library(linear
 
 rise_add_library(solve
   SRCS solve/summary.cc solve/method.cc solve/trust_region.cc solve/batch_engine.cc solve/batch_solvers.cc solve/ceres_reference.cc solve/ceres_problem.cc solve/ceres_covariance.cc
-       solve/incremental.cc solve/incremental_step.cc solve/incremental_options.cc solve/incremental_refine.cc solve/incremental_system.cc solve/refine_alone.cc
+       solve/incremental.cc solve/incremental_step.cc solve/incremental_proposal.cc solve/incremental_options.cc solve/incremental_refine.cc solve/incremental_system.cc solve/refine_alone.cc
        solve/covariance.cc solve/incremental_covariance.cc
   DEPS rise::model rise::linear
   PRIVATE_DEPS Ceres::ceres)

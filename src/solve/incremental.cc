@@ -1,7 +1,7 @@
 // SPDX-License-Identifier: BSD-3-Clause
 // IncrementalSolver's data and linearization phases (Algorithm 4, lines 1-12):
-// new columns, folded rows, fluid and full relinearization; the step phases
-// are in incremental_step.cc.
+// new columns, folded rows, fluid and full relinearization; the step is in
+// incremental_step.cc, the proposal and acceptance in incremental_proposal.cc.
 #include "rise/solve/incremental.h"
 
 #include <algorithm>

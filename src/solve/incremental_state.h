@@ -3,8 +3,9 @@
 #define RISE_SRC_SOLVE_INCREMENTAL_STATE_H_
 
 // IncrementalSolver's private state, shared by its phases (incremental.cc:
-// columns, folds, relinearization; incremental_step.cc: step, proposal,
-// acceptance) and its batch refinement (incremental_refine.cc).
+// columns, folds, relinearization; incremental_step.cc: the step;
+// incremental_proposal.cc: proposal, acceptance, record) and its batch
+// refinement (incremental_refine.cc).
 #include <memory>
 #include <string>
 #include <vector>
