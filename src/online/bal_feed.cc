@@ -101,7 +101,7 @@ OnlineRun SolveBalOnline(const BalProblem& bal, const OnlineRunOptions& options,
   // full snapshot); false with fewer than two of them. `cams` and `pixels`
   // are the calling thread's scratch.
   auto triangulate_from_added = [&](int p, const std::vector<double>& params, std::vector<const double*>* cams,
-                                  std::vector<Eigen::Vector2d>* pixels, Eigen::Vector3d* X) {
+                                    std::vector<Eigen::Vector2d>* pixels, Eigen::Vector3d* X) {
     cams->clear(), pixels->clear();
     for (int o : obs_of_point[p]) {
       const BalObservation& ob = bal.observations[o];
