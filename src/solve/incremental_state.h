@@ -43,6 +43,7 @@ struct IncrementalSolver::Proposal {
   Eigen::VectorXd h_taken;   // the step the proposal takes (h where a variable moved, delta elsewhere).
   bool taken_where_moved = false;  // h_taken differs from delta at moved variables alone (wildfire).
   Eigen::VectorXd scale;
+  std::vector<double> scale_column_sq;  // |R e_i|^2 that scale was computed from.
   Eigen::VectorXd tolerance;  // kRowSparse: per column, the partial back-substitution's.
   double predicted = 0.0;    // L(0) - L(h_taken), exactly.
   std::vector<double> proposed;  // the proposed estimate.

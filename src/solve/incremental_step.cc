@@ -33,12 +33,31 @@ bool AllFinite(const Eigen::VectorXd& v) { return v.allFinite(); }
 constexpr double kRadiusFloorFraction = 1e-6;
 
 // The trust-region metric: h = s .* h~, s_i = 1 / (1 + |R e_i|) (1 without
-// Jacobian scaling).
-void JacobianScale(const std::vector<double>& column_sq, bool scaling, Eigen::VectorXd* scale) {
+// Jacobian scaling). s_i is computed again only where |R e_i| changed since
+// `seen`: a local step changes the root's columns and its re-eliminated
+// points', and a square root and a division on every column took 0.1 ms of a
+// late ladybug-73 update.
+void JacobianScale(const std::vector<double>& column_sq, bool scaling, std::vector<double>* seen,
+                   Eigen::VectorXd* scale) {
   const int n = static_cast<int>(column_sq.size());
-  scale->setOnes(n);
-  if (!scaling) return;
-  for (int i = 0; i < n; ++i) (*scale)[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+  if (!scaling) {
+    scale->setOnes(n);
+    seen->clear();
+    return;
+  }
+  // Both are truncated or extended together, so s_i = f(seen_i) throughout.
+  const int kept = std::min<int>(n, std::min<int>(static_cast<int>(seen->size()), static_cast<int>(scale->size())));
+  seen->resize(kept);
+  scale->conservativeResize(n);
+  for (int i = 0; i < kept; ++i) {
+    if (column_sq[i] == (*seen)[i]) continue;
+    (*seen)[i] = column_sq[i];
+    (*scale)[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+  }
+  for (int i = kept; i < n; ++i) {
+    seen->push_back(column_sq[i]);
+    (*scale)[i] = 1.0 / (1.0 + std::sqrt(column_sq[i]));
+  }
 }
 
 // iSAM's early termination on a singular R, naming the column.
@@ -114,7 +133,7 @@ Status IncrementalSolver::ComputeStep(Proposal* p, UpdateSummary* u) {
   const int n = R.size();
   // Vectors over the columns live in the Proposal, kept across updates.
   Eigen::VectorXd& scale = p->scale;
-  JacobianScale(R.column_squared_norms(), options_.jacobian_scaling, &scale);
+  JacobianScale(R.column_squared_norms(), options_.jacobian_scaling, &p->scale_column_sq, &scale);
   // Steepest descent in the scaled variables: h~_sd = -alpha s.*g, i.e.
   // h_sd = -alpha q with q = s.*s.*g, alpha = |s.*g|^2 / |R q|^2 (eq. 30).
   Eigen::VectorXd& q = p->q;
@@ -205,7 +224,7 @@ Status IncrementalSolver::ComputeLocalStep(Proposal* p, UpdateSummary* u, bool* 
   if (!F.BuildLocalModel(roots, points, st.delta, &m).ok()) return Status::Ok();  // the caller steps globally.
   const int k = static_cast<int>(m.b.size());
   Eigen::VectorXd& scale = p->scale;
-  JacobianScale(F.column_squared_norms(), options_.jacobian_scaling, &scale);
+  JacobianScale(F.column_squared_norms(), options_.jacobian_scaling, &p->scale_column_sq, &scale);
   std::vector<int>& cols = p->local_columns;
   cols.resize(k);
   Eigen::VectorXd sl(k);
@@ -270,7 +289,7 @@ Status IncrementalSolver::ComputeStepFromEstimate(Proposal* p, UpdateSummary* u)
   Timer t_solve;
   const SchurSquareRootFactor& R = *st.system->schur();
   Eigen::VectorXd& scale = p->scale;
-  JacobianScale(R.column_squared_norms(), options_.jacobian_scaling, &scale);
+  JacobianScale(R.column_squared_norms(), options_.jacobian_scaling, &p->scale_column_sq, &scale);
   Eigen::VectorXd& h_gn = p->h_gn;
   Eigen::VectorXd& e = p->Rh;  // scratch: d - R delta.
   R.SolveAndMultiply(st.delta, &h_gn, &e);
