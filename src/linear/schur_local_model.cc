@@ -100,6 +100,15 @@ Status SchurSquareRootFactor::BuildLocalModel(const std::vector<int>& roots,
   // b_p = R_pp^T e_p, the point's Gauss-Newton step R_pp^-1 (e_p - R_pc s_L),
   // and (in each chunk's own vector) R_pc^T e_p on the local root columns.
   const int np = static_cast<int>(points.size());
+  m->ref_begin.resize(np + 1);
+  int refs_total = 0;
+  for (int k = 0; k < np; ++k) {
+    m->ref_begin[k] = refs_total;
+    refs_total += points_[vars_[points[k]].point].num_roots;
+  }
+  m->ref_begin[np] = refs_total;
+  m->ref_count.assign(np, 0);
+  m->local_refs.resize(refs_total);
   const int chunks = std::max(1, NumChunks(np, options_.num_threads));
   std::vector<Eigen::VectorXd> root_part(chunks, Eigen::VectorXd::Zero(nc));
   const double* sL = m->h_gn.data();
@@ -115,21 +124,28 @@ Status SchurSquareRootFactor::BuildLocalModel(const std::vector<int>& roots,
       const double* x0 = h0.data() + vars_[P.var].col;
       const int at = m->offset[roots.size() + k];
       double* e = m->e_points.data() + (at - nc);
+      int* local_refs = m->local_refs.data() + m->ref_begin[k];
+      int num_local = 0;
+      for (int a = 0; a < P.num_roots; ++a) {
+        if (m->local_of_root_col[refs[a].root_col] >= 0) local_refs[num_local++] = a;
+      }
+      m->ref_count[k] = num_local;
       double rhs[kMaxPointDim];
       for (int i = 0; i < dim; ++i) {
         const double* row = B + i * stride;
         double s = B[dim * stride + i];
         for (int j = i; j < dim; ++j) s -= row[j] * x0[j];
-        double local_part = 0.0;
         for (int a = 0; a < P.num_roots; ++a) {
           const double* r = row + dim + refs[a].offset;
           const double* h = h0r.data() + refs[a].root_col;
           for (int y = 0; y < refs[a].dim; ++y) s -= r[y] * h[y];
-          const int local = m->local_of_root_col[refs[a].root_col];
-          if (local < 0) continue;
-          for (int y = 0; y < refs[a].dim; ++y) {
-            local_part += r[y] * sL[local + y];
-          }
+        }
+        double local_part = 0.0;
+        for (int l = 0; l < num_local; ++l) {
+          const RootRef& ref = refs[local_refs[l]];
+          const double* r = row + dim + ref.offset;
+          const int local = m->local_of_root_col[ref.root_col];
+          for (int y = 0; y < ref.dim; ++y) local_part += r[y] * sL[local + y];
         }
         e[i] = s;
         rhs[i] = s - local_part;
@@ -138,11 +154,11 @@ Status SchurSquareRootFactor::BuildLocalModel(const std::vector<int>& roots,
       for (int i = 0; i < dim; ++i) {
         const double* row = B + i * stride;
         for (int j = i; j < dim; ++j) bp[j] += row[j] * e[i];
-        for (int a = 0; a < P.num_roots; ++a) {
-          const int local = m->local_of_root_col[refs[a].root_col];
-          if (local < 0) continue;
-          const double* r = row + dim + refs[a].offset;
-          for (int y = 0; y < refs[a].dim; ++y) bc[local + y] += r[y] * e[i];
+        for (int l = 0; l < num_local; ++l) {
+          const RootRef& ref = refs[local_refs[l]];
+          const int local = m->local_of_root_col[ref.root_col];
+          const double* r = row + dim + ref.offset;
+          for (int y = 0; y < ref.dim; ++y) bc[local + y] += r[y] * e[i];
         }
       }
       double* x = m->h_gn.data() + at;
@@ -176,15 +192,17 @@ double SchurSquareRootFactor::LocalSquaredNorm(const LocalModel& m, const Eigen:
       const double* B = BlockOf(P);
       const RootRef* refs = RefsOf(P);
       const double* x = s.data() + m.offset[k];
+      const int* local_refs = m.local_refs.data() + m.ref_begin[k - first];
+      const int num_local = m.ref_count[k - first];
       for (int i = 0; i < dim; ++i) {
         const double* row = B + i * stride;
         double t = 0.0;
         for (int j = i; j < dim; ++j) t += row[j] * x[j];
-        for (int a = 0; a < P.num_roots; ++a) {
-          const int local = m.local_of_root_col[refs[a].root_col];
-          if (local < 0) continue;
-          const double* r = row + dim + refs[a].offset;
-          for (int y = 0; y < refs[a].dim; ++y) t += r[y] * s[local + y];
+        for (int l = 0; l < num_local; ++l) {
+          const RootRef& ref = refs[local_refs[l]];
+          const int local = m.local_of_root_col[ref.root_col];
+          const double* r = row + dim + ref.offset;
+          for (int y = 0; y < ref.dim; ++y) t += r[y] * s[local + y];
         }
         sum += t * t;
       }

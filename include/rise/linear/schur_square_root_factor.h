@@ -135,6 +135,10 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     Eigen::MatrixXd root;        // S + D on the local root columns, lower triangle.
     Eigen::VectorXd e_points;    // e on the local points' rows, in local order.
     std::vector<int> local_of_root_col;  // per root column: its local entry, or -1.
+    // Per local point k, local_refs[ref_begin[k] .. + ref_count[k]) are the
+    // indices of its root variables that are local: a late ladybug-73 point
+    // has some 40, of which a few are.
+    std::vector<int> ref_begin, ref_count, local_refs;
   };
   // Builds m for root variables `roots` and eliminated variables `points`;
   // `points` must hold every point with a factor on one of `roots` (their
