@@ -2,7 +2,7 @@
 // The root's rank-k block update by hand, two doubles at a time (GCC's and
 // Clang's generic vectors: SSE2 on x86-64, NEON on AArch64). A version with
 // four at a time (AVX2 and FMA, chosen by the CPU) took 5% off ladybug-73's
-// elimination once S was padded (slower before, when its power-of-two
+// elimination when S was column-major and padded (slower before, when its power-of-two
 // leading dimension made the cache the limit): too little for results that
 // would depend on the CPU, since fused multiply-adds round differently.
 #include <cstring>

@@ -14,10 +14,30 @@
 namespace rise {
 namespace {
 
-// The lower triangle of a symmetric column-major matrix, read either way.
-inline double Sym(const Eigen::MatrixXd& S, int i, int j) { return i >= j ? S(i, j) : S(j, i); }
-
 }  // namespace
+
+void SchurSquareRootFactor::AddSRowsTimes(int a, const double* v, double* out) const {
+  const BlockRow& row = rows_of_[a];
+  // Columns up to a's last are its block row; a diagonal block holds both
+  // triangles (every update of it is symmetric).
+  const double* p = S_.data() + row.offset;
+  const int last = row.root_col + row.dim;
+  for (int j = 0; j < last; ++j, p += row.dim) {
+    for (int x = 0; x < row.dim; ++x) out[x] += p[x] * v[j];
+  }
+  // Later columns: the blocks (b, a) of later block rows, transposed.
+  for (std::size_t b = a + 1; b < rows_of_.size(); ++b) {
+    const BlockRow& rb = rows_of_[b];
+    const double* block = S_.data() + rb.offset + static_cast<std::size_t>(row.root_col) * rb.dim;
+    const double* vb = v + rb.root_col;
+    for (int x = 0; x < row.dim; ++x) {
+      const double* c = block + static_cast<std::size_t>(x) * rb.dim;
+      double s = 0.0;
+      for (int y = 0; y < rb.dim; ++y) s += c[y] * vb[y];
+      out[x] += s;
+    }
+  }
+}
 
 // With R = [R_pp R_pc; 0 R_cc], R_cc^T R_cc = S + D_c and R_cc^T d_c = -g_c - w,
 // the model's rows that a step on local cameras L and their points P changes
@@ -75,18 +95,19 @@ Status SchurSquareRootFactor::BuildLocalModel(const std::vector<int>& roots,
     }
   }
   m->root.resize(nc, nc);
-  Eigen::VectorXd c0(nc);
   for (int i = 0; i < nc; ++i) {
-    const int ri = root_cols[i];
-    for (int j = 0; j <= i; ++j) m->root(i, j) = Sym(S_, ri, root_cols[j]);
+    for (int j = 0; j <= i; ++j) m->root(i, j) = SAt(root_cols[i], root_cols[j]);
     m->root(i, i) += D[i];
-    double t = S_.col(ri).segment(ri, n_root_ - ri).dot(h0r.segment(ri, n_root_ - ri));
-    if (ri > 0) t += S_.row(ri).head(ri).dot(h0r.head(ri));
-    c0[i] = -w_[ri] - t - D[i] * h0r[ri];
   }
+  Eigen::VectorXd c0 = Eigen::VectorXd::Zero(nc);
   for (size_t k = 0; k < roots.size(); ++k) {
     const Variable& rv = vars_[roots[k]];
-    for (int x = 0; x < rv.dim; ++x) c0[m->offset[k] + x] -= g_[rv.col + x];
+    double* c = c0.data() + m->offset[k];
+    AddSRowsTimes(rv.root, h0r.data(), c);  // (S h0)_L
+    for (int x = 0; x < rv.dim; ++x) {
+      const int i = m->offset[k] + x;
+      c[x] = -w_[rv.root_col + x] - c[x] - D[i] * h0r[rv.root_col + x] - g_[rv.col + x];
+    }
   }
   m->b.head(nc) = c0;
   // The root part of the Gauss-Newton step needs no point: c0 holds them.

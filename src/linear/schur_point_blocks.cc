@@ -226,7 +226,6 @@ bool SchurSquareRootFactor::FoldPointRows(int p, Elimination* e) const {
 }
 
 void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
-  const int ld = static_cast<int>(S_.rows());
   const int lw = e.width + 1;
   const int n = static_cast<int>(e.roots.size());
   for (int ia = 0; ia < n; ++ia) {
@@ -238,10 +237,10 @@ void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
     }
     for (int ib = 0; ib <= ia; ++ib) {
       const RootRef& b = e.roots[ib];
-      AddOuterBlock(S_.data(),
-                    ld,
-                    a.root_col,
-                    b.root_col,
+      AddOuterBlock(SBlock(a.root, b.root_col),
+                    a.dim,
+                    0,
+                    0,
                     e.L.data() + a.offset,
                     lw,
                     e.L.data() + b.offset,
@@ -279,7 +278,6 @@ void SchurSquareRootFactor::ScatterPoint(const RootRef* roots,
                                          const double* d,
                                          double sign) {
   const int stride = dim + width;
-  const int ld = static_cast<int>(S_.rows());
   const double* Rc = R + dim;
   for (int ia = 0; ia < num_roots; ++ia) {
     const RootRef& a = roots[ia];
@@ -290,10 +288,10 @@ void SchurSquareRootFactor::ScatterPoint(const RootRef* roots,
     }
     for (int ib = 0; ib <= ia; ++ib) {
       const RootRef& b = roots[ib];
-      AddOuterBlock(S_.data(),
-                    ld,
-                    a.root_col,
-                    b.root_col,
+      AddOuterBlock(SBlock(a.root, b.root_col),
+                    a.dim,
+                    0,
+                    0,
                     Rc + a.offset,
                     stride,
                     Rc + b.offset,

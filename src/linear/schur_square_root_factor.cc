@@ -128,6 +128,14 @@ void SchurSquareRootFactor::AppendVariable(int dim, bool eliminated) {
     v.root = static_cast<int>(root_vars_.size());
     v.root_col = n_root_;
     root_vars_.push_back(index);
+    // Its block row of S: dim rows, every column up to its own last.
+    BlockRow row;
+    row.offset = S_.size();
+    row.dim = dim;
+    row.root_col = n_root_;
+    rows_of_.push_back(row);
+    S_.resize(S_.size() + static_cast<std::size_t>(dim) * (n_root_ + dim), 0.0);
+    root_of_col_.insert(root_of_col_.end(), dim, v.root);
     root_dirty_from_ = std::min(root_dirty_from_, n_root_);
     GrowRoot(n_root_ + dim);
   }
@@ -135,21 +143,17 @@ void SchurSquareRootFactor::AppendVariable(int dim, bool eliminated) {
 }
 
 void SchurSquareRootFactor::GrowRoot(int new_size) {
-  if (new_size > S_.cols()) {
-    // Capacity doubles: a camera at a time must not copy the root each time.
-    const int capacity = std::max({new_size, 2 * static_cast<int>(S_.cols()), 64});
-    // A leading dimension of a power of two put every column of a 9 x 9
-    // block in the same cache sets: one cache line more halved the cost of
-    // a late ladybug-73 update's scatter into S (1.0-2.0 -> 0.7-1.1 ms).
+  if (new_size > L_.cols()) {
+    // Capacity doubles: a camera at a time must not copy the factor each time.
+    const int capacity = std::max({new_size, 2 * static_cast<int>(L_.cols()), 64});
+    // A leading dimension of a power of two puts every column of a 9 x 9
+    // block in the same cache sets; one cache line more keeps them apart.
     const int ld = capacity + kRootPadding;
-    Eigen::MatrixXd S = Eigen::MatrixXd::Zero(ld, capacity);
     Eigen::MatrixXd L = Eigen::MatrixXd::Zero(ld, capacity);
-    S.topLeftCorner(n_root_, n_root_) = S_.topLeftCorner(n_root_, n_root_);
     L.topLeftCorner(n_root_, n_root_) = L_.topLeftCorner(n_root_, n_root_);
-    S_.swap(S);
     L_.swap(L);
   }
-  w_.conservativeResize(S_.cols());
+  w_.conservativeResize(L_.cols());
   w_.segment(n_root_, new_size - n_root_).setZero();
   n_root_ = new_size;
 }
@@ -246,7 +250,6 @@ void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int part
   const FactorRows& f = factors_[id];
   if (f.removed) return;
   const double* r = f.data;
-  const int ld = static_cast<int>(S_.rows());
   const int slots = static_cast<int>(f.vars.size());
   for (int a = 0; a < slots; ++a) {
     if (a == f.point_slot) continue;
@@ -271,7 +274,7 @@ void SchurSquareRootFactor::FoldRootRows(int id, double sign, int part, int part
       // in two slots gets both orientations of its cross term.
       if (vb.root_col > va.root_col || vb.root % parts != part) continue;
       AddOuterBlock(
-          S_.data(), ld, va.root_col, vb.root_col, Ja, va.dim, f.data + f.block[b], vb.dim, f.k, va.dim, vb.dim, sign);
+          SBlock(va.root, vb.root_col), va.dim, 0, 0, Ja, va.dim, f.data + f.block[b], vb.dim, f.k, va.dim, vb.dim, sign);
     }
   }
 }
@@ -288,7 +291,7 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats, bool factor_
       rebuild_ || !factored_ || static_cast<double>(dirty_points_.size()) > options_.rebuild_fraction * points_.size();
   if (rebuild) {
     st.rebuilt = true;
-    S_.topLeftCorner(n_root_, n_root_).setZero();
+    std::fill(S_.begin(), S_.end(), 0.0);
     w_.head(n_root_).setZero();
     for (int v : root_vars_) {
       g_.segment(vars_[v].col, vars_[v].dim).setZero();
@@ -463,7 +466,17 @@ Status SchurSquareRootFactor::FactorRoot(SchurFactorizeStats* stats) {
     stats->root_refactored = m;
     if (m == 0) return Status::Ok();
     Eigen::Ref<Eigen::MatrixXd> A = L_.block(k, k, m, m);
-    A.triangularView<Eigen::Lower>() = S_.block(k, k, m, m);
+    // The lower triangle of S from row and column k, block row by block row.
+    for (const BlockRow& row : rows_of_) {
+      if (row.root_col + row.dim <= k) continue;
+      const int last = row.root_col + row.dim;
+      for (int j = k; j < last; ++j) {
+        const double* col = S_.data() + row.offset + static_cast<std::size_t>(j) * row.dim;
+        for (int x = std::max(0, j - row.root_col); x < row.dim; ++x) {
+          if (row.root_col + x >= k) A(row.root_col + x - k, j - k) = col[x];
+        }
+      }
+    }
     for (int i = 0; i < m; ++i) A(i, i) += D[k + i] + root_damping_;
     if (k > 0) A.selfadjointView<Eigen::Lower>().rankUpdate(L_.block(k, 0, m, k), -1.0);
     bool factored = false;
@@ -497,7 +510,7 @@ Status SchurSquareRootFactor::FactorRoot(SchurFactorizeStats* stats) {
       return Status::Numerical(os.str() + " even with damping");
     }
     double max_diag = 1.0;
-    for (int i = 0; i < n; ++i) max_diag = std::max(max_diag, S_(i, i) + D[i]);
+    for (int i = 0; i < n; ++i) max_diag = std::max(max_diag, SAt(i, i) + D[i]);
     root_damping_ = mu * max_diag;
     k = 0;
     stats->damped = true;

@@ -339,7 +339,31 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   int n_cols_ = 0, n_root_ = 0, point_rows_ = 0;
   bool rebuild_ = true;
   int root_dirty_from_ = 0;  // first root column of S or D changed since the last Factorize.
-  Eigen::MatrixXd S_;        // root: lower triangle of J_c^T J_c - sum_p R_pc^T R_pc (no D); capacity-sized, padded.
+  // The root's S = J_c^T J_c - sum_p R_pc^T R_pc (no D), lower triangle, by
+  // block rows: root variable a's rows and columns 0 .. its last, column-major
+  // with leading dimension dim_a, from S_[rows_of_[a].offset]. A 9 x 9 block
+  // is 81 contiguous doubles, ten cache lines where a column-major S spread
+  // it over eighteen, and a new camera appends its rows without moving S.
+  struct BlockRow {
+    std::size_t offset = 0;
+    int dim = 0;
+    int root_col = 0;
+  };
+  std::vector<double> S_;
+  std::vector<BlockRow> rows_of_;  // per root variable.
+  std::vector<int> root_of_col_;   // per root column: its root variable.
+  // Block (a, b) of S for b at root column rc_b <= a's (leading dimension dim_a).
+  double* SBlock(int a, int rc_b) {
+    return S_.data() + rows_of_[a].offset + static_cast<std::size_t>(rc_b) * rows_of_[a].dim;
+  }
+  // S(i, j), from whichever triangle holds it.
+  double SAt(int i, int j) const {
+    if (j > i) std::swap(i, j);
+    const BlockRow& r = rows_of_[root_of_col_[i]];
+    return S_[r.offset + static_cast<std::size_t>(j) * r.dim + (i - r.root_col)];
+  }
+  // out[x] += (S v)_{rc_a + x} over the rows of root variable a.
+  void AddSRowsTimes(int a, const double* v, double* out) const;
   Eigen::MatrixXd L_;        // lower Cholesky factor of S + D, leading n_root_ block.
   Eigen::VectorXd w_;        // root: sum_p R_pc^T d_p.
   Eigen::VectorXd g_;        // J^T r, column order.
