@@ -149,10 +149,18 @@ void SchurSquareRootFactor::GrowRoot(int new_size) {
     // A leading dimension of a power of two puts every column of a 9 x 9
     // block in the same cache sets; one cache line more keeps them apart.
     const int ld = capacity + kRootPadding;
-    Eigen::MatrixXd L = Eigen::MatrixXd::Zero(ld, capacity);
-    L.topLeftCorner(n_root_, n_root_) = L_.topLeftCorner(n_root_, n_root_);
+    // Left unset beyond the leading block's lower triangle, which is all that
+    // is read: zeroing 8.5 MB at once (ladybug-73's 1024 columns) cost a
+    // page fault per page on this VM.
+    Eigen::MatrixXd L(ld, capacity);
+    L.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>() =
+        L_.topLeftCorner(n_root_, n_root_).triangularView<Eigen::Lower>();
     L_.swap(L);
   }
+  // The new rows start at zero: a refactorization from column k keeps the
+  // rows below k of the columns before it, and a new camera that shares no
+  // point with column j < k has zero there.
+  L_.block(n_root_, 0, new_size - n_root_, new_size).setZero();
   w_.conservativeResize(L_.cols());
   w_.segment(n_root_, new_size - n_root_).setZero();
   n_root_ = new_size;
