@@ -14,6 +14,9 @@
 namespace rise {
 namespace {
 
+// Points a pass asks for ahead of the one it reads (2-16 measured alike).
+constexpr int kPrefetchAhead = 4;
+
 }  // namespace
 
 void SchurSquareRootFactor::AddSRowsTimes(int a, const double* v, double* out) const {
@@ -136,6 +139,7 @@ Status SchurSquareRootFactor::BuildLocalModel(const std::vector<int>& roots,
   ParallelFor(np, options_.num_threads, [&](int begin, int end, int chunk) {
     Eigen::VectorXd& bc = root_part[chunk];
     for (int k = begin; k < end; ++k) {
+      if (k + kPrefetchAhead < end) Prefetch(points_[vars_[points[k + kPrefetchAhead]].point]);
       const Point& P = points_[vars_[points[k]].point];
       if (!P.in_root) continue;  // no rows yet: nothing of the model reads it.
       const int dim = P.dim;
@@ -205,6 +209,7 @@ double SchurSquareRootFactor::LocalSquaredNorm(const LocalModel& m, const Eigen:
   ParallelFor(np, options_.num_threads, [&](int begin, int end, int chunk) {
     double sum = 0.0;
     for (int k = first + begin; k < first + end; ++k) {
+      if (k + kPrefetchAhead < first + end) Prefetch(points_[vars_[m.variables[k + kPrefetchAhead]].point]);
       const Variable& v = vars_[m.variables[k]];
       const Point& P = points_[v.point];
       if (!P.in_root) continue;

@@ -314,6 +314,16 @@ class SchurSquareRootFactor final : public SquareRootInformation {
                     const double* d,
                     double sign);
   const double* BlockOf(const Point& P) const { return P.block; }
+  // Asks for a point's block and root references ahead of a pass that reads
+  // them: a local step's points lie scattered over the arenas, and a late
+  // ladybug-73 local model's pass took 0.41 ms without, 0.32 with.
+  void Prefetch(const Point& P) const {
+#if defined(__GNUC__)
+    const int n = P.dim * (P.dim + P.width) + P.dim;
+    for (int o = 0; o < n; o += 8) __builtin_prefetch(P.block + o);
+    __builtin_prefetch(P.refs);
+#endif
+  }
   const RootRef* RefsOf(const Point& P) const { return P.refs; }
   // Writes a point's new block into the arenas (in place when it fits).
   void Store(int p, const Elimination& e);
