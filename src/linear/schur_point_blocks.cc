@@ -7,9 +7,17 @@
 
 #include "rise/linear/schur_square_root_factor.h"
 
+#include "rise/core/parallel.h"
 #include "schur_kernels.h"
 
 namespace rise {
+namespace {
+
+// Block updates of S below which ScatterRows runs on one thread.
+constexpr long kMinParallelScatterBlocks = 50000;
+
+}  // namespace
+
 using internal::AccumulateCoupling;
 using internal::AddOuterBlock;
 using internal::kSingularPivot;
@@ -225,7 +233,7 @@ bool SchurSquareRootFactor::FoldPointRows(int p, Elimination* e) const {
   return true;
 }
 
-void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
+void SchurSquareRootFactor::ScatterFoldedRhs(int p, const Elimination& e) {
   const int lw = e.width + 1;
   const int n = static_cast<int>(e.roots.size());
   for (int ia = 0; ia < n; ++ia) {
@@ -234,21 +242,6 @@ void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
       double s = 0.0;
       for (int t = 0; t < e.leftover_rows; ++t) s += e.L[t * lw + a.offset + x] * e.L[t * lw + e.width];
       w_[a.root_col + x] -= s;
-    }
-    for (int ib = 0; ib <= ia; ++ib) {
-      const RootRef& b = e.roots[ib];
-      AddOuterBlock(SBlock(a.root, b.root_col),
-                    a.dim,
-                    0,
-                    0,
-                    e.L.data() + a.offset,
-                    lw,
-                    e.L.data() + b.offset,
-                    lw,
-                    e.leftover_rows,
-                    a.dim,
-                    b.dim,
-                    1.0);
     }
   }
   // The new factors' -J_c^T r: FoldRootRows added their J_c^T r to g_, and
@@ -270,13 +263,8 @@ void SchurSquareRootFactor::ScatterFolded(int p, const Elimination& e) {
   }
 }
 
-void SchurSquareRootFactor::ScatterPoint(const RootRef* roots,
-                                         int num_roots,
-                                         int width,
-                                         int dim,
-                                         const double* R,
-                                         const double* d,
-                                         double sign) {
+void SchurSquareRootFactor::ScatterPointRhs(const RootRef* roots, int num_roots, int width, int dim, const double* R,
+                                            const double* d, double sign) {
   const int stride = dim + width;
   const double* Rc = R + dim;
   for (int ia = 0; ia < num_roots; ++ia) {
@@ -286,20 +274,65 @@ void SchurSquareRootFactor::ScatterPoint(const RootRef* roots,
       for (int i = 0; i < dim; ++i) s += Rc[i * stride + a.offset + x] * d[i];
       w_[a.root_col + x] += sign * s;
     }
-    for (int ib = 0; ib <= ia; ++ib) {
+  }
+}
+
+void SchurSquareRootFactor::ScatterRows(const std::vector<Elimination>& fresh, int np) {
+  row_updates_.resize(root_vars_.size());
+  for (std::vector<RowUpdate>& list : row_updates_) list.clear();
+  long blocks = 0;
+  for (int i = 0; i < np; ++i) {
+    const Point& P = points_[dirty_points_[i]];
+    const Elimination& e = fresh[i];
+    // A full elimination's old block leaves before its new one enters.
+    if (!e.givens && P.in_root) {
+      for (int a = 0; a < P.num_roots; ++a) row_updates_[RefsOf(P)[a].root].push_back({i, kOldBlock, a});
+      blocks += static_cast<long>(P.num_roots) * (P.num_roots + 1) / 2;
+    }
+    const int kind = e.givens ? kFoldedRows : kNewBlock;
+    const int n = static_cast<int>(e.roots.size());
+    for (int a = 0; a < n; ++a) row_updates_[e.roots[a].root].push_back({i, kind, a});
+    blocks += static_cast<long>(n) * (n + 1) / 2;
+  }
+  // Rows are owned by one thread each (r % parts). A second thread pays
+  // only for large updates on this VM: a late ladybug-73 camera's 20,000-
+  // 26,000 blocks took 0.53-0.78 ms on one thread and 0.66-0.84 on two, its
+  // full relinearization's 10.5-11.1 ms on one and 7.7-8.1 on two.
+  const int rows_total = static_cast<int>(row_updates_.size());
+  const int parts = blocks < kMinParallelScatterBlocks ? 1 : std::max(1, std::min(options_.num_threads, rows_total));
+  ParallelFor(parts, parts, [&](int first_part, int end_part, int) {
+    for (int part = first_part; part < end_part; ++part) {
+      for (int r = part; r < rows_total; r += parts) ScatterRow(fresh, row_updates_[r]);
+    }
+  });
+}
+
+void SchurSquareRootFactor::ScatterRow(const std::vector<Elimination>& fresh, const std::vector<RowUpdate>& list) {
+  for (const RowUpdate& u : list) {
+    const Point& P = points_[dirty_points_[u.i]];
+    const Elimination& e = fresh[u.i];
+    // S += c * sum_t A_t^T B_t over the rows of: L (folded, S += L^T L),
+    // the old R_pc (S += R_pc^T R_pc) or the new one (S -= R_pc^T R_pc).
+    const RootRef* roots = e.roots.data();
+    const double* rows = e.L.data();
+    int stride = e.width + 1, k = e.leftover_rows;
+    double c = 1.0;
+    if (u.kind == kOldBlock) {
+      roots = RefsOf(P);
+      rows = BlockOf(P) + P.dim;
+      stride = P.dim + P.width;
+      k = P.dim;
+    } else if (u.kind == kNewBlock) {
+      rows = e.R.data() + P.dim;
+      stride = P.dim + e.width;
+      k = P.dim;
+      c = -1.0;
+    }
+    const RootRef& a = roots[u.index];
+    for (int ib = 0; ib <= u.index; ++ib) {
       const RootRef& b = roots[ib];
-      AddOuterBlock(SBlock(a.root, b.root_col),
-                    a.dim,
-                    0,
-                    0,
-                    Rc + a.offset,
-                    stride,
-                    Rc + b.offset,
-                    stride,
-                    dim,
-                    a.dim,
-                    b.dim,
-                    -sign);
+      AddOuterBlock(SBlock(a.root, b.root_col), a.dim, 0, 0, rows + a.offset, stride, rows + b.offset, stride, k,
+                    a.dim, b.dim, c);
     }
   }
 }

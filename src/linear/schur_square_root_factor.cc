@@ -357,7 +357,7 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats, bool factor_
     return Status::Numerical(os.str());
   }
   // The new rows of a point folded by Givens rotations change S by L^T L
-  // alone (ScatterFolded): their own J_c^T J_c is what the point's change
+  // alone (ScatterRows): their own J_c^T J_c is what the point's change
   // takes away, so it enters neither. They add to g_ and diag_ only.
   for (int i = 0; i < np; ++i) {
     if (fresh[i].givens) point_dirty_[dirty_points_[i]] = kFolded;
@@ -381,23 +381,21 @@ Status SchurSquareRootFactor::Factorize(SchurFactorizeStats* stats, bool factor_
       for (int a = 0; a < P.num_roots; ++a) root_dirty_from_ = std::min(root_dirty_from_, RefsOf(P)[a].root_col);
     }
   }
-  // On one thread: split by root columns, every thread read every point's
-  // rows for a few blocks each, and BA's online feeds were 5% slower with a
-  // second thread (ladybug-73 0.87-0.91 s, on one 0.83-0.86 s;
-  // docs/benchmarks.md).
+  // w_ point by point, then S block row by block row (ScatterRows).
   for (int i = 0; i < np; ++i) {
     const Point& P = points_[dirty_points_[i]];
     const Elimination& e = fresh[i];
     if (e.givens) {
-      ScatterFolded(dirty_points_[i], e);
+      ScatterFoldedRhs(dirty_points_[i], e);
       continue;
     }
     if (P.in_root) {
       const double* B = BlockOf(P);
-      ScatterPoint(RefsOf(P), P.num_roots, P.width, P.dim, B, B + P.dim * (P.dim + P.width), -1.0);
+      ScatterPointRhs(RefsOf(P), P.num_roots, P.width, P.dim, B, B + P.dim * (P.dim + P.width), -1.0);
     }
-    ScatterPoint(e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0);
+    ScatterPointRhs(e.roots.data(), static_cast<int>(e.roots.size()), e.width, P.dim, e.R.data(), e.d.data(), 1.0);
   }
+  ScatterRows(fresh, np);
   int damped_points = 0;
   for (int i = 0; i < np; ++i) {
     Point& P = points_[dirty_points_[i]];

@@ -301,18 +301,28 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // rotations (paper eqs. 14-21 on one block); false when the result is
   // not safely positive definite (the caller eliminates it in full).
   bool FoldPointRows(int p, Elimination* e) const;
-  // S += L^T L, w_ += -J_c^T r - L^T e (the new factors' J_c^T J_c entered
-  // S neither way: FoldRootRows skipped it).
-  void ScatterFolded(int p, const Elimination& e);
-  // Adds sign * (-R_pc^T R_pc) to S and sign * R_pc^T d to w_ for one block
-  // (+1: a new block enters, -1: an old one leaves).
-  void ScatterPoint(const RootRef* roots,
-                    int num_roots,
-                    int width,
-                    int dim,
-                    const double* R,
-                    const double* d,
-                    double sign);
+  // w_ += -J_c^T r - L^T e for a folded point (its S += L^T L is
+  // ScatterRows'; the new factors' J_c^T J_c entered S neither way:
+  // FoldRootRows skipped it).
+  void ScatterFoldedRhs(int p, const Elimination& e);
+  // w_ += sign * R_pc^T d for one block (+1: a new block enters, -1: an old
+  // one leaves; its sign * (-R_pc^T R_pc) is ScatterRows').
+  void ScatterPointRhs(const RootRef* roots, int num_roots, int width, int dim, const double* R, const double* d,
+                       double sign);
+  // S's change for the eliminated points fresh[0 .. np) (dirty_points_), block
+  // row by block row: each row's updates in point order, so every block sums
+  // as it did point by point, while the row's few tens of kilobytes stay in
+  // cache.
+  void ScatterRows(const std::vector<Elimination>& fresh, int np);
+  struct RowUpdate {
+    int i = 0;          // index in fresh and dirty_points_.
+    int kind = 0;       // kFoldedRows, kOldBlock or kNewBlock.
+    int index = 0;      // the row's root variable in that update's root list.
+  };
+  static constexpr int kFoldedRows = 0, kOldBlock = 1, kNewBlock = 2;
+  std::vector<std::vector<RowUpdate>> row_updates_;  // per root variable; scratch of ScatterRows.
+  // One block row's updates (ScatterRows).
+  void ScatterRow(const std::vector<Elimination>& fresh, const std::vector<RowUpdate>& list);
   const double* BlockOf(const Point& P) const { return P.block; }
   // Asks for a point's block and root references ahead of a pass that reads
   // them: a local step's points lie scattered over the arenas, and a late
