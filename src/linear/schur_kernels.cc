@@ -2,9 +2,10 @@
 // The root's rank-k block update by hand, two doubles at a time (GCC's and
 // Clang's generic vectors: SSE2 on x86-64, NEON on AArch64). A version with
 // four at a time (AVX2 and FMA, chosen by the CPU) took 5% off ladybug-73's
-// elimination when S was column-major and padded (slower before, when its power-of-two
-// leading dimension made the cache the limit): too little for results that
-// would depend on the CPU, since fused multiply-adds round differently.
+// elimination when S was column-major and padded: too little for results
+// that would depend on the CPU, since fused multiply-adds round differently.
+// AVX2 without FMA (the same arithmetic, so the same results) gained nothing
+// on S by block rows: 51.5 against 53.5 ns per 9 x 9 block of a late update.
 #include <cstring>
 
 #include "schur_kernels.h"

@@ -136,8 +136,8 @@ class SchurSquareRootFactor final : public SquareRootInformation {
     Eigen::VectorXd e_points;    // e on the local points' rows, in local order.
     std::vector<int> local_of_root_col;  // per root column: its local entry, or -1.
     // Per local point k, local_refs[ref_begin[k] .. + ref_count[k]) are the
-    // indices of its root variables that are local: a late ladybug-73 point
-    // has some 40, of which a few are.
+    // indices of its root variables that are local: a late ladybug-73 local
+    // point has 5 cameras on average and up to some 40, a few of them local.
     std::vector<int> ref_begin, ref_count, local_refs;
   };
   // Builds m for root variables `roots` and eliminated variables `points`;
@@ -363,7 +363,7 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // block rows: root variable a's rows and columns 0 .. its last, column-major
   // with leading dimension dim_a, from S_[rows_of_[a].offset]. A 9 x 9 block
   // is 81 contiguous doubles, ten cache lines where a column-major S spread
-  // it over eighteen, and a new camera appends its rows without moving S.
+  // it over eighteen, and a new camera's block row goes at the end.
   struct BlockRow {
     std::size_t offset = 0;
     int dim = 0;
