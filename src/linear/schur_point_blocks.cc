@@ -7,16 +7,9 @@
 
 #include "rise/linear/schur_square_root_factor.h"
 
-#include "rise/core/parallel.h"
 #include "schur_kernels.h"
 
 namespace rise {
-namespace {
-
-// Block updates of S below which ScatterRows runs on one thread.
-constexpr long kMinParallelScatterBlocks = 50000;
-
-}  // namespace
 
 using internal::AccumulateCoupling;
 using internal::AddOuterBlock;
@@ -280,31 +273,22 @@ void SchurSquareRootFactor::ScatterPointRhs(const RootRef* roots, int num_roots,
 void SchurSquareRootFactor::ScatterRows(const std::vector<Elimination>& fresh, int np) {
   row_updates_.resize(root_vars_.size());
   for (std::vector<RowUpdate>& list : row_updates_) list.clear();
-  long blocks = 0;
   for (int i = 0; i < np; ++i) {
     const Point& P = points_[dirty_points_[i]];
     const Elimination& e = fresh[i];
     // A full elimination's old block leaves before its new one enters.
     if (!e.givens && P.in_root) {
       for (int a = 0; a < P.num_roots; ++a) row_updates_[RefsOf(P)[a].root].push_back({i, kOldBlock, a});
-      blocks += static_cast<long>(P.num_roots) * (P.num_roots + 1) / 2;
     }
     const int kind = e.givens ? kFoldedRows : kNewBlock;
-    const int n = static_cast<int>(e.roots.size());
-    for (int a = 0; a < n; ++a) row_updates_[e.roots[a].root].push_back({i, kind, a});
-    blocks += static_cast<long>(n) * (n + 1) / 2;
+    for (int a = 0; a < static_cast<int>(e.roots.size()); ++a) row_updates_[e.roots[a].root].push_back({i, kind, a});
   }
-  // Rows are owned by one thread each (r % parts). A second thread pays
-  // only for large updates on this VM: a late ladybug-73 camera's 20,000-
-  // 26,000 blocks took 0.53-0.78 ms on one thread and 0.66-0.84 on two, its
-  // full relinearization's 10.5-11.1 ms on one and 7.7-8.1 on two.
-  const int rows_total = static_cast<int>(row_updates_.size());
-  const int parts = blocks < kMinParallelScatterBlocks ? 1 : std::max(1, std::min(options_.num_threads, rows_total));
-  ParallelFor(parts, parts, [&](int first_part, int end_part, int) {
-    for (int part = first_part; part < end_part; ++part) {
-      for (int r = part; r < rows_total; r += parts) ScatterRow(fresh, row_updates_[r]);
-    }
-  });
+  // On one thread. Rows split over two threads (each row owned by one) took
+  // a full relinearization's scatter from 10.5-11.1 to 7.7-8.1 ms on
+  // ladybug-73, but the feeds as a whole were slower on this VM: ladybug-73
+  // 0.552-0.568 s against 0.434-0.441, dubrovnik-16 0.621-0.640 against
+  // 0.372-0.380 (three and four alternated runs).
+  for (const std::vector<RowUpdate>& list : row_updates_) ScatterRow(fresh, list);
 }
 
 void SchurSquareRootFactor::ScatterRow(const std::vector<Elimination>& fresh, const std::vector<RowUpdate>& list) {
