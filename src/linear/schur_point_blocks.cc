@@ -10,6 +10,14 @@
 #include "schur_kernels.h"
 
 namespace rise {
+namespace {
+
+// Root columns from which ScatterRows goes block row by block row. Chosen,
+// not tuned: there S's lower triangle (256 KB) is half a core's L2 on this
+// VM's EPYC, and dubrovnik-16 (144 columns) was slower by rows.
+constexpr int kMinRowOrderRoot = 256;
+
+}  // namespace
 
 using internal::AccumulateCoupling;
 using internal::AddOuterBlock;
@@ -271,53 +279,63 @@ void SchurSquareRootFactor::ScatterPointRhs(const RootRef* roots, int num_roots,
 }
 
 void SchurSquareRootFactor::ScatterRows(const std::vector<Elimination>& fresh, int np) {
+  // Every update of S that point i makes, in the order the blocks must sum:
+  // a full elimination's old block leaves before its new one enters.
+  auto for_each_update = [&](int i, auto&& visit) {
+    const Point& P = points_[dirty_points_[i]];
+    const Elimination& e = fresh[i];
+    if (!e.givens && P.in_root) {
+      for (int a = 0; a < P.num_roots; ++a) visit(RefsOf(P)[a].root, RowUpdate{i, kOldBlock, a});
+    }
+    const int kind = e.givens ? kFoldedRows : kNewBlock;
+    for (int a = 0; a < static_cast<int>(e.roots.size()); ++a) visit(e.roots[a].root, RowUpdate{i, kind, a});
+  };
+  if (n_root_ < kMinRowOrderRoot) {
+    // S stays in cache in any order, and point order reads each
+    // elimination once (dubrovnik-16's 144 columns were 4-6% slower by rows).
+    for (int i = 0; i < np; ++i) for_each_update(i, [&](int, const RowUpdate& u) { ScatterUpdate(fresh, u); });
+    return;
+  }
   row_updates_.resize(root_vars_.size());
   for (std::vector<RowUpdate>& list : row_updates_) list.clear();
   for (int i = 0; i < np; ++i) {
-    const Point& P = points_[dirty_points_[i]];
-    const Elimination& e = fresh[i];
-    // A full elimination's old block leaves before its new one enters.
-    if (!e.givens && P.in_root) {
-      for (int a = 0; a < P.num_roots; ++a) row_updates_[RefsOf(P)[a].root].push_back({i, kOldBlock, a});
-    }
-    const int kind = e.givens ? kFoldedRows : kNewBlock;
-    for (int a = 0; a < static_cast<int>(e.roots.size()); ++a) row_updates_[e.roots[a].root].push_back({i, kind, a});
+    for_each_update(i, [&](int root, const RowUpdate& u) { row_updates_[root].push_back(u); });
   }
   // On one thread. Rows split over two threads (each row owned by one) took
   // a full relinearization's scatter from 10.5-11.1 to 7.7-8.1 ms on
   // ladybug-73, but the feeds as a whole were slower on this VM: ladybug-73
   // 0.552-0.568 s against 0.434-0.441, dubrovnik-16 0.621-0.640 against
   // 0.372-0.380 (three and four alternated runs).
-  for (const std::vector<RowUpdate>& list : row_updates_) ScatterRow(fresh, list);
+  for (const std::vector<RowUpdate>& list : row_updates_) {
+    for (const RowUpdate& u : list) ScatterUpdate(fresh, u);
+  }
 }
 
-void SchurSquareRootFactor::ScatterRow(const std::vector<Elimination>& fresh, const std::vector<RowUpdate>& list) {
-  for (const RowUpdate& u : list) {
-    const Point& P = points_[dirty_points_[u.i]];
-    const Elimination& e = fresh[u.i];
-    // S += c * sum_t A_t^T B_t over the rows of: L (folded, S += L^T L),
-    // the old R_pc (S += R_pc^T R_pc) or the new one (S -= R_pc^T R_pc).
-    const RootRef* roots = e.roots.data();
-    const double* rows = e.L.data();
-    int stride = e.width + 1, k = e.leftover_rows;
-    double c = 1.0;
-    if (u.kind == kOldBlock) {
-      roots = RefsOf(P);
-      rows = BlockOf(P) + P.dim;
-      stride = P.dim + P.width;
-      k = P.dim;
-    } else if (u.kind == kNewBlock) {
-      rows = e.R.data() + P.dim;
-      stride = P.dim + e.width;
-      k = P.dim;
-      c = -1.0;
-    }
-    const RootRef& a = roots[u.index];
-    for (int ib = 0; ib <= u.index; ++ib) {
-      const RootRef& b = roots[ib];
-      AddOuterBlock(SBlock(a.root, b.root_col), a.dim, 0, 0, rows + a.offset, stride, rows + b.offset, stride, k,
-                    a.dim, b.dim, c);
-    }
+void SchurSquareRootFactor::ScatterUpdate(const std::vector<Elimination>& fresh, const RowUpdate& u) {
+  const Point& P = points_[dirty_points_[u.i]];
+  const Elimination& e = fresh[u.i];
+  // S += c * sum_t A_t^T B_t over the rows of: L (folded, S += L^T L),
+  // the old R_pc (S += R_pc^T R_pc) or the new one (S -= R_pc^T R_pc).
+  const RootRef* roots = e.roots.data();
+  const double* rows = e.L.data();
+  int stride = e.width + 1, k = e.leftover_rows;
+  double c = 1.0;
+  if (u.kind == kOldBlock) {
+    roots = RefsOf(P);
+    rows = BlockOf(P) + P.dim;
+    stride = P.dim + P.width;
+    k = P.dim;
+  } else if (u.kind == kNewBlock) {
+    rows = e.R.data() + P.dim;
+    stride = P.dim + e.width;
+    k = P.dim;
+    c = -1.0;
+  }
+  const RootRef& a = roots[u.index];
+  for (int ib = 0; ib <= u.index; ++ib) {
+    const RootRef& b = roots[ib];
+    AddOuterBlock(SBlock(a.root, b.root_col), a.dim, 0, 0, rows + a.offset, stride, rows + b.offset, stride, k,
+                  a.dim, b.dim, c);
   }
 }
 

@@ -309,10 +309,10 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   // one leaves; its sign * (-R_pc^T R_pc) is ScatterRows').
   void ScatterPointRhs(const RootRef* roots, int num_roots, int width, int dim, const double* R, const double* d,
                        double sign);
-  // S's change for the eliminated points fresh[0 .. np) (dirty_points_), block
-  // row by block row: each row's updates in point order, so every block sums
-  // as it did point by point, while the row's few tens of kilobytes stay in
-  // cache.
+  // S's change for the eliminated points fresh[0 .. np) (dirty_points_). On a
+  // large root, block row by block row: each row's updates in point order,
+  // so every block sums as it does point by point, while the row's few tens
+  // of kilobytes stay in cache. On a small one, point by point.
   void ScatterRows(const std::vector<Elimination>& fresh, int np);
   struct RowUpdate {
     int i = 0;          // index in fresh and dirty_points_.
@@ -321,8 +321,8 @@ class SchurSquareRootFactor final : public SquareRootInformation {
   };
   static constexpr int kFoldedRows = 0, kOldBlock = 1, kNewBlock = 2;
   std::vector<std::vector<RowUpdate>> row_updates_;  // per root variable; scratch of ScatterRows.
-  // One block row's updates (ScatterRows).
-  void ScatterRow(const std::vector<Elimination>& fresh, const std::vector<RowUpdate>& list);
+  // One of ScatterRows' updates: a point's blocks in one block row of S.
+  void ScatterUpdate(const std::vector<Elimination>& fresh, const RowUpdate& u);
   const double* BlockOf(const Point& P) const { return P.block; }
   // Asks for a point's block and root references ahead of a pass that reads
   // them: a local step's points lie scattered over the arenas, and a late
