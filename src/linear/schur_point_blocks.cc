@@ -13,8 +13,8 @@ namespace rise {
 namespace {
 
 // Root columns from which ScatterRows goes block row by block row. Chosen,
-// not tuned: there S's lower triangle (256 KB) is half a core's L2 on this
-// VM's EPYC, and dubrovnik-16 (144 columns) was slower by rows.
+// not tuned: there S's lower triangle (256 KB) is a quarter of a core's 1 MB
+// L2 on this VM, and dubrovnik-16 (144 columns) was slower by rows.
 constexpr int kMinRowOrderRoot = 256;
 
 }  // namespace
